@@ -6,6 +6,7 @@ BIN := $(VENV)/bin
 HASH := $(shell sha1sum pyproject.toml | cut -c1-12)
 RUNTIME_STAMP := $(VENV)/.runtime-$(HASH)
 TEST_STAMP := $(VENV)/.test-$(HASH)
+BENCH_STAMP := $(VENV)/.bench-$(HASH)
 OUT ?= out
 
 .PHONY: demo test bench clean
@@ -32,7 +33,11 @@ test: $(TEST_STAMP)
 	$(BIN)/python -m mypy src/recede
 	$(BIN)/python -m pytest -q
 
-bench: $(TEST_STAMP)
+$(BENCH_STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
+	touch $(RUNTIME_STAMP) $(TEST_STAMP) $@
+
+bench: $(BENCH_STAMP)
 	$(BIN)/recede bench --json $(OUT)/bench.json
 
 clean:
