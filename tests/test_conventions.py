@@ -26,7 +26,7 @@ PUBLIC_CALLABLES = [
     rc.examples.pid_matching, rc.ExplicitMPC, rc.ExplicitMPC.solve, rc.generate_c, rc.compile, rc.monte_carlo,
     rc.sim.MonteCarloResult.plot, rc.estimation.RLS, rc.estimation.BayesianRLS, rc.estimation.SetMembershipEstimator,
     rc.control.MRAC, rc.control.StateFeedbackMRAC, rc.control.L1AdaptiveController, rc.mpc.PartialEnumerationMPC,
-    rc.mpc.PartialEnumerationMPC.solve,
+    rc.mpc.PartialEnumerationMPC.solve, rc.sim.SampledController, rc.sim.SampledController.solve,
 ]
 
 

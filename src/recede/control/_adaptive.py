@@ -228,32 +228,57 @@ class MRAC:
         am, bm, g, mit = self.a_m, self.b_m, self.gamma, self.rule == "mit"
 
         def control(z: FloatArray, r: float) -> float:
-            return float(z[2] * r - z[3] * z[0])
+            return self.law(z[1:], z[:1], r)
 
         def derivative(t: float, z: FloatArray, u: float, r: float) -> FloatArray:
-            y, ym = z[0], z[1]
-            e = y - ym
             out = np.empty(6)
-            out[0] = -a_ * y + b_ * u
-            out[1] = -am * ym + bm * r
-            if mit:
-                out[2] = -g * e * z[4]
-                out[3] = g * e * z[5]
-                out[4] = -am * z[4] + am * r
-                out[5] = -am * z[5] + am * y
-            else:
-                out[2] = -g * e * r
-                out[3] = g * e * y
-                out[4] = out[5] = 0.0
+            out[0] = -a_ * z[0] + b_ * u
+            out[1:] = self.rate(z[1:], z[:1], r)
             return out
 
-        z0 = np.array([as_float(y0, "y0", owner=owner), 0.0, th0[0], th0[1], 0.0, as_float(y0, "y0", owner=owner)])
+        y_init = as_float(y0, "y0", owner=owner)
+        z0 = np.concatenate([[y_init], self.initial_state([y_init], th0)])
         t, Z, U, R = _rk4(derivative, control, z0, uc, steps, h, d)
         V = None
         if not mit and g > 0 and b_ > 0:
             e = Z[:, 0] - Z[:, 1]
             V = 0.5 * e**2 + ((b_ * Z[:, 3] + a_ - am) ** 2 + (b_ * Z[:, 2] - bm) ** 2) / (2.0 * b_ * g)
         return AdaptiveResponse(t, Z[:, :1], Z[:, 1:2], U, Z[:, 2:4], R, V)
+
+    # The controller as an ODE driven by the measured plant state, for sampled-data use
+    # (recede.sim.SampledController) and for simulate above. z = (y_m, theta_1, theta_2, the two
+    # MIT-rule sensitivity filters).
+    nx = 1
+
+    def initial_state(self, x0: Any, theta0: Any = None) -> FloatArray:
+        """Controller state at t = 0: reference model at 0, ``theta0`` (zeros), filters at (0, y0)."""
+        th0 = np.zeros(2) if theta0 is None else as_vector(theta0, "theta0", owner="MRAC", size=2, label="2")
+        y0 = as_vector(x0, "x0", owner="MRAC", size=1, label="1")[0]
+        return np.array([0.0, th0[0], th0[1], 0.0, y0])
+
+    def law(self, z: FloatArray, x: FloatArray, r: float) -> float:
+        """``u = theta_1 u_c - theta_2 y``."""
+        return float(z[1] * r - z[2] * x[0])
+
+    def rate(self, z: FloatArray, x: FloatArray, r: float) -> FloatArray:
+        """``dz/dt`` for the measured output ``y = x[0]`` and the command ``r``."""
+        y, am = float(x[0]), self.a_m
+        e = y - z[0]
+        out = np.empty(5)
+        out[0] = -am * z[0] + self.b_m * r
+        if self.rule == "mit":
+            out[1] = -self.gamma * e * z[3]
+            out[2] = self.gamma * e * z[4]
+            out[3] = -am * z[3] + am * r
+            out[4] = -am * z[4] + am * y
+        else:
+            out[1] = -self.gamma * e * r
+            out[2] = self.gamma * e * y
+            out[3] = out[4] = 0.0
+        return out
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return _rebuild, (MRAC, (self.a_m, self.b_m, self.gamma), {"rule": self.rule})
 
     def __repr__(self) -> str:
         return f"MRAC(rule={self.rule!r}, a_m={self.a_m:g}, b_m={self.b_m:g}, gamma={self.gamma:g})"
@@ -434,30 +459,59 @@ class L1AdaptiveController:
         th_init = np.zeros(n) if theta0 is None else as_vector(theta0, "theta0", owner=owner, size=n, label="n")
         r_of = _signal(command, "command", owner)
         steps, h, d = _grid(t_final, dt, input_delay, owner)
-        A, bv, P, G, w, kg = self.A_m, self.b, self.P, self.adaptation_rate, self.bandwidth, self.k_g
-        Pb = P @ bv
-        bound, eps = self.theta_bound, self.epsilon
+        A, bv, P, G = self.A_m, self.b, self.P, self.adaptation_rate
 
         def control(z: FloatArray, r: float) -> float:
             return float(z[3 * n])
 
         def derivative(t: float, z: FloatArray, u_plant: float, r: float) -> FloatArray:
-            x, xh, th, u = z[:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n]
+            x = z[:n]
             true = np.asarray(theta_of(t), dtype=np.float64)
             out = np.empty(3 * n + 1)
             out[:n] = A @ x + bv * (u_plant + true @ x)
-            out[n:2 * n] = A @ xh + bv * (u + th @ x)
-            out[2 * n:3 * n] = G * projection(th, -float((xh - x) @ Pb) * x, bound, eps)
-            out[3 * n] = w * (kg * r - th @ x - u)
+            out[n:] = self.rate(z[n:], x, r)
             return out
 
-        z0 = np.concatenate([x_init, x_init, th_init, [0.0]])
+        z0 = np.concatenate([x_init, self.initial_state(x_init, th_init)])
         t, Z, U, R = _rk4(derivative, control, z0, r_of, steps, h, d)
         V = None
         if th_true is not None and d == 0:
             xt = Z[:, n:2 * n] - Z[:, :n]
             V = np.einsum("ti,ij,tj->t", xt, P, xt) + np.sum((Z[:, 2 * n:3 * n] - th_true) ** 2, axis=1) / G
         return AdaptiveResponse(t, Z[:, :n], Z[:, n:2 * n], U, Z[:, 2 * n:3 * n], R, V)
+
+    # The controller as an ODE driven by the measured plant state (see MRAC): z = (x_hat, theta_hat, u).
+    @property
+    def nx(self) -> int:
+        """Plant state dimension (what the controller measures)."""
+        return self.n
+
+    def initial_state(self, x0: Any, theta0: Any = None) -> FloatArray:
+        """Controller state at t = 0: the predictor at ``x0``, ``theta0`` (zeros), the filter at 0."""
+        owner, n = "L1AdaptiveController", self.n
+        x_init = as_vector(x0, "x0", owner=owner, size=n, label="n")
+        th = np.zeros(n) if theta0 is None else as_vector(theta0, "theta0", owner=owner, size=n, label="n")
+        return np.concatenate([x_init, th, [0.0]])
+
+    def law(self, z: FloatArray, x: FloatArray, r: float) -> float:
+        """The filter output: ``u = z[-1]``."""
+        return float(z[-1])
+
+    def rate(self, z: FloatArray, x: FloatArray, r: float) -> FloatArray:
+        """``dz/dt`` for the measured state ``x`` and the reference ``r``."""
+        n, A, bv = self.n, self.A_m, self.b
+        xh, th, u = z[:n], z[n:2 * n], z[2 * n]
+        out = np.empty(2 * n + 1)
+        out[:n] = A @ xh + bv * (u + th @ x)
+        out[n:2 * n] = self.adaptation_rate * projection(
+            th, -float((xh - x) @ (self.P @ bv)) * x, self.theta_bound, self.epsilon)
+        out[2 * n] = self.bandwidth * (self.k_g * r - th @ x - u)
+        return out
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return _rebuild, (L1AdaptiveController, (self.A_m, self.b), {
+            "adaptation_rate": self.adaptation_rate, "bandwidth": self.bandwidth,
+            "theta_bound": self.theta_bound, "c": self.c, "epsilon": self.epsilon})
 
     def __repr__(self) -> str:
         return (f"L1AdaptiveController(n={self.n}, adaptation_rate={self.adaptation_rate:g}, "
@@ -556,23 +610,20 @@ class StateFeedbackMRAC:
         th_init = np.zeros(n) if theta0 is None else as_vector(theta0, "theta0", owner=owner, size=n, label="n")
         r_of = _signal(command, "command", owner)
         steps, h, d = _grid(t_final, dt, input_delay, owner)
-        A, bv, G, kg = des.A_m, des.b, des.adaptation_rate, des.k_g
-        Pb = des.P @ bv
-        bound, eps = des.theta_bound, des.epsilon
+        A, bv, G = des.A_m, des.b, des.adaptation_rate
 
         def control(z: FloatArray, r: float) -> float:
-            return float(kg * r - z[2 * n:3 * n] @ z[:n])
+            return self.law(z[n:], z[:n], r)
 
         def derivative(t: float, z: FloatArray, u_plant: float, r: float) -> FloatArray:
-            x, xm, th = z[:n], z[n:2 * n], z[2 * n:3 * n]
+            x = z[:n]
             true = np.asarray(theta_of(t), dtype=np.float64)
             out = np.empty(3 * n)
             out[:n] = A @ x + bv * (u_plant + true @ x)
-            out[n:2 * n] = A @ xm + bv * (kg * r)
-            out[2 * n:] = G * projection(th, float((x - xm) @ Pb) * x, bound, eps)
+            out[n:] = self.rate(z[n:], x, r)
             return out
 
-        z0 = np.concatenate([x_init, np.zeros(n), th_init])
+        z0 = np.concatenate([x_init, self.initial_state(x_init, th_init)])
         t, Z, U, R = _rk4(derivative, control, z0, r_of, steps, h, d)
         V = None
         if th_true is not None and d == 0:
@@ -580,5 +631,45 @@ class StateFeedbackMRAC:
             V = np.einsum("ti,ij,tj->t", e, des.P, e) + np.sum((Z[:, 2 * n:] - th_true) ** 2, axis=1) / G
         return AdaptiveResponse(t, Z[:, :n], Z[:, n:2 * n], U, Z[:, 2 * n:], R, V)
 
+    # The controller as an ODE driven by the measured plant state (see MRAC): z = (x_m, theta_hat).
+    @property
+    def nx(self) -> int:
+        """Plant state dimension (what the controller measures)."""
+        return self._design.n
+
+    def initial_state(self, x0: Any, theta0: Any = None) -> FloatArray:
+        """Controller state at t = 0: the reference model at 0 and ``theta0`` (zeros)."""
+        owner, n = "StateFeedbackMRAC", self._design.n
+        as_vector(x0, "x0", owner=owner, size=n, label="n")
+        th = np.zeros(n) if theta0 is None else as_vector(theta0, "theta0", owner=owner, size=n, label="n")
+        return np.concatenate([np.zeros(n), th])
+
+    def law(self, z: FloatArray, x: FloatArray, r: float) -> float:
+        """``u = k_g r - theta_hat' x``."""
+        n = self._design.n
+        return float(self.k_g * r - z[n:] @ x)
+
+    def rate(self, z: FloatArray, x: FloatArray, r: float) -> FloatArray:
+        """``dz/dt`` for the measured state ``x`` and the reference ``r``."""
+        des = self._design
+        n = des.n
+        xm, th = z[:n], z[n:]
+        out = np.empty(2 * n)
+        out[:n] = des.A_m @ xm + des.b * (des.k_g * r)
+        out[n:] = des.adaptation_rate * projection(th, float((x - xm) @ (des.P @ des.b)) * x,
+                                                   des.theta_bound, des.epsilon)
+        return out
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        des = self._design
+        return _rebuild, (StateFeedbackMRAC, (des.A_m, des.b), {
+            "adaptation_rate": des.adaptation_rate, "theta_bound": des.theta_bound, "c": des.c,
+            "epsilon": des.epsilon})
+
     def __repr__(self) -> str:
         return f"StateFeedbackMRAC(n={self._design.n}, adaptation_rate={self.adaptation_rate:g})"
+
+
+def _rebuild(cls: type, args: tuple[Any, ...], kwargs: dict[str, Any]) -> Any:
+    """Unpickle an immutable design by calling its constructor again."""
+    return cls(*args, **kwargs)

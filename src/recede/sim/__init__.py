@@ -9,6 +9,7 @@ monte_carlo       many closed loops under random disturbances from a set (unifor
 MonteCarloResult  its frozen record: statuses, violations per constraint row, cost statistics,
                   trajectories; ``.summary()``, ``.to_dict()``, ``.plot()``
 SetSampler        random points of a bounded set: exactly uniform, or random vertices (the modes above)
+SampledController a continuous-time adaptive controller (MRAC, L1) sampled with the measurement held
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ from ._constraint_rows import ConstraintRows
 from ._monte_carlo import monte_carlo
 from ._monte_carlo_result import MonteCarloResult
 from ._result import SimulationResult
+from ._sampled import SampledController
 from ._sampling import SetSampler
 from ._simulate import simulate
 
-__all__ = ["simulate", "SimulationResult", "monte_carlo", "MonteCarloResult", "ConstraintRows", "SetSampler"]
+__all__ = ["simulate", "SimulationResult", "monte_carlo", "MonteCarloResult", "ConstraintRows", "SetSampler",
+           "SampledController"]
