@@ -256,3 +256,32 @@ def test_scaling_is_only_for_linear_mpc_and_only_auto():
     assert type(ctrl).__name__ == "ScaledMPC"
     with pytest.raises(SpecError, match="scaling"):
         build_spec(tomllib.loads(text.replace('"auto"', '"manual"')))
+
+
+def test_sampled_adaptive_controllers_take_their_constructor_arguments():
+    data = tomllib.loads(bundled_specs()["mrac"][1])
+    spec = build_spec(data)
+    ctrl = spec.controllers["mit"].controller
+    assert type(ctrl).__name__ == "SampledController" and ctrl.dt == spec.plant.dt
+    assert ctrl.design.rule == "mit" and ctrl.design.gamma == 5.0
+    l1 = build_spec(tomllib.loads(bundled_specs()["l1_adaptive"][1])).controllers["l1"].controller
+    np.testing.assert_array_equal(l1.design.A_m, [[0.0, 1.0], [-1.0, -1.4]])
+    assert l1.substeps == 2
+    for change, where, says in [({"gama": 5.0}, "controllers.mit.gama", "Did you mean 'gamma'"),
+                                ({"rule": "mitt"}, "controllers.mit", "rule"),
+                                ({"gamma": "fast"}, "controllers.mit", "'gamma' parameter of MRAC must be a finite number"),
+                                ({"substeps": 0}, "controllers.mit.substeps", ">= 1")]:
+        bad = copy.deepcopy(data)
+        bad["controllers"]["mit"].update(change)
+        with pytest.raises(SpecError, match=where) as err:
+            build_spec(bad)
+        assert says in str(err.value)
+    bad = copy.deepcopy(data)
+    del bad["controllers"]["mit"]["b_m"]
+    with pytest.raises(SpecError, match=r"controllers.mit.b_m: missing"):
+        build_spec(bad)
+    bad = copy.deepcopy(data)
+    bad["plant"].update(A=[[-1.0, 0.0], [0.0, -2.0]], B=[[0.5], [1.0]], C=[[1.0, 0.0]])
+    del bad["plant"]["names"]
+    with pytest.raises(SpecError, match="controllers.lyapunov: a MRAC drives one input from the full state"):
+        build_spec(bad)

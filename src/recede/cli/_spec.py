@@ -7,6 +7,7 @@ Every problem raises :class:`recede.errors.SpecError` whose message starts with 
 from __future__ import annotations
 
 import difflib
+import inspect
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -19,11 +20,11 @@ from .._validate import describe
 from ..errors import RecedeError, SpecError
 from ..examples import EXAMPLES
 from ..estimation import input_disturbance_model, output_disturbance_model
-from ..control import match_controller
+from ..control import MRAC, L1AdaptiveController, StateFeedbackMRAC, match_controller
 from ..mpc import (LPMPC, Constraints, ConstraintTighteningMPC, DisturbanceFeedbackMPC, IntegralMPC, LinearMPC,
                    OffsetFreeMPC, OutputFeedbackTubeMPC, RobustMPC, TubeMPC, Weights, scaled_mpc)
 from ..sets import Box, Polytope
-from ..sim import SetSampler
+from ..sim import SampledController, SetSampler
 from ..systems import LinearSystem
 
 __all__ = ["Spec", "ControllerSpec", "build_spec"]
@@ -36,7 +37,11 @@ _CONTROLLER = ("name", "type", "horizon", "control_horizon", "weights", "constra
                "formulation", "solver", "norm", "on_failure", "actuator_limits", "u_ref", "disturbance",
                "measured", "integral_weight", "observer", "K", "epsilon", "noise", "match_gain", "scaling")
 _ROBUST = ("TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "OutputFeedbackTubeMPC")
-_TYPES = ("LinearMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC", *_ROBUST)
+# Continuous-time adaptive designs, run by SampledController at the plant's dt; their keys are the
+# constructor's keyword arguments (plus the sampler's substeps and theta0).
+_SAMPLED: dict[str, Any] = {"MRAC": MRAC, "StateFeedbackMRAC": StateFeedbackMRAC,
+                            "L1AdaptiveController": L1AdaptiveController}
+_TYPES = ("LinearMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC", *_ROBUST, *_SAMPLED)
 _ONLY_FOR: dict[str, tuple[str, ...]] = {
     "formulation": ("LinearMPC",), "solver": ("LinearMPC", "DisturbanceFeedbackMPC"), "norm": ("LPMPC",),
     "disturbance": ("OffsetFreeMPC", *_ROBUST), "measured": ("OffsetFreeMPC", "IntegralMPC"),
@@ -255,7 +260,52 @@ def _plant(value: Any) -> tuple[LinearSystem, dict[str, tuple[str | None, ...]]]
     return plant, units
 
 
+def _keyword_value(value: Any, path: str) -> Any:
+    """A TOML value as a constructor argument: numbers (or "inf") and lists of them become arrays."""
+    if isinstance(value, bool) or (isinstance(value, str) and value.lower() not in _INF):
+        return value
+    if isinstance(value, list):
+        try:
+            return np.array([_keyword_value(item, f"{path}[{i}]") for i, item in enumerate(value)],
+                            dtype=np.float64)
+        except (TypeError, ValueError):
+            raise _fail(path, "a number or a (nested) list of numbers", value) from None
+    return _number(value, path, allow_inf=True)
+
+
+def _sampled_controller(table: Mapping[str, Any], path: str, plant: LinearSystem, kind: str) -> ControllerSpec:
+    """A continuous-time adaptive design sampled at the plant's dt (SampledController)."""
+    design = _SAMPLED[kind]
+    names = [p.name for p in inspect.signature(design.__init__).parameters.values() if p.name != "self"]
+    allowed = ("name", "type", "substeps", "theta0", "actuator_limits", *names)
+    _table(table, path, allowed)
+    sampler = {key: _keyword_value(table[key], f"{path}.{key}") for key in ("substeps", "theta0") if key in table}
+    if "substeps" in sampler:
+        sampler["substeps"] = _int(table["substeps"], f"{path}.substeps", 1)
+    arguments = {key: _keyword_value(item, f"{path}.{key}") for key, item in table.items()
+                 if key in names}
+    missing = [p.name for p in inspect.signature(design.__init__).parameters.values()
+               if p.name != "self" and p.default is inspect.Parameter.empty and p.name not in arguments]
+    if missing:
+        raise SpecError(f"{path}.{missing[0]}: missing; a {kind} needs {', '.join(missing)}.")
+    saturation = None
+    if "actuator_limits" in table:
+        lo, hi = _bounds(table["actuator_limits"], f"{path}.actuator_limits", plant.nu, "nu")
+        saturation = (np.broadcast_to(np.asarray(lo, dtype=np.float64), (plant.nu,)).copy(),
+                      np.broadcast_to(np.asarray(hi, dtype=np.float64), (plant.nu,)).copy())
+    try:
+        controller = SampledController(design(**arguments), plant.dt, **sampler)
+    except RecedeError as exc:
+        raise SpecError(f"{path}: {exc}") from exc
+    if controller.nx != plant.nx or plant.nu != 1 or plant.ny != 1:
+        raise SpecError(f"{path}: a {kind} drives one input from the full state and follows one output; the "
+                        f"plant has nx={plant.nx} (the design {controller.nx}), nu={plant.nu}, ny={plant.ny}.")
+    return ControllerSpec(controller, saturation)
+
+
 def _controller(value: Any, path: str, plant: LinearSystem) -> ControllerSpec:
+    if isinstance(value, Mapping) and value.get("type") in _SAMPLED:
+        return _sampled_controller(value, path, plant, str(value["type"]))
     table = _table(value, path, _CONTROLLER)
     kind = _text(table.get("type", "LinearMPC"), f"{path}.type", _TYPES)
     for key, owners in _ONLY_FOR.items():
@@ -514,7 +564,10 @@ def build_spec(data: Mapping[str, Any]) -> Spec:
         feedback one; ``[simulation.disturbance] set = {...}, mode, seed`` draws the plant's w from a set.
         A LinearMPC takes ``match_gain`` (an nu x nx gain K, ``u = K x``: its weights become the matched
         Q, R, P of :func:`recede.control.match_controller`) and ``scaling = "auto"`` (solved in units
-        scaled by the bounds, :func:`recede.mpc.scaled_mpc`).
+        scaled by the bounds, :func:`recede.mpc.scaled_mpc`). ``type = "MRAC" | "StateFeedbackMRAC" |
+        "L1AdaptiveController"`` takes that design's constructor arguments as keys (``a_m``, ``gamma``,
+        ``A_m``, ...) and optional ``substeps`` and ``theta0``; it runs as a
+        :class:`recede.sim.SampledController` at the plant's ``dt``, on a plant with one input and one output.
 
     Raises
     ------
