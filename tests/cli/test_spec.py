@@ -285,3 +285,20 @@ def test_sampled_adaptive_controllers_take_their_constructor_arguments():
     del bad["plant"]["names"]
     with pytest.raises(SpecError, match="controllers.lyapunov: a MRAC drives one input from the full state"):
         build_spec(bad)
+
+
+def test_an_example_plant_alone_runs_the_examples_own_controllers(tmp_path):
+    from recede.examples import afti16
+
+    example = afti16()
+    spec = build_spec({"plant": {"example": "afti16"}})
+    assert list(spec.controllers) == list(example.controllers)
+    assert spec.steps == example.steps and spec.preview == example.preview
+    np.testing.assert_array_equal(spec.x0, example.x0)
+    shorter = build_spec({"plant": {"example": "afti16"}, "simulation": {"steps": 7, "x0": [0, 0, 0, 1]}})
+    assert shorter.steps == 7 and shorter.x0[3] == 1.0
+    results = run_spec('[plant]\nexample = "afti16"\n[simulation]\nsteps = 20\n', tmp_path)
+    direct = example.simulate()
+    np.testing.assert_allclose(results[example.label].u, direct.u[:20], atol=1e-9)
+    with pytest.raises(SpecError, match="simulation: missing"):
+        build_spec({"plant": {"A": [[1.0]], "B": [[1.0]], "dt": 1.0}, "controller": {"horizon": 2, "weights": {"u": 1.0}}})

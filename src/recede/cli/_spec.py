@@ -211,7 +211,7 @@ def _names(value: Any, path: str, sizes: Mapping[str, int]) -> dict[str, tuple[s
     return result
 
 
-def _plant(value: Any) -> tuple[LinearSystem, dict[str, tuple[str | None, ...]]]:
+def _plant(value: Any) -> tuple[LinearSystem, dict[str, tuple[str | None, ...]], Any]:
     table = _table(value, "plant", _PLANT)
     forms = [form for form, keys in (("example", ("example",)), ("matrices", ("A", "B")),
                                      ("transfer function", ("num", "den"))) if any(k in table for k in keys)]
@@ -226,7 +226,7 @@ def _plant(value: Any) -> tuple[LinearSystem, dict[str, tuple[str | None, ...]]]
                 raise SpecError(f"plant.{sorted(extra)[0]}: not allowed with plant.example (the "
                                 "example fixes the plant).")
             example = EXAMPLES[_text(table["example"], "plant.example", tuple(EXAMPLES))]()
-            return example.plant, dict(example.units)
+            return example.plant, dict(example.units), example
         dt = _number(_required(table, "dt", "plant", "the sample time in seconds (> 0)"), "plant.dt")
         if forms[0] == "matrices":
             A = _matrix(table["A"], "plant.A")
@@ -257,7 +257,7 @@ def _plant(value: Any) -> tuple[LinearSystem, dict[str, tuple[str | None, ...]]]
         raise
     except RecedeError as exc:
         raise SpecError(f"plant: {exc}") from exc
-    return plant, units
+    return plant, units, None
 
 
 def _keyword_value(value: Any, path: str) -> Any:
@@ -550,7 +550,9 @@ def build_spec(data: Mapping[str, Any]) -> Spec:
     Spec
         The plant, the controllers by name (``[controller]`` first, named by its ``name`` key,
         default ``"mpc"``; then each ``[controllers.NAME]``) and the simulation settings.
-        Controllers are built on ``[plant]``. ``[simulation.mismatch] input_gain`` (a number or
+        Controllers are built on ``[plant]``. With ``plant.example = "<name>"`` and no controller
+        table, the example's own controllers run, and ``[simulation]`` (optional then) overrides the
+        example's ``steps``, ``x0``, ``r`` and ``preview``. ``[simulation.mismatch] input_gain`` (a number or
         nu numbers) makes the simulated plant ``(A, B diag(gain), C, D)`` (``Spec.plant``; the
         model is kept in ``Spec.model``); ``[simulation.disturbance]`` adds an unmeasured constant
         disturbance from ``time`` seconds on: ``input`` (nu numbers, a bias on the simulated
@@ -577,7 +579,7 @@ def build_spec(data: Mapping[str, Any]) -> Spec:
     top = _table(data, "", _TOP)
     title = _text(top.get("title", "recede simulation"), "title")
     description = _text(top.get("description", ""), "description")
-    plant, units = _plant(_required(top, "plant", "", "a [plant] table"))
+    plant, units, example = _plant(_required(top, "plant", "", "a [plant] table"))
     controllers: dict[str, ControllerSpec] = {}
     if "controller" in top:
         first = top["controller"]
@@ -593,18 +595,33 @@ def build_spec(data: Mapping[str, Any]) -> Spec:
         if isinstance(table, Mapping) and "name" in table:
             raise SpecError(f"controllers.{name}.name: not allowed; the table key names it.")
         controllers[name] = _controller(table, f"controllers.{name}", plant)
+    own = not controllers and example is not None
+    if own:  # the example's own controllers and settings
+        for name, ctrl in example.controllers.items():
+            limits = example.actuator_limits.get(name)
+            controllers[name] = ControllerSpec(ctrl, None if limits is None else tuple(
+                np.broadcast_to(np.asarray(bound, dtype=np.float64), (plant.nu,)).copy() for bound in limits))
     if not controllers:
         raise SpecError("controller: missing; expected a [controller] table or [controllers.NAME] "
                         "tables.")
-    sim = _table(_required(top, "simulation", "", "a [simulation] table"), "simulation", _SIMULATION)
-    steps = _int(_required(sim, "steps", "simulation", "an integer >= 1"), "simulation.steps", 1)
-    x0 = _vector(sim["x0"], "simulation.x0", plant.nx, what=f"nx={plant.nx}") if "x0" in sim \
-        else np.zeros(plant.nx)
+    if own and "simulation" not in top:
+        sim: dict[str, Any] = {}
+    else:
+        sim = _table(_required(top, "simulation", "", "a [simulation] table"), "simulation", _SIMULATION)
+    defaults = example if own else None
+    if "steps" in sim or defaults is None:
+        steps = _int(_required(sim, "steps", "simulation", "an integer >= 1"), "simulation.steps", 1)
+    else:
+        steps = int(defaults.steps)
+    if "x0" in sim:
+        x0 = _vector(sim["x0"], "simulation.x0", plant.nx, what=f"nx={plant.nx}")
+    else:
+        x0 = np.zeros(plant.nx) if defaults is None else np.array(defaults.x0, dtype=np.float64)
     u0 = _vector(sim["u0"], "simulation.u0", plant.nu, what=f"nu={plant.nu}") if "u0" in sim else None
-    preview = sim.get("preview", False)
+    preview = sim.get("preview", False if defaults is None else bool(defaults.preview))
     if not isinstance(preview, bool):
         raise _fail("simulation.preview", "true or false", preview)
-    r = _reference(sim["r"], plant.ny) if "r" in sim else None
+    r = _reference(sim["r"], plant.ny) if "r" in sim else (None if defaults is None else defaults.r)
     # the controllers keep the model; the simulated plant may differ from it, and be disturbed
     simulated = _mismatched(sim["mismatch"], plant) if "mismatch" in sim else plant
     w = _disturbance_table(sim["disturbance"], simulated, steps) if "disturbance" in sim else None
