@@ -599,8 +599,10 @@ def build_spec(data: Mapping[str, Any]) -> Spec:
     if own:  # the example's own controllers and settings
         for name, ctrl in example.controllers.items():
             limits = example.actuator_limits.get(name)
-            controllers[name] = ControllerSpec(ctrl, None if limits is None else tuple(
-                np.broadcast_to(np.asarray(bound, dtype=np.float64), (plant.nu,)).copy() for bound in limits))
+            saturation = None if limits is None else (
+                np.broadcast_to(np.asarray(limits[0], dtype=np.float64), (plant.nu,)).copy(),
+                np.broadcast_to(np.asarray(limits[1], dtype=np.float64), (plant.nu,)).copy())
+            controllers[name] = ControllerSpec(ctrl, saturation)
     if not controllers:
         raise SpecError("controller: missing; expected a [controller] table or [controllers.NAME] "
                         "tables.")
