@@ -86,7 +86,7 @@ class Spec:
     r: Any
     preview: bool
     units: dict[str, tuple[str | None, ...]] = field(default_factory=dict)
-    w: FloatArray | None = None  # unmeasured process disturbance, (steps, nx), for simulate's w
+    w: Any = None  # unmeasured process disturbance for simulate's w: (steps, nx), or a function (t, x)
     model: LinearSystem | None = None  # the controllers' model when the simulated plant differs from it
 
 
@@ -627,5 +627,7 @@ def build_spec(data: Mapping[str, Any]) -> Spec:
     # the controllers keep the model; the simulated plant may differ from it, and be disturbed
     simulated = _mismatched(sim["mismatch"], plant) if "mismatch" in sim else plant
     w = _disturbance_table(sim["disturbance"], simulated, steps) if "disturbance" in sim else None
+    if w is None and defaults is not None and defaults.w is not None:
+        w = defaults.w
     return Spec(title, description, simulated, controllers, steps, x0, u0, r, preview, units, w,
                 plant if "mismatch" in sim else None)

@@ -53,6 +53,8 @@ class Example:
         Whether the controllers see future reference samples.
     units : mapping of str to tuple of str
         Units of the plant's channels ``"x"``, ``"u"``, ``"y"`` (for figures).
+    w : array_like or callable or None
+        Process disturbance, in any form :func:`recede.simulate` takes for ``w`` (None: none).
     """
 
     name: str
@@ -67,6 +69,7 @@ class Example:
     actuator_limits: Mapping[str, tuple[float, float]] = field(default_factory=_empty)
     preview: bool = False
     units: Mapping[str, tuple[str | None, ...]] = field(default_factory=_empty)
+    w: Any = None
 
     @property
     def controllers(self) -> dict[str, LinearMPC]:
@@ -96,7 +99,7 @@ class Example:
         if key not in controllers:
             raise KeyError(f"{self.name} has no controller {key!r}; it has {sorted(controllers)}.")
         return simulate(self.plant, controllers[key].replace(), self.x0, self.steps, r=self.r,
-                        preview=self.preview, actuator_limits=self.actuator_limits.get(key))
+                        preview=self.preview, actuator_limits=self.actuator_limits.get(key), w=self.w)
 
     def run(self) -> SimulationResult | dict[str, SimulationResult]:
         """Run the experiment.
