@@ -147,3 +147,15 @@ def test_reports_carry_a_design_analysis(tmp_path):
     assert "condensed Hessian condition number (scaled QP)" in report
     assert "review: hessian_condition" in report  # the unscaled controller is flagged, the scaled one not
     assert "review (scaled units): hessian_condition" not in report
+
+
+def test_codegen_command_writes_the_specs_controller_as_c(tmp_path, capsys):
+    out = tmp_path / "c"
+    assert main(["codegen", "afti16", "--out", str(out), "--prefix", "afti", "--controller", "saturated"]) == 0
+    header = (out / "afti.h").read_text()
+    assert "afti_step" in header and (out / "afti_data.c").is_file()
+    assert "saturated" in capsys.readouterr().out
+    assert main(["codegen", "afti16", "--out", str(out), "--controller", "nope"]) == 2
+    assert "has no such controller" in capsys.readouterr().err
+    assert main(["codegen", "tube_mayne", "--out", str(out)]) == 2
+    assert "cannot generate C for controller 'tube'" in capsys.readouterr().err

@@ -1,4 +1,5 @@
-"""``recede`` on the command line: ``run`` a TOML spec, list bundled ``examples``, ``--version``."""
+"""``recede`` on the command line: ``run`` a TOML spec, ``codegen`` its controller as C, list bundled
+``examples``, ``bench``, ``--version``."""
 
 from __future__ import annotations
 
@@ -138,6 +139,14 @@ def _parser() -> argparse.ArgumentParser:
                      help="a spec file, or the name of a bundled spec (see `recede examples`)")
     run.add_argument("--out", metavar="DIR", default=None,
                      help="output folder (default: out/<spec name>)")
+    codegen = commands.add_parser("codegen", help="write library-free C99 for a spec's controller")
+    codegen.add_argument("spec", metavar="SPEC.toml", help="a spec file, or the name of a bundled spec")
+    codegen.add_argument("--out", metavar="DIR", default=None, help="output folder (default: out/<spec>_c)")
+    codegen.add_argument("--controller", metavar="NAME", default=None,
+                         help="which of the spec's controllers (default: the first)")
+    codegen.add_argument("--prefix", default="mpc", help="C prefix of every file and symbol (default: mpc)")
+    codegen.add_argument("--float-type", choices=("double", "float"), default="double",
+                         help="the C number type (default: double)")
     commands.add_parser("examples", help="list the bundled specs")
     bench = commands.add_parser("bench", help="run the benchmark suite of a checkout's bench/ folder")
     bench.add_argument("names", nargs="*", metavar="NAME", help="benchmarks to run (default: all; see --list)")
@@ -178,6 +187,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if args.command == "bench":
         return _bench(args)
+    if args.command == "codegen":
+        return _codegen(args)
     matplotlib.use("Agg")
     try:
         text, stem = _load(args.spec)
@@ -194,6 +205,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, res in results.items():
         print(_summary_line(name, res))
     print(f"wrote {out / 'report.html'}, {out / 'metrics.json'} and the trajectory CSV")
+    return 0
+
+
+def _codegen(args: argparse.Namespace) -> int:
+    from ..codegen import generate_c
+
+    try:
+        text, stem = _load(args.spec)
+        spec = build_spec(tomllib.loads(text))
+        name = args.controller or next(iter(spec.controllers))
+        if name not in spec.controllers:
+            raise SpecError(f"--controller {name}: the spec has no such controller; it has "
+                            f"{', '.join(spec.controllers)}.")
+        out = Path(args.out) if args.out else Path("out") / f"{stem}_c"
+        files = generate_c(spec.controllers[name].controller, out, prefix=args.prefix,
+                           float_type=args.float_type)
+    except SpecError as exc:
+        print(f"recede: error in spec {args.spec}: {exc}", file=sys.stderr)
+        return 2
+    except RecedeError as exc:
+        print(f"recede: cannot generate C for controller {name!r}: {exc}", file=sys.stderr)
+        return 2
+    print(f"recede: wrote C for controller {name!r} of {args.spec}:")
+    for path in files.values():
+        print(f"  {path}")
     return 0
 
 
