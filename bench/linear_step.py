@@ -19,6 +19,10 @@ daqp_model            a daqp.Model set up once on LinearMPC's condensed QP (H, F
                       place, update, solve. The ratios of the target are taken against this one.
 daqp_model_stacked    the same, with the three vectors from one stacked matrix-vector product (what
                       recede's backend does): the floor for any Python code around daqp.Model
+osqp_model            an osqp.OSQP set up once by hand on LinearMPC(formulation="sparse")'s QP (simple bounds
+                      as identity rows), with the settings recede's OSQP backend uses (eps 1e-8, polished,
+                      warm-started); q, l, u formed by hand each step. The peer of linearmpc_sparse_osqp,
+                      with which it runs in lockstep ("x osqp" in the table)
 cvxpy_osqp            cvxpy with Parameters (x0, r, u_prev), states as variables, OSQP eps 1e-5,
                       polished, warm-started
 cvxpy_clarabel        the same cvxpy problem solved by Clarabel
@@ -236,6 +240,50 @@ def make_daqp_model(b: Bench, stacked: bool = False) -> Step:
     return step_stacked if stacked else step
 
 
+def make_osqp_model(b: Bench) -> Step:
+    """osqp.OSQP set up once on LinearMPC(formulation="sparse")'s QP; q, l, u formed by hand per step."""
+    import osqp
+    import scipy.sparse as sp
+
+    mpc = b.mpc(formulation="sparse")  # only for its QP data and the parameter layout
+    qp, lay = mpc.qp, mpc.layout
+    nz, nu = qp.n_variables, b.plant.nu
+    first = nz - (1 if mpc._resolved.soft else 0) - mpc.control_horizon * nu  # z = [x_1..x_N, u_0.., eps]
+    P = sp.triu(sp.csc_matrix(qp.H), format="csc")
+    A = sp.vstack([sp.identity(nz, format="csc"), sp.csc_matrix(qp.A)], format="csc")
+    lo0, hi0 = np.concatenate([qp.lb, qp.wl]), np.concatenate([qp.ub, qp.wu])
+    Ft = np.ascontiguousarray(qp.F.T)
+    Sl = np.vstack([np.zeros((nz, qp.n_parameters)), qp.Sl])
+    Su = np.vstack([np.zeros((nz, qp.n_parameters)), qp.Su])
+    model = osqp.OSQP()
+    model.setup(P=P, q=qp.f0.copy(), A=A, l=lo0.copy(), u=hi0.copy(), eps_abs=1e-8, eps_rel=1e-8,
+                eps_prim_inf=1e-9, eps_dual_inf=1e-9, polishing=True, polish_refine_iter=10,
+                max_iter=200_000, warm_starting=True, verbose=False)
+    theta = np.zeros(qp.n_parameters)
+    q, lo, hi = np.empty(nz), np.empty(lo0.size), np.empty(hi0.size)
+    r = b.r if b.r is not None else np.zeros(b.plant.ny)
+
+    def step(x: np.ndarray, u_prev: np.ndarray) -> np.ndarray:
+        theta[lay.x] = x
+        if lay.r is not None:
+            theta[lay.r] = np.tile(r, b.horizon)
+        if lay.u_prev is not None:
+            theta[lay.u_prev] = u_prev
+        Ft.dot(theta, out=q)
+        np.add(q, qp.f0, out=q)
+        Sl.dot(theta, out=lo)
+        np.add(lo, lo0, out=lo)
+        Su.dot(theta, out=hi)
+        np.add(hi, hi0, out=hi)
+        model.update(q=q, l=lo, u=hi)
+        res = model.solve(raise_error=False)
+        if res.info.status_val != 1:
+            raise RuntimeError(f"OSQP status {res.info.status}")
+        return np.array(res.x[first:first + nu])
+
+    return step
+
+
 def _cvxpy_problem(b: Bench) -> tuple[Any, dict[str, Any], Any]:
     """The problem written naturally in cvxpy: states as variables, x0, r, u_prev as Parameters."""
     import cvxpy as cp
@@ -374,6 +422,7 @@ METHODS = [
     Method("linearmpc", "recede LinearMPC (DAQP, condensed)", lambda b: make_linearmpc(b), 0.0),
     Method("daqp_model", "hand-written daqp.Model", make_daqp_model, 1e-6),
     Method("daqp_model_stacked", "hand-written daqp.Model, stacked", lambda b: make_daqp_model(b, True), 1e-6),
+    Method("osqp_model", "hand-written osqp.OSQP (sparse QP)", make_osqp_model, 1e-6),
     Method("cvxpy_osqp", "cvxpy + OSQP (eps 1e-5, polish)", lambda b: make_cvxpy(b, "OSQP"), 1e-3),
     Method("cvxpy_clarabel", "cvxpy + Clarabel", lambda b: make_cvxpy(b, "CLARABEL"), 1e-6),
     Method("linearmpc_osqp", "LinearMPC solver='osqp'", lambda b: make_linearmpc(b, solver="osqp"), 1e-6),
@@ -386,6 +435,8 @@ METHODS = [
 BASELINE = "daqp_model"  # the ratios of the target are taken against this
 FLOOR = "daqp_model_stacked"
 LOCKSTEP = ("linearmpc", BASELINE, FLOOR)
+SPARSE_PEER = "osqp_model"  # the hand-written peer of LinearMPC(formulation="sparse", solver="osqp")
+SPARSE_LOCKSTEP = ("linearmpc_sparse_osqp", SPARSE_PEER)
 
 
 # -- running -------------------------------------------------------------------------------------
@@ -460,7 +511,7 @@ def build(method: Method, b: Bench) -> tuple[Step, float]:
 
 
 def run_problem(b: Bench, steps: int, repeat: int, only: set[str] | None) -> dict[str, Any]:
-    always = LOCKSTEP
+    always = LOCKSTEP + SPARSE_LOCKSTEP
     methods = [m for m in METHODS if only is None or m.key in only or m.key in always]
     nu = b.plant.nu
     reference = METHODS[0]
@@ -486,7 +537,8 @@ def run_problem(b: Bench, steps: int, repeat: int, only: set[str] | None) -> dic
     inaccurate: dict[str, int] = {m.key: 0 for m in runnable}
     # The DAQP routes take microseconds per step: they run in lockstep, so that their ratios do not
     # depend on the machine's load drifting between loops. The others run one loop after another.
-    groups = [[m for m in runnable if m.key in LOCKSTEP]] + [[m] for m in runnable if m.key not in LOCKSTEP]
+    groups = [[m for m in runnable if m.key in LOCKSTEP], [m for m in runnable if m.key in SPARSE_LOCKSTEP]] + [
+        [m] for m in runnable if m.key not in LOCKSTEP + SPARSE_LOCKSTEP]
     for _ in range(repeat):  # every method once per repeat, each on a fresh controller
         for group in groups:
             if not group:
@@ -517,7 +569,7 @@ def run_problem(b: Bench, steps: int, repeat: int, only: set[str] | None) -> dic
         t, rs = pooled[m.key], runs[m.key]
         med, p90 = float(np.median(t)), float(np.percentile(t, 90))
         ratios = {f"{name}_vs_{base}": per_repeat(m.key, base, q)
-                  for base in (BASELINE, FLOOR) for name, q in (("ratio_median", 50), ("ratio_p90", 90))}
+                  for base in (BASELINE, FLOOR, SPARSE_PEER) for name, q in (("ratio_median", 50), ("ratio_p90", 90))}
         results[m.key].update(
             median_us=med * 1e6, p90_us=p90 * 1e6, mean_us=float(t.mean()) * 1e6, min_us=float(t.min()) * 1e6,
             max_us=float(t.max()) * 1e6, median_per_repeat_us=[float(np.median(r.times)) * 1e6 for r in rs],
@@ -581,7 +633,7 @@ def table(report: dict[str, Any]) -> str:
         lines.append(f"\n{prob['title']}\n  QP: {q['variables']} variables, {q['rows']} rows, "
                      f"{q['parameters']} parameters; {prob['steps']} steps x {prob['repeat']} repeats")
         lines.append(f"  {'method':36s} {'median us':>10s} {'p90 us':>10s} {'x hand':>7s} {'x hand p90':>10s} "
-                     f"{'x stacked':>9s} {'|du0|':>9s}  fails/inacc.")
+                     f"{'x stacked':>9s} {'x osqp':>7s} {'|du0|':>9s}  fails/inacc.")
         for e in prob["methods"].values():
             if not e["available"]:
                 lines.append(f"  {e['label']:36s} unavailable: {e['reason']}")
@@ -589,11 +641,12 @@ def table(report: dict[str, Any]) -> str:
             mark = "" if e["agrees"] else "(!)"
             lines.append(f"  {e['label']:36s} {e['median_us']:10.1f} {e['p90_us']:10.1f} "
                          f"{e['ratio_median_vs_daqp_model']:7.2f} {e['ratio_p90_vs_daqp_model']:10.2f} "
-                         f"{e['ratio_median_vs_daqp_model_stacked']:9.2f} {e['first_move_max_abs_diff']:9.1e}"
+                         f"{e['ratio_median_vs_daqp_model_stacked']:9.2f} {e['ratio_median_vs_osqp_model']:7.2f} "
+                         f"{e['first_move_max_abs_diff']:9.1e}"
                          f"{mark:3s} {e['failed_steps']}/{e['inaccurate_steps']}")
     lines.append("\nx hand: ratio to the hand-written daqp.Model (three products) of the median and of the p90, "
                  "within each repeat,\nmedian over the repeats; x stacked: the same for the median against the "
-                 "hand-written model with one stacked product;\n|du0|: max |first move - LinearMPC's| at x0, (!) "
+                 "hand-written model with one stacked product;\nx osqp: the same against the hand-written osqp.OSQP on the sparse QP; |du0|: max |first move - LinearMPC's| at x0, (!) "
                  "when above the expected tolerance; fails/inacc.: failed steps / steps\na solver flagged inaccurate.")
     return "\n".join(lines)
 
