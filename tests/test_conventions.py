@@ -27,6 +27,8 @@ PUBLIC_CALLABLES = [
     rc.sim.MonteCarloResult.plot, rc.estimation.RLS, rc.estimation.BayesianRLS, rc.estimation.SetMembershipEstimator,
     rc.control.MRAC, rc.control.StateFeedbackMRAC, rc.control.L1AdaptiveController, rc.mpc.PartialEnumerationMPC,
     rc.mpc.PartialEnumerationMPC.solve, rc.sim.SampledController, rc.sim.SampledController.solve,
+    rc.AdaptiveRobustMPC, rc.AdaptiveTighteningMPC, rc.examples.planar_drone, rc.examples.planar_drone_plant,
+    rc.examples.PlanarDrone.simulate, rc.examples.PlanarDrone.true_parameters,
 ]
 
 

@@ -5,6 +5,7 @@ Control     dlqr, dare
 Sets        Polytope, Box (``recede.sets``)
 MPC         LinearMPC, ExplicitMPC, LPMPC (1- and inf-norm costs), OffsetFreeMPC (observer + disturbance model),
             IntegralMPC (integrals of the measured outputs), Weights, Constraints, Solution, Status
+Adaptive    AdaptiveRobustMPC (uncertainty cancellation), AdaptiveTighteningMPC (learned cost)
 Robust MPC  TubeMPC, RobustMPC, ConstraintTighteningMPC, DisturbanceFeedbackMPC, OutputFeedbackTubeMPC
 Estimation  Kalman filters, observers, disturbance models (``recede.estimation``)
 Simulation  simulate, SimulationResult
@@ -18,6 +19,7 @@ from . import errors, estimation, examples, sets
 from .codegen import compile, generate_c
 from .control import dare, dlqr
 from .errors import RecedeError
+from .mpc import AdaptiveRobustMPC, AdaptiveTighteningMPC
 from .mpc import (LPMPC, Constraints, ConstraintTighteningMPC, DisturbanceFeedbackMPC, ExplicitMPC, IntegralMPC,
                   LinearMPC, OffsetFreeMPC, OutputFeedbackTubeMPC, RobustMPC, Solution, Status, TubeMPC, Weights)
 from .sets import Box, Polytope
@@ -27,6 +29,7 @@ from .systems import LinearSystem
 __version__ = "0.1.0"
 
 __all__ = [
+    "AdaptiveRobustMPC", "AdaptiveTighteningMPC",
     "TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "OutputFeedbackTubeMPC",
     "LinearSystem", "dlqr", "dare", "Polytope", "Box", "LinearMPC", "ExplicitMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC", "Weights",
     "Constraints", "Solution", "Status", "simulate", "SimulationResult", "monte_carlo", "RecedeError", "errors", "sets",

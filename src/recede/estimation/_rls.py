@@ -7,6 +7,7 @@ and whose ``P`` is its covariance (shape ``(n_params, n_params)``), as for the K
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -145,6 +146,11 @@ class RLS:
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead.")
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        return functools.partial(RLS, self.n_params, forgetting=self.forgetting, reset=self.reset,
+                                 initial_covariance=np.array(self.initial_covariance),
+                                 initial_estimate=np.array(self.initial_estimate)), ()
+
     def initial_state(self) -> EstimatorState:
         """The state before any data: ``(a_0, P_0)``."""
         return EstimatorState(self.initial_estimate, self.initial_covariance)
@@ -252,6 +258,11 @@ class BayesianRLS:
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead.")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        R = float(self.noise_covariance[0, 0]) if self._scalar_noise else np.array(self.noise_covariance)
+        return functools.partial(BayesianRLS, self.n_params, prior_covariance=np.array(self.prior_covariance),
+                                 noise_covariance=R, prior_mean=np.array(self.prior_mean)), ()
 
     def initial_state(self) -> EstimatorState:
         """The prior ``(a_0, Sigma_0)``."""

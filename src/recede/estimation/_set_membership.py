@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -141,6 +142,10 @@ class SetMembershipEstimator:
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead.")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return functools.partial(SetMembershipEstimator, self.initial_set, self.noise_set,
+                                 directions=np.array(self.directions)), ()
 
     def _state(self, h: FloatArray, steps: int) -> SetMembershipState:
         Theta = self.initial_set

@@ -15,6 +15,8 @@ pid_matching             controller matching: an MPC equal to a PID until |u| <=
                          PID vs constrained MPC (``PIDMatching``, ``pid_gain``, ``pid_matching_plant``)
 double_integrator_plant, tracking_plant, afti16_plant, dc_servo_plant
                          the plants alone
+planar_drone             the notes' planar drone on a windy day: adaptive robust MPC vs tube MPC under unknown
+                         wind drag (``PlanarDrone``, ``planar_drone_plant``, ``DragFeatures``)
 EXAMPLES                 name -> example function
 """
 
@@ -47,6 +49,8 @@ __all__ = [
     "PIDMatching",
 ]
 
+from ._planar_drone import DragFeatures, PlanarDrone, planar_drone, planar_drone_plant  # noqa: E402
+__all__ += ["planar_drone", "planar_drone_plant", "PlanarDrone", "DragFeatures"]
 EXAMPLES: Mapping[str, Callable[..., Example]] = MappingProxyType({
     "double_integrator": double_integrator,
     "tracking": tracking,

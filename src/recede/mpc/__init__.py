@@ -10,6 +10,8 @@ RobustMPC    robust "open-loop" MPC: nominal predictions, X tightened by the rea
 ConstraintTighteningMPC  Chisci, Rossiter, Zappa 2001: X and U tightened by the reachable sets of A + B K
 DisturbanceFeedbackMPC   affine disturbance feedback (Goulart, Kerrigan, Maciejowski 2006), dualised
 OutputFeedbackTubeMPC    tube MPC on a Luenberger estimate (Mayne, Rakovic, Findeisen, Allgower 2006)
+AdaptiveTighteningMPC    adaptive constraint-tightening MPC: tightened nominal model for safety, learned model in the cost
+AdaptiveRobustMPC        adaptive robust MPC by matched-uncertainty cancellation (Sinha et al.), D shrinking online
 RobustCertificate        what a robust controller's ``certificate()`` checked, by LPs
 linear_law   the unconstrained MPC law u = K theta + k, by parameter block
 closed_loop  the plant under that law, as an LTI system (poles, frequency responses)
@@ -26,6 +28,7 @@ Status       the outcome enum (re-exported from recede.qp)
 """
 
 from ..qp import Status
+from ._adaptive import AdaptiveTighteningMPC
 from ._analysis import (FrequencyResponse, LinearLaw, closed_loop, closed_loop_poles, complementary_sensitivity,
                         frequency_response, linear_controller, linear_law, sensitivity)
 from ._constraints import Constraints
@@ -43,11 +46,12 @@ from ._scaling import ScaledMPC, scaled_mpc
 from ._solution import Solution
 from ._tightening import ConstraintTighteningMPC, RobustMPC
 from ._tube import TubeMPC
+from ._uncertainty_cancellation import AdaptiveRobustMPC
 from ._weights import Weights
 
 __all__ = [
     "TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "OutputFeedbackTubeMPC",
-    "RobustCertificate", "Check",
+    "RobustCertificate", "Check", "AdaptiveTighteningMPC", "AdaptiveRobustMPC",
     "LinearMPC", "ExplicitMPC", "PartialEnumerationMPC", "LPMPC", "OffsetFreeMPC", "Weights", "Constraints", "Solution", "Status", "linear_law",
     "closed_loop", "LinearLaw",
     "IntegralMPC", "linear_controller", "closed_loop_poles", "sensitivity", "complementary_sensitivity",

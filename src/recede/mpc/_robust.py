@@ -157,6 +157,10 @@ class RobustController:
         raise NotImplementedError
 
     # -- per-step path ----------------------------------------------------------------------------
+    def _solve_qp(self, x: FloatArray, full: bool) -> tuple[Any, FloatArray]:
+        """The QP result at state x and the parameter vector it was solved for (``theta = x`` here)."""
+        return (self._backend.solve(x) if full else self._backend.solve(x, False)), x
+
     def _move(self, z: FloatArray, x: FloatArray) -> FloatArray:
         """The move to apply at state x from the QP solution z."""
         raise NotImplementedError  # pragma: no cover
@@ -229,13 +233,13 @@ class RobustController:
         owner = f"{type(self).__name__}.solve"
         self._check_call(owner, r, v, unknown)
         theta = self._state(x, owner)
-        res = self._backend.solve(theta)
+        res, p = self._solve_qp(theta, True)
         C, N, nu = self._setup.C, self.horizon, self.nu
         if res.status is Status.OPTIMAL:
             u = self._move(res.z, theta)
             self._remember(res.z, theta, u)
             Xbar, Ubar = self._plan_nominal(self._plan)
-            cost = res.objective + float(0.5 * theta @ self._Y @ theta + self._y0 @ theta) + self._c0
+            cost = res.objective + float(0.5 * p @ self._Y @ p + self._y0 @ p) + self._c0
             return solution(u, Ubar.copy(), cost, Status.OPTIMAL, res.iterations, res.solve_time, res.active,
                             res.message, None, lambda what: Xbar.copy() if what == "X" else Xbar @ C.T)
         u_fb = self._fallback(theta)
@@ -261,7 +265,7 @@ class RobustController:
         owner = f"{type(self).__name__}.__call__"
         self._check_call(owner, r, v, unknown)
         theta = self._state(x, owner)
-        res = self._backend.solve(theta, False)
+        res, _ = self._solve_qp(theta, False)
         if res.status is Status.OPTIMAL:
             u = self._move(res.z, theta)
             self._remember(res.z, theta, u)
