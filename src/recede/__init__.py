@@ -7,6 +7,7 @@ MPC         LinearMPC, ExplicitMPC, LPMPC (1- and inf-norm costs), OffsetFreeMPC
             IntegralMPC (integrals of the measured outputs), Weights, Constraints, Solution, Status
 Adaptive    AdaptiveRobustMPC (uncertainty cancellation), AdaptiveTighteningMPC (learned cost)
 Robust MPC  TubeMPC, RobustMPC, ConstraintTighteningMPC, DisturbanceFeedbackMPC, OutputFeedbackTubeMPC
+Hybrid      HybridMPC; PWASystem, MLDSystem (``recede.systems``); MIQP (``recede.qp``)
 Estimation  Kalman filters, observers, disturbance models (``recede.estimation``)
 Simulation  simulate, SimulationResult
 Monte Carlo monte_carlo (closed loops under random disturbances, serial / processes / Dask)
@@ -19,6 +20,8 @@ from . import errors, estimation, examples, sets
 from .codegen import compile, generate_c
 from .control import dare, dlqr
 from .errors import RecedeError
+from .mpc import HybridMPC
+from .systems import MLDSystem, PWASystem
 from .mpc import AdaptiveRobustMPC, AdaptiveTighteningMPC
 from .mpc import (LPMPC, Constraints, ConstraintTighteningMPC, DisturbanceFeedbackMPC, ExplicitMPC, IntegralMPC,
                   LinearMPC, OffsetFreeMPC, OutputFeedbackTubeMPC, RobustMPC, Solution, Status, TubeMPC, Weights)
@@ -31,6 +34,7 @@ __version__ = "0.1.0"
 __all__ = [
     "AdaptiveRobustMPC", "AdaptiveTighteningMPC",
     "TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "OutputFeedbackTubeMPC",
+    "HybridMPC", "PWASystem", "MLDSystem",
     "LinearSystem", "dlqr", "dare", "Polytope", "Box", "LinearMPC", "ExplicitMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC", "Weights",
     "Constraints", "Solution", "Status", "simulate", "SimulationResult", "monte_carlo", "RecedeError", "errors", "sets",
     "estimation", "examples",

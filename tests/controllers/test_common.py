@@ -35,6 +35,11 @@ CONTROLLERS = {
     "RobustMPC": lambda **kw: robust(rc.RobustMPC, **kw),
     "ConstraintTighteningMPC": lambda **kw: robust(rc.ConstraintTighteningMPC, **kw),
     "DisturbanceFeedbackMPC": lambda **kw: robust(rc.DisturbanceFeedbackMPC, **kw),
+    # hybrid: the double integrator as a two-mode PWA system (identical modes split at x1 = 0), a MIQP
+    "HybridMPC": lambda: rc.HybridMPC(rc.PWASystem([[[1.0, 1.0], [0.0, 1.0]]] * 2, [[[0.0], [1.0]]] * 2,
+                                                   [rc.Polytope([[-1.0, 0.0]], [0.0]), rc.Polytope([[1.0, 0.0]], [0.0])],
+                                                   C=[[1.0, 0.0]]), 5, weights=rc.Weights(y=1.0, u=0.1),
+                                      constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0), x=(-5.0, 5.0))),
 }
 REGULATORS = {"TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC"}  # no reference
 FEASIBLE = np.array([0.5, 0.0])

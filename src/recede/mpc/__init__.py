@@ -13,6 +13,7 @@ OutputFeedbackTubeMPC    tube MPC on a Luenberger estimate (Mayne, Rakovic, Find
 AdaptiveTighteningMPC    adaptive constraint-tightening MPC: tightened nominal model for safety, learned model in the cost
 AdaptiveRobustMPC        adaptive robust MPC by matched-uncertainty cancellation (Sinha et al.), D shrinking online
 RobustCertificate        what a robust controller's ``certificate()`` checked, by LPs
+HybridMPC      MPC of an MLD/PWA system as a MIQP (DAQP or our branch-and-bound) or MILP (HiGHS); HybridSolution
 linear_law   the unconstrained MPC law u = K theta + k, by parameter block
 closed_loop  the plant under that law, as an LTI system (poles, frequency responses)
 IntegralMPC  offset-free by error feedback: integrals of the measured outputs as states (Kwakernaak)
@@ -43,6 +44,7 @@ from ._output_feedback import OutputFeedbackTubeMPC
 from ._review import CHECKS, Finding, review
 from ._robust_design import Check, RobustCertificate
 from ._scaling import ScaledMPC, scaled_mpc
+from ._hybrid import HybridMPC, HybridSolution
 from ._solution import Solution
 from ._tightening import ConstraintTighteningMPC, RobustMPC
 from ._tube import TubeMPC
@@ -56,4 +58,5 @@ __all__ = [
     "closed_loop", "LinearLaw",
     "IntegralMPC", "linear_controller", "closed_loop_poles", "sensitivity", "complementary_sensitivity",
     "frequency_response", "FrequencyResponse", "review", "Finding", "CHECKS", "scaled_mpc", "ScaledMPC",
+    "HybridMPC", "HybridSolution",
 ]

@@ -9,9 +9,12 @@ make_backend   set up a backend by name ("daqp" or "osqp")
 solve_lp       one LP through HiGHS (min c'x s.t. A_ub x <= b_ub, A_eq x = b_eq, bounds)
 LinearProgram  an LP with fixed constraints solved for many costs (warm-started HiGHS)
 LPResult       what an LP solve returns (x, value, status)
+MIQP           a mixed-integer QP/LP with binary variables; MIQPSolver (DAQP's or our branch-and-bound,
+               HiGHS for MILPs), solve_miqp, MIQPResult
 """
 
 from ._lp import LinearProgram, LPResult, solve_lp
+from ._miqp import MIQP, MIQPResult, MIQPSolver, solve_miqp
 from ._backends import BACKENDS, DaqpBackend, OsqpBackend, QPBackend, make_backend
 from ._parametric import ParametricQP, QPResult
 from ._status import Status
@@ -19,4 +22,5 @@ from ._status import Status
 __all__ = [
     "ParametricQP", "QPResult", "Status", "QPBackend", "DaqpBackend", "OsqpBackend",
     "make_backend", "BACKENDS", "solve_lp", "LinearProgram", "LPResult",
+    "MIQP", "MIQPResult", "MIQPSolver", "solve_miqp",
 ]
