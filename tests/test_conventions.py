@@ -31,6 +31,9 @@ PUBLIC_CALLABLES = [
     rc.PWASystem.to_mld, rc.MLDSystem, rc.MLDSystem.from_rows, rc.MLDSystem.step, rc.MLDSystem.auxiliary,
     rc.qp.MIQP, rc.qp.MIQPSolver, rc.qp.MIQPSolver.solve, rc.qp.solve_miqp, rc.systems.implication,
     rc.systems.equivalence, rc.systems.exactly_one, rc.systems.product, rc.systems.domain_rows,
+    rc.NonlinearSystem, rc.NonlinearSystem.from_casadi, rc.NonlinearSystem.step, rc.NonlinearSystem.output,
+    rc.NonlinearSystem.jacobians, rc.NonlinearSystem.output_jacobians, rc.NonlinearSystem.linearize, rc.NonlinearMPC,
+    rc.NonlinearMPC.solve, rc.NonlinearMPC.__call__, rc.examples.quadcopter, rc.examples.quadcopter_system,
     rc.AdaptiveRobustMPC, rc.AdaptiveTighteningMPC, rc.examples.planar_drone, rc.examples.planar_drone_plant,
     rc.examples.PlanarDrone.simulate, rc.examples.PlanarDrone.true_parameters,
 ]

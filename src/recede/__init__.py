@@ -7,6 +7,7 @@ MPC         LinearMPC, ExplicitMPC, LPMPC (1- and inf-norm costs), OffsetFreeMPC
             IntegralMPC (integrals of the measured outputs), Weights, Constraints, Solution, Status
 Adaptive    AdaptiveRobustMPC (uncertainty cancellation), AdaptiveTighteningMPC (learned cost)
 Robust MPC  TubeMPC, RobustMPC, ConstraintTighteningMPC, DisturbanceFeedbackMPC, OutputFeedbackTubeMPC
+Nonlinear   NonlinearMPC (SQP / RTI / LTV), NonlinearSystem
 Hybrid      HybridMPC; PWASystem, MLDSystem (``recede.systems``); MIQP (``recede.qp``)
 Estimation  Kalman filters, observers, disturbance models (``recede.estimation``)
 Simulation  simulate, SimulationResult
@@ -28,6 +29,8 @@ from .mpc import (LPMPC, Constraints, ConstraintTighteningMPC, DisturbanceFeedba
 from .sets import Box, Polytope
 from .sim import SimulationResult, monte_carlo, simulate
 from .systems import LinearSystem
+from .mpc import NonlinearMPC
+from .systems import NonlinearSystem
 
 __version__ = "0.1.0"
 
@@ -39,5 +42,6 @@ __all__ = [
     "Constraints", "Solution", "Status", "simulate", "SimulationResult", "monte_carlo", "RecedeError", "errors", "sets",
     "estimation", "examples",
     "generate_c", "compile",
+    "NonlinearMPC", "NonlinearSystem",
     "__version__",
 ]

@@ -35,6 +35,10 @@ CONTROLLERS = {
     "RobustMPC": lambda **kw: robust(rc.RobustMPC, **kw),
     "ConstraintTighteningMPC": lambda **kw: robust(rc.ConstraintTighteningMPC, **kw),
     "DisturbanceFeedbackMPC": lambda **kw: robust(rc.DisturbanceFeedbackMPC, **kw),
+    "NonlinearMPC": lambda: rc.NonlinearMPC(
+        rc.NonlinearSystem(lambda x, u: np.array([x[0] + x[1], x[1] + u[0]]), 2, 1, dt=1.0, time="discrete",
+                           output=lambda x: x[:1]), 5, weights=rc.Weights(y=1.0, du=0.1),
+        constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0))),
     # hybrid: the double integrator as a two-mode PWA system (identical modes split at x1 = 0), a MIQP
     "HybridMPC": lambda: rc.HybridMPC(rc.PWASystem([[[1.0, 1.0], [0.0, 1.0]]] * 2, [[[0.0], [1.0]]] * 2,
                                                    [rc.Polytope([[-1.0, 0.0]], [0.0]), rc.Polytope([[1.0, 0.0]], [0.0])],

@@ -15,6 +15,8 @@ pid_matching             controller matching: an MPC equal to a PID until |u| <=
                          PID vs constrained MPC (``PIDMatching``, ``pid_gain``, ``pid_matching_plant``)
 double_integrator_plant, tracking_plant, afti16_plant, dc_servo_plant
                          the plants alone
+quadcopter               the notes' planar quadcopter: velocities and pitch to zero by NonlinearMPC
+                         (modes "sqp", "rti", "ltv"); ``quadcopter_system`` the NonlinearSystem alone
 planar_drone             the notes' planar drone on a windy day: adaptive robust MPC vs tube MPC under unknown
                          wind drag (``PlanarDrone``, ``planar_drone_plant``, ``DragFeatures``)
 EXAMPLES                 name -> example function
@@ -29,6 +31,7 @@ from ._afti16 import afti16, afti16_plant
 from ._dc_servo import dc_servo, dc_servo_plant
 from ._double_integrator import double_integrator, double_integrator_plant
 from ._example import Example
+from ._quadcopter import quadcopter, quadcopter_system
 from ._pid_matching import PIDMatching, pid_gain, pid_matching, pid_matching_plant
 from ._tracking import tracking, tracking_plant
 
@@ -47,6 +50,8 @@ __all__ = [
     "pid_matching_plant",
     "pid_gain",
     "PIDMatching",
+    "quadcopter",
+    "quadcopter_system",
 ]
 
 from ._planar_drone import DragFeatures, PlanarDrone, planar_drone, planar_drone_plant  # noqa: E402

@@ -26,6 +26,8 @@ Weights      cost weights (y, x, u, du, terminal)
 Constraints  bounds, polytopes, soft constraints and the terminal set
 Solution     the frozen result of ``ctrl.solve(x)``
 Status       the outcome enum (re-exported from recede.qp)
+NonlinearMPC multiple-shooting nonlinear MPC of a NonlinearSystem: SQP, real-time iterations or LTV
+NonlinearSolution  its Solution, with the KKT residual
 """
 
 from ..qp import Status
@@ -37,6 +39,7 @@ from ._disturbance_feedback import DisturbanceFeedbackMPC
 from ._explicit import ExplicitMPC
 from ._integral import IntegralMPC
 from ._linear import LinearMPC
+from ._nonlinear import NonlinearMPC, NonlinearSolution
 from ._lp_mpc import LPMPC
 from ._offset_free import OffsetFreeMPC
 from ._partial import PartialEnumerationMPC
@@ -58,5 +61,6 @@ __all__ = [
     "closed_loop", "LinearLaw",
     "IntegralMPC", "linear_controller", "closed_loop_poles", "sensitivity", "complementary_sensitivity",
     "frequency_response", "FrequencyResponse", "review", "Finding", "CHECKS", "scaled_mpc", "ScaledMPC",
+    "NonlinearMPC", "NonlinearSolution",
     "HybridMPC", "HybridSolution",
 ]

@@ -174,8 +174,9 @@ def simulate(
 
     Parameters
     ----------
-    plant : LinearSystem
-        The simulated plant; it may differ from the controller's model but must have the same
+    plant : LinearSystem or NonlinearSystem
+        The simulated plant (anything with ``step(x, u, w=, v=)``, ``output(x, v=)``, ``nx``, ``nu``,
+        ``ny``, ``dt``); it may differ from the controller's model but must have the same
         number of states, inputs and outputs.
     controller : controller
         Anything with ``solve(x, *, r, u_prev, v)`` returning a :class:`recede.Solution`, such
@@ -226,7 +227,7 @@ def simulate(
     for attribute in ("step", "output", "nx", "nu", "ny", "dt"):
         if not hasattr(plant, attribute):
             raise InvalidParameterError(
-                f"plant of {_OWNER} must be a LinearSystem (with step, output, nx, nu, ny, dt); "
+                f"plant of {_OWNER} must be a LinearSystem or NonlinearSystem (with step, output, nx, nu, ny, dt); "
                 f"got {describe(plant)} without {attribute!r}."
             )
     if not callable(getattr(controller, "solve", None)):

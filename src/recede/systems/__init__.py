@@ -10,12 +10,15 @@ PWASystem      piecewise affine ``x+ = A_i x + B_i u + f_i`` on polyhedral regio
 MLDSystem      mixed logical dynamical system (Bemporad & Morari 1999)
 LogicRows, implication, equivalence, exactly_one, product, domain_rows
                HYSDEL-style logic as big-M inequality rows (LP-derived constants)
+NonlinearSystem  ``x+ = F(x, u)``, ``y = h(x, u)`` from callables or CasADi (RK4, collocation or discrete);
+               CasADi Jacobians, ``linearize`` about a point or a trajectory
 """
 
 from ._linear import LinearSystem
+from ._nonlinear import NonlinearSystem
 from ._scaling import Scaling, scale
 from ._hybrid import MLDSystem, PWASystem
 from ._logic import LogicRows, domain_rows, equivalence, exactly_one, implication, product
 
 __all__ = ["LinearSystem", "scale", "Scaling", "PWASystem", "MLDSystem", "LogicRows", "implication", "equivalence",
-           "exactly_one", "product", "domain_rows"]
+           "exactly_one", "product", "domain_rows", "NonlinearSystem"]

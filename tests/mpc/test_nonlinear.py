@@ -1,0 +1,277 @@
+"""NonlinearMPC against IPOPT (an independent transcription), against LinearMPC, in closed loop, and its errors."""
+
+import pickle
+import warnings
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import recede as rc
+from recede.errors import DimensionError, InfeasibleError, InvalidParameterError, RecedeWarning
+from recede.examples import quadcopter_system
+from recede.systems import NonlinearSystem
+
+G = 9.81
+QUAD_WEIGHTS = rc.Weights(x=[0.0, 0.0, 10.0, 1.0, 1.0, 0.1], u=[0.1, 0.1])
+QUAD_LIMITS = np.array([np.inf, np.inf, 3.0, 30.0, 10.0, 1.0])
+QUAD_CONSTRAINTS = rc.Constraints(u=(-10.0, 10.0), x=(-QUAD_LIMITS, QUAD_LIMITS))
+X0 = np.array([0.0, 0.0, 0.3, 12.0, -4.0, 0.0])
+
+
+def pendulum(x, u):
+    return np.array([x[1], -G * np.sin(x[0]) - 0.2 * x[1] + u[0]])
+
+
+def ipopt_reference(field, nx, nu, dt, N, x0, Qx, Ru, u_bounds, x_bounds=None, path=None, rho=None,
+                    soft_x=None):
+    """The same optimal control problem written from scratch with casadi.Opti and solved by IPOPT.
+
+    One RK4 step per sample; cost sum_{k=1..N} x_k' Qx x_k + sum_{k=0..N-1} u_k' Ru u_k (+ rho eps^2).
+    """
+    opti = ca.Opti()
+    X, U = opti.variable(nx, N + 1), opti.variable(nu, N)
+    eps = opti.variable() if rho is not None else 0.0
+    opti.subject_to(X[:, 0] == x0)
+    cost = 0
+    for k in range(N):
+        xk, uk = X[:, k], U[:, k]
+        f = lambda x, u=uk: ca.vertcat(*field(x, u))  # noqa: E731
+        k1 = f(xk)
+        k2 = f(xk + dt / 2 * k1)
+        k3 = f(xk + dt / 2 * k2)
+        k4 = f(xk + dt * k3)
+        opti.subject_to(X[:, k + 1] == xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+        opti.subject_to(opti.bounded(u_bounds[0], uk, u_bounds[1]))
+        cost += ca.mtimes([uk.T, Ru, uk]) + ca.mtimes([X[:, k + 1].T, Qx, X[:, k + 1]])
+        if path is not None:
+            opti.subject_to(ca.vertcat(*path(xk, uk)) <= (eps if rho is not None else 0.0))
+        if x_bounds is not None:
+            for i in np.flatnonzero(np.isfinite(x_bounds)):
+                relax = eps if soft_x is not None else 0.0
+                opti.subject_to(opti.bounded(-x_bounds[i] - relax, X[i, k + 1], x_bounds[i] + relax))
+    if rho is not None:
+        opti.subject_to(eps >= 0)
+        cost += rho * eps ** 2
+    opti.minimize(cost)
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "tol": 1e-10, "acceptable_tol": 1e-10,
+                                                  "bound_relax_factor": 0.0,
+                                                  "sb": "yes"})
+    sol = opti.solve()
+    return np.atleast_2d(sol.value(U)).T.reshape(N, nu), float(sol.value(cost))
+
+
+def quad_field(x, u):
+    thrust = u[0] + G
+    return [x[3], x[4], x[5], thrust * ca.sin(x[2]), thrust * ca.cos(x[2]) - G, u[1]]
+
+
+def quad_mpc(N=10, **kw):
+    kw = {"weights": QUAD_WEIGHTS, "constraints": QUAD_CONSTRAINTS, **kw}
+    return rc.NonlinearMPC(quadcopter_system(), N, **kw)
+
+
+@pytest.mark.parametrize("options", [dict(solver="daqp"), dict(solver="osqp"), dict(hessian="exact")],
+                         ids=["daqp", "osqp", "exact-hessian"])
+def test_sqp_optimum_matches_ipopt_on_the_quadcopter(options):
+    mpc = quad_mpc(tol=1e-9, **options)
+    sol = mpc.solve(X0)
+    assert sol.ok and sol.kkt_residual <= 1e-7
+    U_ref, cost_ref = ipopt_reference(quad_field, 6, 2, 0.1, 10, X0, np.diag([0, 0, 10, 1, 1, 0.1]),
+                                      np.diag([0.1, 0.1]), (-10, 10), QUAD_LIMITS)
+    np.testing.assert_allclose(sol.U, U_ref, atol=1e-5)
+    assert sol.cost == pytest.approx(cost_ref, rel=1e-8)
+    assert np.abs(sol.X[1:, 5]).max() == pytest.approx(1.0, abs=1e-9)  # |pitch rate| <= 1 is active
+    # the plan obeys the model: X is the rollout of U
+    system = quadcopter_system()
+    x = X0.copy()
+    for k in range(10):
+        x = system.step(x, sol.U[k])
+        np.testing.assert_allclose(sol.X[k + 1], x, atol=1e-8)
+
+
+def test_sqp_matches_ipopt_on_a_pendulum_with_a_nonlinear_path_constraint():
+    system = NonlinearSystem(pendulum, 2, 1, dt=0.1)
+
+    def path(x, u):  # limit the overshoot: sin(angle) >= -0.2; bound the power rate * torque by 1
+        return [-np.sin(x[0]) - 0.2, x[1] * u[0] - 1.0]
+
+    def path_ca(x, u):
+        return [-ca.sin(x[0]) - 0.2, x[1] * u[0] - 1.0]
+
+    mpc = rc.NonlinearMPC(system, 15, weights=rc.Weights(x=[10.0, 1.0], u=1.0), constraints=rc.Constraints(u=(-5, 5)),
+                          nonlinear_constraints=path, tol=1e-9)
+    x0 = np.array([1.0, 0.0])  # released at 1 rad, the optimum without g overshoots to -0.59 rad
+    sol = mpc.solve(x0)
+    U_ref, cost_ref = ipopt_reference(lambda x, u: [x[1], -G * ca.sin(x[0]) - 0.2 * x[1] + u[0]], 2, 1, 0.1, 15, x0,
+                                      np.diag([10.0, 1.0]), np.array([[1.0]]), (-5, 5), path=path_ca)
+    assert sol.ok
+    np.testing.assert_allclose(sol.U, U_ref, atol=1e-5)
+    assert sol.cost == pytest.approx(cost_ref, rel=1e-8)
+    assert np.sin(sol.X[:-1, 0]).min() == pytest.approx(-0.2, abs=1e-8)  # the path constraint is active
+
+
+def test_soft_state_bounds_match_ipopt_and_relax_only_when_needed():
+    system = NonlinearSystem(pendulum, 2, 1, dt=0.1)
+    soft = rc.Constraints(u=(-1.0, 1.0), x=([-np.inf, -0.5], [np.inf, 0.5]), soft={"x": 100.0})
+    mpc = rc.NonlinearMPC(system, 10, weights=rc.Weights(x=[10.0, 1.0], u=0.1), constraints=soft, tol=1e-9)
+    x0 = np.array([0.8, 0.0])  # the pendulum falls faster than 0.5 rad/s: the rate bound must give
+    sol = mpc.solve(x0)
+    U_ref, cost_ref = ipopt_reference(lambda x, u: [x[1], -G * ca.sin(x[0]) - 0.2 * x[1] + u[0]], 2, 1, 0.1, 10, x0,
+                                      np.diag([10.0, 1.0]), np.array([[0.1]]), (-1, 1),
+                                      x_bounds=np.array([np.inf, 0.5]), rho=100.0, soft_x=True)
+    assert sol.ok and sol.slack > 0.1
+    np.testing.assert_allclose(sol.U, U_ref, atol=1e-5)
+    assert sol.cost == pytest.approx(cost_ref, rel=1e-8)
+    assert np.abs(sol.X[1:, 1]).max() == pytest.approx(0.5 + sol.slack, abs=1e-7)
+    calm = mpc.replace().solve(np.array([0.05, 0.0]))
+    assert calm.ok and calm.slack < 1e-8
+
+
+def branching_pendulum(x, u):  # not traceable by CasADi: derivatives by finite differences
+    if x[0] > 100.0:
+        return np.zeros(2)
+    return pendulum(x, u)
+
+
+def test_finite_difference_and_collocation_models_reach_the_same_optimum():
+    kw = dict(weights=rc.Weights(x=[10.0, 1.0], u=1.0), constraints=rc.Constraints(u=(-5, 5)), tol=1e-9)
+    exact = rc.NonlinearMPC(NonlinearSystem(pendulum, 2, 1, dt=0.1), 15, **kw).solve(np.array([1.0, 0.0]))
+    with pytest.warns(RecedeWarning, match="finite differences"):
+        numeric = NonlinearSystem(branching_pendulum, 2, 1, dt=0.1)
+    fd = rc.NonlinearMPC(numeric, 15, **kw).solve(np.array([1.0, 0.0]))
+    colloc = rc.NonlinearMPC(NonlinearSystem(pendulum, 2, 1, dt=0.1, integrator="collocation", substeps=2), 15,
+                             **kw).solve(np.array([1.0, 0.0]))
+    assert exact.ok and fd.ok and colloc.ok
+    np.testing.assert_allclose(fd.U, exact.U, atol=1e-6)  # same model, derivatives by central differences
+    np.testing.assert_allclose(colloc.U, exact.U, atol=1e-3)  # another discretisation of the same ODE
+    assert colloc.cost == pytest.approx(exact.cost, rel=1e-4)
+    with pytest.raises(InvalidParameterError, match="exact derivatives"):
+        rc.NonlinearMPC(numeric, 5, hessian="exact")
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+@pytest.mark.parametrize("mode", ["sqp", "rti", "ltv"])
+def test_linear_model_matches_linear_mpc(mode, solver):
+    A, B, C = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([[0.5], [1.0]]), np.array([[1.0, 0.0]])
+    linear = rc.LinearSystem(A, B, C, dt=1.0)
+    model = NonlinearSystem(lambda x, u: A @ x + B @ u, 2, 1, dt=1.0, time="discrete", output=lambda x: C @ x)
+    weights = rc.Weights(y=2.0, x=[0.1, 0.2], u=0.3, du=0.5, terminal="lqr")
+    for constraints in (None, rc.Constraints(u=(-0.4, 0.4), du=(-0.3, 0.3), y=(-2.0, 2.0))):
+        reference = rc.LinearMPC(linear, 6, weights=weights, constraints=constraints)
+        mpc = rc.NonlinearMPC(model, 6, weights=weights, constraints=constraints, mode=mode, solver=solver,
+                              regularization=0.0)
+        for x, r, u_prev in (([1.0, -0.5], [0.3], [0.1]), ([-2.0, 0.4], [-1.0], [0.0])):
+            expected = reference.solve(np.array(x), r=r, u_prev=u_prev)
+            got = mpc.solve(np.array(x), r=r, u_prev=u_prev)
+            assert got.ok and got.iterations == 1
+            np.testing.assert_allclose(got.U, expected.U, atol=2e-6)
+            assert got.cost == pytest.approx(expected.cost, rel=1e-6, abs=1e-9)
+
+
+def test_rti_converges_on_the_quadcopter():
+    """Closed loop from X0: the velocities and pitch reach zero, the per-step KKT residual falls to ~0."""
+    mpc = quad_mpc(20, mode="rti")
+    system = quadcopter_system()
+    x, u_prev, kkt = X0.copy(), np.zeros(2), []
+    for _ in range(60):
+        sol = mpc.solve(x, u_prev=u_prev)
+        assert sol.ok and sol.iterations == 1
+        assert np.all(np.abs(sol.u) <= 10 + 1e-7)
+        kkt.append(sol.kkt_residual)
+        x, u_prev = system.step(x, sol.u), sol.u
+        assert abs(x[5]) <= 1 + 1e-6 and abs(x[2]) <= 3 and abs(x[3]) <= 30 and abs(x[4]) <= 10
+    assert np.abs(x[2:]).max() < 1e-3
+    windows = np.array(kkt).reshape(6, 10).max(axis=1)
+    assert np.all(np.diff(windows) < 0), windows  # decreasing, window by window
+    assert kkt[-1] < 1e-8 and kkt[0] > 1.0
+
+
+def test_sqp_rti_and_ltv_closed_loops_all_regulate_the_quadcopter():
+    system = quadcopter_system()
+    Q, R = np.diag([0, 0, 10, 1, 1, 0.1]), np.diag([0.1, 0.1])
+    costs = {}
+    for mode in ("sqp", "rti", "ltv"):
+        result = rc.simulate(system, quad_mpc(20, mode=mode), X0, 40)
+        costs[mode] = sum(x @ Q @ x for x in result.x[1:]) + sum(u @ R @ u for u in result.u)
+        assert np.abs(result.x[-1, 2:]).max() < 0.02
+        assert np.all(result.iterations >= 1) and (mode == "sqp" or np.all(result.iterations == 1))
+    # SQP's converged plans give the lowest closed-loop cost here; the one-QP schemes stay within 3%
+    # (measured: +1.67%, most of it from the first steps, where one QP from the hover guess is a poor plan)
+    assert costs["sqp"] < costs["rti"] < costs["sqp"] * 1.03 and costs["sqp"] < costs["ltv"] < costs["sqp"] * 1.03
+
+
+def test_failures_are_reported_and_fallback_replays_the_plan():
+    model = NonlinearSystem(lambda x, u: np.array([x[0] + x[1], x[1] + u[0]]), 2, 1, dt=1.0, time="discrete")
+    constraints = rc.Constraints(u=(-0.2, 0.2), x=(-1.0, 1.0))
+    mpc = rc.NonlinearMPC(model, 5, weights=rc.Weights(x=[1.0, 1.0], u=0.1), constraints=constraints)
+    bad = mpc.solve(np.array([0.0, 3.0]))
+    assert bad.status is rc.Status.INFEASIBLE and np.isnan(bad.u).all()
+    with pytest.raises(InfeasibleError):
+        mpc(np.array([0.0, 3.0]))
+    fallback = mpc.replace(on_failure="fallback")
+    good = fallback.solve(np.array([0.5, 0.0]))
+    held = fallback.solve(np.array([0.0, 3.0]))
+    assert held.status is rc.Status.FALLBACK and held.cause is rc.Status.INFEASIBLE
+    np.testing.assert_allclose(held.u, good.U[1])
+
+
+def test_protocol_replace_pickle_and_determinism():
+    mpc = quad_mpc(8, mode="rti")
+    assert (mpc.nx, mpc.nu, mpc.ny, mpc.horizon, mpc.nv) == (6, 2, 6, 8, 0) and mpc._loop_state == ("_memory",)
+    assert mpc.bounds["x"][1][5] == 1.0 and "NonlinearMPC(nx=6" in repr(mpc)
+    copy = pickle.loads(pickle.dumps(mpc))
+    first = [mpc(X0), mpc(X0 * 0.5)]
+    second = [copy(X0), copy(X0 * 0.5)]
+    np.testing.assert_allclose(first, second, atol=1e-12)
+    longer = mpc.replace(horizon=12)
+    assert longer.horizon == 12 and mpc.horizon == 8
+    with pytest.raises(AttributeError):
+        mpc.horizon = 3
+    sol = mpc.replace().solve(X0)
+    assert isinstance(sol, rc.Solution) and sol.X.shape == (9, 6) and sol.Y.shape == (9, 6) and sol.U.shape == (8, 2)
+    # the warm start lives in _loop_state: restoring it (as monte_carlo does between runs) repeats a loop exactly
+    from recede.sim._mc_runner import StateReset, state_paths
+    fresh = mpc.replace()
+    reset = StateReset(fresh, state_paths(fresh))
+    loop = [fresh(X0), fresh(X0 * 0.9)]
+    reset.restore()
+    np.testing.assert_array_equal([fresh(X0), fresh(X0 * 0.9)], loop)
+
+
+def branching_constraint(x, u):
+    return np.array([x[0] - 1.0 if x[0] > 0 else x[0] - 1.0])
+
+
+@pytest.mark.parametrize("call, error, text", [
+    (lambda: rc.NonlinearMPC(rc.LinearSystem(np.eye(2), np.ones((2, 1)), dt=1.0), 5), InvalidParameterError,
+     "NonlinearSystem"),
+    (lambda: quad_mpc(0), InvalidParameterError, "horizon"),
+    (lambda: quad_mpc(mode="newton"), InvalidParameterError, "mode"),
+    (lambda: quad_mpc(solver="cvxpy"), InvalidParameterError, "solver"),
+    (lambda: quad_mpc(tol=0.0), InvalidParameterError, "tol"),
+    (lambda: quad_mpc(weights=rc.Weights(x=[1.0, 1.0])), DimensionError, "nx=6"),
+    (lambda: rc.NonlinearMPC(quadcopter_system(), 5, constraints=rc.Constraints(terminal_set="mpi")),
+     InvalidParameterError, "mpi"),
+    (lambda: quad_mpc(nonlinear_soft=10.0), InvalidParameterError, "without nonlinear_constraints"),
+    (lambda: quad_mpc(nonlinear_constraints=lambda x, u: [x[0]], nonlinear_soft=10.0,
+                      constraints=QUAD_CONSTRAINTS.replace(soft={"x": 5.0})), InvalidParameterError, "one slack"),
+    (lambda: quad_mpc(hessian="exact", nonlinear_constraints=branching_constraint), InvalidParameterError,
+     "exact derivatives"),
+    (lambda: rc.NonlinearMPC(NonlinearSystem(pendulum, 2, 1, dt=0.1, output=lambda x, u: x[0] + u[0]), 5),
+     InvalidParameterError, "depends on u"),
+    (lambda: quad_mpc().solve(X0, r=np.zeros(6)), InvalidParameterError, "no output weight"),
+    (lambda: quad_mpc().solve(X0[:3]), DimensionError, "shape \\(6,\\)"),
+    (lambda: quad_mpc().solve(X0, v=[1.0]), InvalidParameterError, "measured disturbance"),
+    (lambda: quad_mpc().solve(X0, u_prev=[0.0]), DimensionError, "u_prev"),
+    (lambda: quad_mpc().solve(X0 * np.nan), InvalidParameterError, "finite"),
+    (lambda: quad_mpc().solve(X0, ref=1.0), rc.errors.UnknownParameterError, "ref"),
+    (lambda: quad_mpc(horizn=5), rc.errors.UnknownParameterError, "horizon"),
+    (lambda: quad_mpc(solver_options={"eps": 1.0}), InvalidParameterError, "DAQP"),
+    (lambda: quad_mpc(solver="osqp", solver_options={"eps": 1.0}), InvalidParameterError, "OSQP"),
+])
+def test_bad_inputs_raise_clear_errors(call, error, text):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RecedeWarning)
+        with pytest.raises(error, match=text):
+            call()
