@@ -302,3 +302,14 @@ def test_an_example_plant_alone_runs_the_examples_own_controllers(tmp_path):
     np.testing.assert_allclose(results[example.label].u, direct.u[:20], atol=1e-9)
     with pytest.raises(SpecError, match="simulation: missing"):
         build_spec({"plant": {"A": [[1.0]], "B": [[1.0]], "dt": 1.0}, "controller": {"horizon": 2, "weights": {"u": 1.0}}})
+
+
+def test_plant_options_are_the_examples_keyword_arguments():
+    spec = build_spec({"plant": {"example": "quadcopter", "options": {"mode": "rti"}}})
+    assert list(spec.controllers) == ["rti", "sqp", "ltv"] and spec.steps == 60
+    with pytest.raises(SpecError, match="plant.options.mood: unknown key 'mood'. Did you mean 'mode'"):
+        build_spec({"plant": {"example": "quadcopter", "options": {"mood": "rti"}}})
+    with pytest.raises(SpecError, match="plant: .*mode"):
+        build_spec({"plant": {"example": "quadcopter", "options": {"mode": "fast"}}})
+    with pytest.raises(SpecError, match="plant.options: only with plant.example"):
+        build_spec({"plant": {"A": [[1.0]], "B": [[1.0]], "dt": 1.0, "options": {}}})

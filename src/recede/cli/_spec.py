@@ -32,7 +32,7 @@ __all__ = ["Spec", "ControllerSpec", "build_spec"]
 FloatArray = NDArray[np.float64]
 
 _TOP = ("title", "description", "plant", "controller", "controllers", "simulation")
-_PLANT = ("example", "A", "B", "C", "D", "dt", "continuous", "num", "den", "names", "units")
+_PLANT = ("example", "options", "A", "B", "C", "D", "dt", "continuous", "num", "den", "names", "units")
 _CONTROLLER = ("name", "type", "horizon", "control_horizon", "weights", "constraints", "soft",
                "formulation", "solver", "norm", "on_failure", "actuator_limits", "u_ref", "disturbance",
                "measured", "integral_weight", "observer", "K", "epsilon", "noise", "match_gain", "scaling")
@@ -221,13 +221,19 @@ def _plant(value: Any) -> tuple[LinearSystem, dict[str, tuple[str | None, ...]],
     units: dict[str, tuple[str | None, ...]] = {}
     try:
         if forms[0] == "example":
-            extra = set(table) - {"example"}
+            extra = set(table) - {"example", "options"}
             if extra:
                 raise SpecError(f"plant.{sorted(extra)[0]}: not allowed with plant.example (the "
                                 "example fixes the plant).")
-            example = EXAMPLES[_text(table["example"], "plant.example", tuple(EXAMPLES))]()
+            build_example = EXAMPLES[_text(table["example"], "plant.example", tuple(EXAMPLES))]
+            options = _table(table.get("options", {}), "plant.options", tuple(
+                name for name in inspect.signature(build_example).parameters))
+            example = build_example(**{key: _keyword_value(item, f"plant.options.{key}")
+                                       for key, item in options.items()})
             return example.plant, dict(example.units), example
         dt = _number(_required(table, "dt", "plant", "the sample time in seconds (> 0)"), "plant.dt")
+        if "options" in table:
+            raise SpecError("plant.options: only with plant.example (keyword arguments of the example).")
         if forms[0] == "matrices":
             A = _matrix(table["A"], "plant.A")
             nx = A.shape[0]

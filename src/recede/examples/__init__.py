@@ -61,4 +61,5 @@ EXAMPLES: Mapping[str, Callable[..., Example]] = MappingProxyType({
     "tracking": tracking,
     "afti16": afti16,
     "dc_servo": dc_servo,
+    "quadcopter": quadcopter,
 })

@@ -10,9 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..mpc import LinearMPC
 from ..sim import SimulationResult, simulate
-from ..systems import LinearSystem
 
 __all__ = ["Example"]
 
@@ -33,10 +31,10 @@ class Example:
         Short identifier, for example ``"afti16"``.
     description : str
         One line saying what the experiment shows.
-    plant : LinearSystem
-        The simulated plant (here also every controller's model).
-    controller : LinearMPC
-        The main controller.
+    plant : LinearSystem, NonlinearSystem or PWASystem
+        The simulated plant (anything :func:`recede.simulate` takes; here also every controller's model).
+    controller : controller
+        The main controller (anything :func:`recede.simulate` runs).
     x0 : ndarray, shape (nx,)
         Initial plant state.
     steps : int
@@ -45,7 +43,7 @@ class Example:
         Reference, in any form :func:`recede.simulate` takes.
     label : str
         Name of the main controller in comparisons and reports.
-    comparisons : mapping of str to LinearMPC
+    comparisons : mapping of str to controller
         Further controllers run on the same plant, state and reference (may be empty).
     actuator_limits : mapping of str to (lo, hi)
         Actuator saturation per controller name (absent: no saturation).
@@ -59,20 +57,20 @@ class Example:
 
     name: str
     description: str
-    plant: LinearSystem
-    controller: LinearMPC
+    plant: Any
+    controller: Any
     x0: FloatArray
     steps: int
     r: Any = None
     label: str = "mpc"
-    comparisons: Mapping[str, LinearMPC] = field(default_factory=_empty)
+    comparisons: Mapping[str, Any] = field(default_factory=_empty)
     actuator_limits: Mapping[str, tuple[float, float]] = field(default_factory=_empty)
     preview: bool = False
     units: Mapping[str, tuple[str | None, ...]] = field(default_factory=_empty)
     w: Any = None
 
     @property
-    def controllers(self) -> dict[str, LinearMPC]:
+    def controllers(self) -> dict[str, Any]:
         """Every controller by name, the main one first."""
         return {self.label: self.controller, **self.comparisons}
 
