@@ -7,7 +7,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from recede.cli import bundled_specs, main, run_spec
+from recede.cli import build_spec, bundled_specs, main, run_spec
 from support.cli_specs import BASE, BUNDLED, ROOT
 
 
@@ -24,16 +24,16 @@ def test_each_bundled_spec_runs(name, tmp_path):
     assert main(["run", name, "--out", str(out)]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     spec = tomllib.loads(bundled_specs()[name][1])
-    names = ([spec["controller"].get("name", "mpc")] if "controller" in spec else []) + list(
-        spec.get("controllers", {}))
+    names = list(build_spec(spec).controllers)  # an example plant alone brings its own controllers
+    steps = build_spec(spec).steps
     if len(names) > 1:
         assert list(metrics) == names
         for n in names:
             assert (out / f"trajectory-{n}.csv").is_file()
-            assert metrics[n]["status"]["OPTIMAL"] == spec["simulation"]["steps"]
+            assert metrics[n]["status"]["OPTIMAL"] == steps
     else:
         assert (out / "trajectory.csv").is_file()
-        assert metrics["status"]["OPTIMAL"] == spec["simulation"]["steps"]
+        assert metrics["status"]["OPTIMAL"] == steps
     report = (out / "report.html").read_text()
     assert report.count("<img") >= len(names) and "data:image/png;base64," in report
     assert "<table" in report and "Environment" in report and "numpy" in report
