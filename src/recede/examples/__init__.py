@@ -54,12 +54,13 @@ __all__ = [
     "quadcopter_system",
 ]
 
-from ._planar_drone import DragFeatures, PlanarDrone, planar_drone, planar_drone_plant  # noqa: E402
-__all__ += ["planar_drone", "planar_drone_plant", "PlanarDrone", "DragFeatures"]
+from ._planar_drone import DragFeatures, PlanarDrone, planar_drone, planar_drone_plant, windy_planar_drone  # noqa: E402
+__all__ += ["planar_drone", "planar_drone_plant", "PlanarDrone", "DragFeatures", "windy_planar_drone"]
 EXAMPLES: Mapping[str, Callable[..., Example]] = MappingProxyType({
     "double_integrator": double_integrator,
     "tracking": tracking,
     "afti16": afti16,
     "dc_servo": dc_servo,
     "quadcopter": quadcopter,
+    "planar_drone": windy_planar_drone,
 })

@@ -36,9 +36,9 @@ from ..mpc import AdaptiveRobustMPC, Constraints, TubeMPC, Weights
 from ..sets import Box
 from ..sim import SimulationResult, simulate
 from ..systems import LinearSystem
-from ._example import frozen_map, frozen_vector
+from ._example import Example, frozen_map, frozen_vector
 
-__all__ = ["planar_drone", "planar_drone_plant", "PlanarDrone", "DragFeatures"]
+__all__ = ["planar_drone", "planar_drone_plant", "PlanarDrone", "DragFeatures", "windy_planar_drone"]
 
 FloatArray = NDArray[np.float64]
 
@@ -179,18 +179,63 @@ class PlanarDrone:
         SimulationResult
         """
         key = as_choice(name, "name", owner="PlanarDrone.simulate", choices=tuple(self.controllers))
-        mode = as_choice(noise, "noise", owner="PlanarDrone.simulate", choices=("uniform", "vertex"))
         n = self.steps if steps is None else as_int(steps, "steps", owner="PlanarDrone.simulate", minimum=1)
+        w = self.wind(wind_speed=wind_speed, angle=angle, seed=seed, steps=n, noise=noise)
+        return simulate(self.plant, self.controllers[key].replace(), self.x0, n, w=w)
+
+    @checked_keywords
+    def wind(self, *, wind_speed: float = 3.0, angle: float = 0.0, seed: int = 0, steps: int | None = None,
+             noise: str = "uniform") -> Any:
+        """The disturbance ``w(t, x) = Phi(x) a + v_t`` of a windy run, in the form ``simulate`` takes for ``w``.
+
+        Parameters
+        ----------
+        wind_speed, angle : float
+            The wind (m/s, degrees from straight down), see :meth:`true_parameters`.
+        seed : int
+            Seed of the process noise.
+        steps : int, optional
+            Rows of noise drawn (default ``self.steps``).
+        noise : {"uniform", "vertex"}
+            ``v_t`` uniform in V, or a random vertex of V at every step.
+        """
+        mode = as_choice(noise, "noise", owner="PlanarDrone.wind", choices=("uniform", "vertex"))
+        n = self.steps if steps is None else as_int(steps, "steps", owner="PlanarDrone.wind", minimum=1)
         a = self.true_parameters(wind_speed, angle)
-        rng = np.random.default_rng(as_int(seed, "seed", owner="PlanarDrone.simulate", minimum=0))
+        rng = np.random.default_rng(as_int(seed, "seed", owner="PlanarDrone.wind", minimum=0))
         lo, hi = np.asarray(self.noise.lo), np.asarray(self.noise.hi)
         if mode == "uniform":
             v = rng.uniform(lo, hi, size=(n, lo.size))
         else:
             v = np.where(rng.integers(0, 2, size=(n, lo.size)) == 1, hi, lo)
         features = self.features
-        return simulate(self.plant, self.controllers[key].replace(), self.x0, n,
-                        w=lambda t, x: features(x) @ a + v[t])
+        return lambda t, x: features(x) @ a + v[t]
+
+
+@checked_keywords
+def windy_planar_drone(wind_speed: float = 3.0, angle: float = 0.0, seed: int = 0) -> Example:
+    """The windy-day comparison as an :class:`Example`: adaptive robust MPC (main) and tube MPC.
+
+    Parameters
+    ----------
+    wind_speed : float, default 3.0
+        Wind speed (m/s).
+    angle : float, default 0.0
+        Degrees from straight down (22.5 in the notes' second case).
+    seed : int, default 0
+        Seed of the uniform process noise.
+
+    Returns
+    -------
+    Example
+        ``w`` is the wind drag plus the noise, ``comparisons`` holds the tube MPC.
+    """
+    drone = planar_drone()
+    w = drone.wind(wind_speed=wind_speed, angle=angle, seed=seed)
+    return Example(name="planar_drone", description=f"Planar drone in a {float(wind_speed):g} m/s wind at "
+                   f"{float(angle):g} degrees from straight down: adaptive robust MPC against tube MPC",
+                   plant=drone.plant, controller=drone.controllers["adaptive"], x0=drone.x0, steps=drone.steps,
+                   label="adaptive", comparisons=frozen_map({"tube": drone.controllers["tube"]}), w=w)
 
 
 def planar_drone(horizon: int = 10) -> PlanarDrone:
