@@ -1,10 +1,10 @@
-"""The planar drone on a windy day: adaptive robust MPC (uncertainty cancellation) against tube MPC.
+"""The planar drone on a windy day: adaptive robust MPC (uncertainty cancellation) and adaptive tightening MPC against tube MPC.
 
     python examples/adaptive_drone.py [--out docs/figures/adaptive_mpc] [--steps 60]
 
 Writes, for wind 3 m/s straight down and at 22.5 degrees from the vertical (rc.examples.planar_drone()):
 
-drone_trajectories.png   the (p_x, p_z) paths of both controllers from x0 = (0.6, -0.3), hover target at 0
+drone_trajectories.png   the (p_x, p_z) paths of the three controllers from x0 = (0.6, -0.3), hover target at 0
 drone_positions.png      p_x and p_z against time
 drone_learning.png       the scales sigma_j of the estimation-error part of D, and D projected on (v_x, v_z)
                          at t = 0 and at the end (22.5-degree run)
@@ -26,8 +26,9 @@ from matplotlib.figure import Figure
 
 import recede as rc
 
-COLOURS = {"adaptive": "tab:blue", "tube": "tab:red"}
-LABELS = {"adaptive": "adaptive robust MPC", "tube": "tube MPC (no adaptation)"}
+COLOURS = {"adaptive": "tab:blue", "learned": "tab:green", "tube": "tab:red"}
+LABELS = {"adaptive": "adaptive robust MPC", "learned": "adaptive tightening MPC (learned cost)",
+          "tube": "tube MPC (no adaptation)"}
 ANGLES = (0.0, 22.5)
 WIND = 3.0
 
@@ -38,7 +39,7 @@ def run(steps: int) -> tuple[Any, dict[float, dict[str, Any]], dict[str, Any]]:
     learning: dict[str, Any] = {}
     for angle in ANGLES:
         runs[angle] = {name: drone.simulate(name, wind_speed=WIND, angle=angle, steps=steps, seed=0)
-                       for name in ("adaptive", "tube")}
+                       for name in COLOURS}
     # the learning curve, by replaying the 22.5-degree loop step by step with the same noise
     ctrl = drone.controllers["adaptive"].replace()
     sim = runs[22.5]["adaptive"]

@@ -45,7 +45,8 @@ def test_vertical_drag_is_matched_horizontal_is_not(drone):
 @pytest.mark.parametrize("angle", [0.0, 22.5])
 def test_adaptive_robust_mpc_does_not_drift(drone, angle):
     """ARMPC learns the wind and hovers at the origin; tube MPC drifts by its tube's offset."""
-    runs = {name: drone.simulate(name, angle=angle, steps=40, noise="vertex", seed=1) for name in ("adaptive", "tube")}
+    runs = {name: drone.simulate(name, angle=angle, steps=40, noise="vertex", seed=1)
+            for name in ("adaptive", "learned", "tube")}
     drift = {name: np.abs(sim.x[-10:, :2]).mean(axis=0) for name, sim in runs.items()}
     x_max = np.array([2.0, 2.0, 0.5, 1.0, 1.0, 3.0])
     for sim in runs.values():
@@ -53,6 +54,7 @@ def test_adaptive_robust_mpc_does_not_drift(drone, angle):
         assert np.all(np.abs(sim.x) <= x_max + 1e-9) and np.all(np.abs(sim.u) <= 3.0 + 1e-9)
     assert drift["tube"][1] > 0.03                              # the wind pushes the tube MPC down
     assert drift["adaptive"][1] < 0.1 * drift["tube"][1]
+    assert drift["learned"][1] < 0.5 * drift["tube"][1]         # the learned cost alone halves the sag
     if angle:
         assert drift["tube"][0] > 0.02 and drift["adaptive"][0] < 0.2 * drift["tube"][0]
 
@@ -86,5 +88,5 @@ def test_script_writes_the_figures(tmp_path, monkeypatch, capsys):
     for name in ("drone_trajectories.png", "drone_positions.png", "drone_learning.png"):
         assert (tmp_path / name).stat().st_size > 10_000
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert set(summary["runs"]) == {"adaptive@0deg", "tube@0deg", "adaptive@22.5deg", "tube@22.5deg"}
+    assert set(summary["runs"]) == {f"{name}@{angle}deg" for name in ("adaptive", "learned", "tube") for angle in ("0", "22.5")}
     assert "median wall time per step" in capsys.readouterr().out

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from .._validate import as_choice, as_float, as_int, checked_keywords
 from ..estimation import SetMembershipEstimator
-from ..mpc import AdaptiveRobustMPC, Constraints, TubeMPC, Weights
+from ..mpc import AdaptiveRobustMPC, AdaptiveTighteningMPC, Constraints, TubeMPC, Weights
 from ..sets import Box
 from ..sim import SimulationResult, simulate
 from ..systems import LinearSystem
@@ -113,8 +113,9 @@ class PlanarDrone:
     noise : Box
         The process-noise set V.
     controllers : mapping
-        ``{"adaptive": AdaptiveRobustMPC, "tube": TubeMPC}``; the tube MPC's disturbance set is ``G + V``,
-        the whole a priori range of ``g(x) + v``.
+        ``{"adaptive": AdaptiveRobustMPC, "learned": AdaptiveTighteningMPC, "tube": TubeMPC}``. The tube MPC's
+        and the constraint-tightening MPC's disturbance set is ``G + V``, the whole a priori range of
+        ``g(x) + v``; the latter learns ``a`` by set membership for its cost only.
     x0 : ndarray, shape (6,)
         Initial state.
     steps : int
@@ -163,7 +164,7 @@ class PlanarDrone:
 
         Parameters
         ----------
-        name : {"adaptive", "tube"}
+        name : {"adaptive", "learned", "tube"}
             Which controller.
         wind_speed, angle : float
             The wind (m/s, degrees from straight down), see :meth:`true_parameters`.
@@ -214,7 +215,8 @@ class PlanarDrone:
 
 @checked_keywords
 def windy_planar_drone(wind_speed: float = 3.0, angle: float = 0.0, seed: int = 0) -> Example:
-    """The windy-day comparison as an :class:`Example`: adaptive robust MPC (main) and tube MPC.
+    """The windy-day comparison as an :class:`Example`: adaptive robust MPC (main), adaptive tightening MPC and
+    tube MPC.
 
     Parameters
     ----------
@@ -228,18 +230,19 @@ def windy_planar_drone(wind_speed: float = 3.0, angle: float = 0.0, seed: int = 
     Returns
     -------
     Example
-        ``w`` is the wind drag plus the noise, ``comparisons`` holds the tube MPC.
+        ``w`` is the wind drag plus the noise, ``comparisons`` holds the other two controllers.
     """
     drone = planar_drone()
     w = drone.wind(wind_speed=wind_speed, angle=angle, seed=seed)
     return Example(name="planar_drone", description=f"Planar drone in a {float(wind_speed):g} m/s wind at "
-                   f"{float(angle):g} degrees from straight down: adaptive robust MPC against tube MPC",
+                   f"{float(angle):g} degrees from straight down: adaptive robust MPC, adaptive tightening MPC "
+                   "and tube MPC",
                    plant=drone.plant, controller=drone.controllers["adaptive"], x0=drone.x0, steps=drone.steps,
-                   label="adaptive", comparisons=frozen_map({"tube": drone.controllers["tube"]}), w=w)
+                   label="adaptive", comparisons=frozen_map({name: drone.controllers[name] for name in ("learned", "tube")}), w=w)
 
 
 def planar_drone(horizon: int = 10) -> PlanarDrone:
-    """The planar drone of the module docstring, with adaptive robust MPC and tube MPC.
+    """The planar drone of the module docstring, with adaptive robust MPC, adaptive tightening MPC and tube MPC.
 
     Both regulate the drone from ``x0 = (0.6, -0.3, 0, 0, 0, 0)`` to hover at the origin with
     ``Weights(x=(10, 10, 1, 1, 1, 0.1), u=(0.1, 0.1))``, under ``|p| <= 2 m``, ``|theta| <= 0.5 rad``,
@@ -273,8 +276,10 @@ def planar_drone(horizon: int = 10) -> PlanarDrone:
                                  weights=weights, constraints=constraints, on_failure="fallback")
     a_max = np.maximum(np.abs(np.asarray(theta0.lo)), np.abs(np.asarray(theta0.hi)))
     g_max = M @ a_max
-    tube = TubeMPC(plant, Box(-g_max - v_max, g_max + v_max), N, weights=weights, constraints=constraints,
-                   on_failure="fallback")
+    prior = Box(-g_max - v_max, g_max + v_max)  # the whole a priori range of g(x) + v
+    tube = TubeMPC(plant, prior, N, weights=weights, constraints=constraints, on_failure="fallback")
+    learned = AdaptiveTighteningMPC(plant, prior, N, features=features, estimator=SetMembershipEstimator(theta0, V),
+                                    weights=weights, constraints=constraints, on_failure="fallback")
     return PlanarDrone(plant=plant, features=features, feature_bound=frozen_vector(M), parameter_set=theta0,
-                       noise=V, controllers=frozen_map({"adaptive": adaptive, "tube": tube}),
+                       noise=V, controllers=frozen_map({"adaptive": adaptive, "learned": learned, "tube": tube}),
                        x0=frozen_vector([0.6, -0.3, 0.0, 0.0, 0.0, 0.0]), steps=60)
