@@ -9,7 +9,7 @@ import pytest
 import recede as rc
 from recede.codegen import CompiledMPC
 from recede.errors import InfeasibleError, InvalidParameterError, SolverError, UnknownParameterError
-from recede.examples import afti16, double_integrator, tracking
+from recede.examples import afti16, dc_servo, double_integrator, tracking
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                                 reason="no C compiler found")
@@ -20,6 +20,7 @@ CASES = {
     "afti16_soft": lambda: afti16("attack_limit"),  # soft output constraint, control horizon 3
     "tracking_slew": lambda: tracking("slew"),  # reference tracking with du bounds
     "tracking_amplitude": lambda: tracking("amplitude"),
+    "dc_servo": lambda: dc_servo(),  # voltage limit and a hard torque bound on output 2
 }
 
 
@@ -163,15 +164,13 @@ def test_c_solver_equals_daqp_on_random_condensed_qps():
     assert compared >= 200 and infeasible >= 5 and active >= 100
 
 
-def test_refuses_previews_disturbances_and_non_linear_mpc():
+def test_refuses_bad_controllers_and_arguments():
     ex = tracking("slew")
     compiled = rc.compile(ex.controller)
-    with pytest.raises(InvalidParameterError, match="preview"):
-        compiled.solve(np.zeros(2), r=np.linspace(0, 1, 10).reshape(10, 1))
-    held = compiled.solve(np.zeros(2), r=np.ones((10, 1)))  # a constant table is a held reference
-    assert held.ok
     with pytest.raises(InvalidParameterError):
-        compiled.solve(np.zeros(2), v=[1.0])
+        compiled.solve(np.zeros(2), v=[1.0])  # the model has no measured disturbance
+    with pytest.raises(rc.errors.DimensionError):
+        compiled.solve(np.zeros(2), r=np.ones((10, 2)))
     with pytest.raises(InvalidParameterError, match="LinearMPC"):
         rc.compile("not a controller")
     with pytest.raises(InvalidParameterError, match="prefix"):

@@ -125,7 +125,8 @@ def test_no_heap_no_recursion_only_the_standard_library(tmp_path, soft_afti):
         assert includes <= {"<math.h>", "<stddef.h>", '"ctrl.h"', '"ctrl_data.h"'}, includes
     graph = functions_and_calls(files["solver"].read_text())
     assert {"ctrl_step", "ctrl_solve", "givens", "drop_from_factors", "add_to_factors"} <= set(graph)
-    assert "ctrl_solve" in graph["ctrl_step"] and "givens" in graph["add_to_factors"]
+    assert "ctrl_step_preview" in graph["ctrl_step"] and "ctrl_solve" in graph["ctrl_step_preview"]
+    assert "ctrl_qp_solve" in graph["ctrl_solve"] and "givens" in graph["add_to_factors"]
     assert not has_cycle(graph)
     # the call-graph check can fail: a self-call is a cycle
     assert has_cycle({**graph, "givens": graph["givens"] | {"givens"}})
@@ -174,9 +175,6 @@ def test_rejects_what_it_cannot_generate(tmp_path):
         rc.generate_c(ctrl, 3)
     with pytest.raises(UnknownParameterError):
         rc.generate_c(ctrl, tmp_path, prefx="a")
-    plant = rc.LinearSystem([[0.9]], [[1.0]], [[1.0]], dt=1.0, Bv=[[1.0]])
-    with pytest.raises(InvalidParameterError, match="nv=1"):
-        rc.generate_c(rc.LinearMPC(plant, 3, weights=rc.Weights(y=1.0, u=1.0)), tmp_path)
 
 
 DRIVER = r"""
@@ -243,9 +241,19 @@ def test_runs_clean_under_sanitizers_and_valgrind(tmp_path, tool):
     np.testing.assert_allclose(moves, sim.u[:25], rtol=0, atol=1e-8)
 
 
-def test_tracking_example_generates_without_reference_preview(tmp_path):
-    files = rc.generate_c(tracking("slew").controller, tmp_path)
+def test_tracking_example_stores_the_reference_block_as_row_increments(tmp_path):
+    ctrl = tracking("slew").controller
+    files = rc.generate_c(ctrl, tmp_path)
     header = files["header"].read_text()
     assert "#define MPC_USES_R 1 " in header and "#define MPC_USES_U_PREV 1 " in header
-    # q = [x (2), r (1), u_prev (1)]: the reference block enters once, folded over the horizon
-    assert "#define MPC_NQ 4 " in header and "#define MPC_Q_U_PREV 3 " in header
+    # q = [x (2), dr_0..dr_9 (10), u_prev (1)]; a held reference uses only dr_0 = r
+    assert "#define MPC_NQ 13 " in header and "#define MPC_Q_U_PREV 12 " in header
+    from recede.codegen._generate import code_data
+
+    data = code_data(ctrl)
+    qp = ctrl.qp
+    G_theta = data.G  # L^-1 F' T: column block k of the r part sums the theta columns of rows k..N-1
+    L = np.linalg.cholesky(qp.H)
+    full = np.linalg.solve(L, qp.F.T)
+    r_cols = full[:, ctrl.layout.r]
+    np.testing.assert_allclose(G_theta[:, 2:12], np.cumsum(r_cols[:, ::-1], axis=1)[:, ::-1], atol=1e-12)

@@ -3,8 +3,10 @@
 The generated QP is the controller's ``mpc.qp`` in least-distance form. With ``H = L L'`` and
 ``w = L' z``, ``min 1/2 z'Hz + f'z`` becomes ``min 1/2 |w - w0|^2`` with ``w0 = -L^-1 f``, and every
 finite side of a bound or row becomes one unit-normal inequality ``n_i' w <= b_i``. The parameter
-vector theta = T q is a fixed linear function of ``q = [x; r; u_prev]`` (held reference: T repeats
-``r`` over the horizon), so the data stores the products with T:
+vector theta = T q is a fixed linear function of ``q = [x; dr; u_prev; dv]``, where ``dr_k = r_k - r_{k-1}``
+are the increments of the reference rows (``dr_0 = r_0``; a held reference has ``dr = [r, 0, ..., 0]``) and
+``dv`` those of the disturbance rows, so the data stores the products with T (whose columns are suffix sums
+over the rows, and the C multiplies only the columns of rows it was given):
 
     w0 = -(g0 + G q)        g0 = L^-1 f0,   G = L^-1 F' T
     b  = b0 + S q           (one-sided rows, scaled by 1 / |n_i|)
@@ -13,6 +15,7 @@ vector theta = T q is a fixed linear function of ``q = [x; r; u_prev]`` (held re
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import importlib.metadata
 import os
@@ -27,7 +30,8 @@ from numpy.typing import NDArray
 
 from .._validate import as_choice, as_int, checked_keywords, describe
 from ..errors import InvalidParameterError
-from ..mpc import LinearMPC
+from ..mpc import ExplicitMPC, LinearMPC, OffsetFreeMPC
+from ._observer_c import OBSERVER_TEMPLATE
 from ._solver_c import SOLVER_TEMPLATE
 
 FloatArray = NDArray[np.float64]
@@ -35,6 +39,7 @@ FloatArray = NDArray[np.float64]
 __all__ = ["generate_c", "CodeData", "code_data", "write_sources", "check_prefix"]
 
 _OWNER = "generate_c"
+_REFACTOR = 50  # the C rebuilds the QR factors of the warm-start active set from scratch every 50 solves
 _STATUS = ("OPTIMAL", "INFEASIBLE", "ITERATION_LIMIT", "NUMERICAL_ERROR")
 _TOLERANCES = {  # primal feasibility (relative to 1 + |b_i|), dual ratio test, linear dependence
     "double": (1e-10, 1e-12, 1e-10),
@@ -53,13 +58,14 @@ def _version() -> str:
 class CodeData:
     """The arrays written into ``<prefix>_data.c`` and how they map back to the controller's QP.
 
-    ``theta_map`` (n_parameters x (nx + ny + nu)) gives ``theta = theta_map @ [x; r; u_prev]``.
+    ``q = [x; dr_0..dr_{N-1}; u_prev; dv_0..dv_{V-1}]`` (blocks the problem uses; ``dr_k = r_k - r_{k-1}``,
+    the increments of the reference preview, so a held reference is ``dr_0 = r`` and zeros).
     ``origin[i]`` numbers one-sided constraint i as ``QPResult.active`` does (``j < nz``: bound of
     ``z_j``; ``nz + k``: row k of ``A``); ``sizes`` holds nx, nu, ny, nq and the flags.
     """
 
-    __slots__ = ("LinvT", "g0", "G", "N", "b0", "S", "ck0", "Sk", "u_index", "origin", "theta_map", "sizes",
-                 "digest")
+    __slots__ = ("LinvT", "g0", "G", "N", "b0", "S", "ck0", "Sk", "scan", "scan_start", "scan_lo", "u_index",
+                 "origin", "sizes", "digest")
     LinvT: FloatArray
     g0: FloatArray
     G: FloatArray
@@ -68,26 +74,31 @@ class CodeData:
     S: FloatArray
     ck0: FloatArray
     Sk: FloatArray
+    scan: FloatArray
+    scan_start: NDArray[np.intp]
+    scan_lo: NDArray[np.intp]
     u_index: NDArray[np.intp]
     origin: NDArray[np.intp]
-    theta_map: FloatArray
     sizes: dict[str, int]
     digest: str
 
 
-def _check_controller(controller: Any, owner: str) -> LinearMPC:
+def _check_controller(controller: Any, owner: str) -> Any:
+    """A supported controller: a condensed LinearMPC or an ExplicitMPC."""
+    if isinstance(controller, ExplicitMPC):
+        return controller
+    if isinstance(controller, OffsetFreeMPC):
+        _check_controller(controller.mpc, owner)
+        return controller
     if not isinstance(controller, LinearMPC):
         raise InvalidParameterError(
-            f"The 'controller' parameter of {owner} must be a LinearMPC; got {describe(controller)}. "
-            "Code generation covers condensed LinearMPC (explicit MPC and observers come later).")
+            f"The 'controller' parameter of {owner} must be a LinearMPC, an OffsetFreeMPC or an "
+            f"ExplicitMPC; got "
+            f"{describe(controller)}.")
     if controller.formulation != "condensed":
         raise InvalidParameterError(
             f"{owner} needs a LinearMPC with formulation='condensed'; got formulation="
             f"{controller.formulation!r}. Use controller.replace(formulation='condensed').")
-    if controller.nv:
-        raise InvalidParameterError(
-            f"{owner} does not yet support measured disturbances; the controller's model has nv="
-            f"{controller.nv}. Generate code for a model without Bv/Dv.")
     return controller
 
 
@@ -104,18 +115,24 @@ def code_data(controller: LinearMPC, float_type: str = "double") -> CodeData:
             f"{_OWNER} needs a positive definite QP Hessian (the C solver factors it offline); "
             f"the controller's H is not ({exc}). Add an input or input-increment weight.") from exc
     Linv = scipy.linalg.solve_triangular(L, np.eye(nz), lower=True)
-    # theta = T q with q = [x, r, u_prev] (blocks the layout uses)
-    uses_r, uses_u = lay.r is not None, lay.u_prev is not None
-    nq = nx + (ny if uses_r else 0) + (nu if uses_u else 0)
+    # theta = T q with q = [x; increments of r; u_prev; increments of v] (the blocks the layout uses)
+    uses_r, uses_u, uses_v = lay.r is not None, lay.u_prev is not None, lay.v is not None
+    nv = controller.nv
+    v_rows = (lay.v.stop - lay.v.start) // nv if lay.v is not None else 0
+    nq = nx + (N * ny if uses_r else 0) + (nu if uses_u else 0) + v_rows * nv
     T = np.zeros((nth, nq))
     T[lay.x, :nx] = np.eye(nx)
     col = nx
-    if lay.r is not None:
-        T[lay.r, col:col + ny] = np.tile(np.eye(ny), (N, 1))
-        col += ny
+    if lay.r is not None:  # r_k = dr_0 + ... + dr_k: row block k sums the increments up to k
+        T[lay.r, col:col + N * ny] = np.kron(np.tril(np.ones((N, N))), np.eye(ny))
+        col += N * ny
     q_u_prev = col
     if lay.u_prev is not None:
         T[lay.u_prev, col:col + nu] = np.eye(nu)
+        col += nu
+    q_v = col
+    if lay.v is not None:
+        T[lay.v, col:col + v_rows * nv] = np.kron(np.tril(np.ones((v_rows, v_rows))), np.eye(nv))
     g0 = Linv @ qp.f0
     G = Linv @ (qp.F.T @ T)
     # one-sided rows a' z <= c + s' theta
@@ -133,6 +150,8 @@ def code_data(controller: LinearMPC, float_type: str = "double") -> CodeData:
         if np.isfinite(qp.wl[k]):
             rows.append((-A[k], -float(qp.wl[k]), -qp.Sl[k], nz + k))
     Nrows, b0, S, origin, ck0, Sk = [], [], [], [], [], []
+    scan_values: list[FloatArray] = []  # a_i / |n_i| over its nonzero column range, for the z-space scan
+    scan_lo: list[int] = []
     for a, c, s, where in rows:
         n = Linv @ a
         norm = float(np.linalg.norm(n))
@@ -144,20 +163,28 @@ def code_data(controller: LinearMPC, float_type: str = "double") -> CodeData:
         b0.append(c / norm)
         S.append((s @ T) / norm)
         origin.append(where)
+        used = np.flatnonzero(a != 0.0)
+        lo, hi = int(used[0]), int(used[-1]) + 1
+        scan_values.append(a[lo:hi] / norm)
+        scan_lo.append(lo)
     nc, nk = len(Nrows), len(ck0)
     data = dict(
         LinvT=np.ascontiguousarray(Linv.T), g0=g0, G=G,
         N=np.array(Nrows).reshape(nc, nz), b0=np.array(b0), S=np.array(S).reshape(nc, nq),
         ck0=np.array(ck0), Sk=np.array(Sk).reshape(nk, nq),
+        scan=np.concatenate(scan_values) if scan_values else np.zeros(0),
     )
+    scan_start = np.concatenate([[0], np.cumsum([v.shape[0] for v in scan_values])]).astype(np.intp)
     for name, value in data.items():
         if not np.all(np.isfinite(value)):
             raise InvalidParameterError(f"{_OWNER}: the generated array {name} is not finite; check the weights.")
         if float_type == "float" and np.abs(value).max(initial=0.0) > 3e38:
             raise InvalidParameterError(f"{_OWNER}: the array {name} overflows float; use float_type='double'.")
     u_index = np.asarray(controller._u_index[0], dtype=np.intp)
-    sizes = dict(nx=nx, nu=nu, ny=ny, horizon=N, nz=nz, nc=nc, nq=nq, ncheck=nk, uses_r=int(uses_r),
-                 uses_u_prev=int(uses_u), q_u_prev=q_u_prev, input_delay=controller.input_delay)
+    data_int = {"scan_start": scan_start, "scan_lo": np.array(scan_lo, dtype=np.intp)}
+    sizes = dict(nx=nx, nu=nu, ny=ny, nv=nv, horizon=N, nz=nz, nc=nc, nq=nq, ncheck=nk, uses_r=int(uses_r),
+                 uses_u_prev=int(uses_u), uses_v=int(uses_v), q_u_prev=q_u_prev, q_v=q_v, v_rows=v_rows,
+                 input_delay=controller.input_delay)
     digest = hashlib.sha256()
     digest.update(repr(sorted(sizes.items())).encode())
     digest.update(float_type.encode())
@@ -165,14 +192,11 @@ def code_data(controller: LinearMPC, float_type: str = "double") -> CodeData:
         digest.update(name.encode())
         digest.update(np.ascontiguousarray(data[name], dtype=np.float64).tobytes())
     digest.update(u_index.astype(np.int64).tobytes())
-    theta_map = np.zeros((nth, nx + ny + nu))
-    theta_map[:, :nx] = T[:, :nx]
-    if uses_r:
-        theta_map[:, nx:nx + ny] = T[:, nx:nx + ny]
-    if uses_u:
-        theta_map[:, nx + ny:] = T[:, q_u_prev:q_u_prev + nu]
-    return CodeData(u_index=u_index, origin=np.array(origin, dtype=np.intp), theta_map=theta_map, sizes=sizes,
-                    digest=digest.hexdigest(), **data)
+    for name in sorted(data_int):
+        digest.update(data_int[name].astype(np.int64).tobytes())
+    return CodeData(u_index=u_index, origin=np.array(origin, dtype=np.intp), sizes=sizes,
+                    scan_start=data_int["scan_start"], scan_lo=data_int["scan_lo"], digest=digest.hexdigest(),
+                    **data)
 
 
 def check_prefix(prefix: Any, owner: str) -> str:
@@ -205,77 +229,113 @@ def _array(ctype: str, name: str, values: Any, float_type: str) -> str:
     return f"const {ctype} {name}[{flat.size}] = {{\n" + "\n".join(lines) + "\n};\n"
 
 
-def _header(prefix: str, data: CodeData, float_type: str, max_iter: int, controller: LinearMPC) -> str:
+def _header(prefix: str, data: CodeData, float_type: str, max_iter: int, controller: Any,
+            observer: dict[str, int] | None = None) -> str:
+    """The public header of the QP path; ``observer`` (sizes) when the step starts with a Kalman update."""
     P, s = prefix.upper(), data.sizes
+    ft = f"{prefix}_float"
     tol_p, tol_d, tol_dep = _TOLERANCES[float_type]
     status = ",\n".join(f"    {P}_{name} = {i}" for i, name in enumerate(_STATUS))
-    macros = [("NX", s["nx"], "state length (with input delay: x, then queued inputs)"),
-              ("NU", s["nu"], "inputs"), ("NY", s["ny"], "outputs (length of r)"),
-              ("HORIZON", s["horizon"], "prediction horizon N"),
+    macros = [("NX", s["nx"], "state length of the QP (with input delay: x, then queued inputs)"),
+              ("NU", s["nu"], "inputs"), ("NY", s["ny"], "outputs (columns of r)"),
+              ("NV", s["nv"], "measured disturbances (columns of v)"),
+              ("HORIZON", s["horizon"], "prediction horizon N (rows of the reference block)"),
               ("CONTROL_HORIZON", controller.control_horizon, "free moves Nu"),
               ("NZ", s["nz"], "QP variables"), ("NC", s["nc"], "one-sided QP constraints"),
-              ("NQ", s["nq"], "length of q = [x; r; u_prev] (used blocks)"),
+              ("NQ", s["nq"], "length of q = [x; dr; u_prev; dv] (used blocks)"),
               ("NCHECK", s["ncheck"], "constraints on q alone"),
               ("USES_R", s["uses_r"], "1 if r enters the problem"),
               ("USES_U_PREV", s["uses_u_prev"], "1 if u_prev enters the problem"),
+              ("USES_V", s["uses_v"], "1 if v enters the problem"),
               ("Q_U_PREV", s["q_u_prev"], "offset of u_prev in q"),
+              ("Q_V", s["q_v"], "offset of dv in q"),
+              ("V_ROWS", s["v_rows"], "rows of the disturbance block (d + N + 1)"),
               ("INPUT_DELAY", s["input_delay"], "compensated input delay d"),
-              ("MAX_ITER", max_iter, "iteration cap of the QP solver")]
+              ("MAX_ITER", max_iter, "iteration cap of the QP solver"),
+              ("REFACTOR", _REFACTOR, "warm starts on kept factors between two rebuilds from scratch"),
+              ("OBSERVER", int(observer is not None), "1 if the step takes measured outputs (Kalman filter)")]
+    if observer is not None:
+        macros += [("NXA", observer["nxa"], "states of the filter's (augmented) model"),
+                   ("NYM", observer["nym"], "measured outputs (length of y)")]
     lines = "\n".join(f"#define {P}_{name} {value} /* {what} */" for name, value, what in macros)
     guard = f"{P}_H_INCLUDED"
-    return f"""/* {prefix}.h -- generated by recede {_version()} from a LinearMPC; do not edit.
+    first = "y" if observer is not None else "x"
+    v_arg = f"const {ft} *v, " if s["nv"] else ""
+    if observer is not None:
+        what_first = (f"y has {P}_NYM entries (the measured outputs, in the order of the controller's "
+                      "`measured`)")
+        extra_api = f"""/* The filtered estimate x(t|t) of the last step ({P}_NXA entries). */
+void {prefix}_estimate({ft} *x_hat);
+"""
+        memory = ("the steady-state Kalman filter keeps its estimate, the last move and the last v; "
+                  f"{prefix}_reset() starts over from the prior")
+    else:
+        what_first = f"x has {P}_NX entries"
+        extra_api = ""
+        memory = "the solver works in static memory and keeps its last active set"
+    return f"""/* {prefix}.h -- generated by recede {_version()} from {type(controller).__name__}; do not edit.
  *
  * {controller!r}
  *
- * Call {prefix}_step(x, r, u_prev, u) once per sample: x has {P}_NX entries, r {P}_NY (held
- * over the horizon; NULL means zeros), u_prev {P}_NU (the input applied at the previous sample;
- * NULL means zeros{", or the queued input with input delay" if s["input_delay"] else ""}). On
- * {P}_OPTIMAL it writes the first move into u ({P}_NU entries); otherwise u is left unchanged.
- * Not reentrant: the solver works in static memory and keeps its last active set.
+ * Call {prefix}_step({first}, r, u_prev, {"v, " if s["nv"] else ""}u) once per sample: {what_first}, r {P}_NY
+ * (held over the horizon; NULL means zeros), u_prev {P}_NU (the input applied at the previous sample;
+ * NULL means zeros{", or the queued input with input delay" if s["input_delay"] else ""}){f", v {P}_NV (held; NULL means zeros)" if s["nv"] else ""}.
+ * {prefix}_step_preview takes r as nr rows of {P}_NY (row k-1 for y_k) and v as nvr rows of {P}_NV
+ * (row k for v(t+k)), row-major, the last row held. On {P}_OPTIMAL the first move is written into u
+ * ({P}_NU entries); otherwise u is left unchanged.
+ * Not reentrant: {memory}.
  */
 #ifndef {guard}
 #define {guard}
 
-typedef {float_type} {prefix}_float;
+typedef {float_type} {ft};
 
 #define {P}_VERSION "{_version()}"
 #define {P}_DATA_HASH "{data.digest}"
 
 {lines}
 
-#define {P}_SQRT {"sqrtf" if float_type == "float" else "sqrt"} /* square root of {prefix}_float (libm) */
-#define {P}_TOL_PRIMAL (({prefix}_float){tol_p!r})
-#define {P}_TOL_DUAL (({prefix}_float){tol_d!r})
-#define {P}_TOL_DEPENDENT (({prefix}_float){tol_dep!r})
+#define {P}_SQRT {"sqrtf" if float_type == "float" else "sqrt"} /* square root of {ft} (libm) */
+#define {P}_TOL_PRIMAL (({ft}){tol_p!r})
+#define {P}_TOL_DUAL (({ft}){tol_d!r})
+#define {P}_TOL_DEPENDENT (({ft}){tol_dep!r})
 
 typedef enum {{
 {status}
 }} {prefix}_status;
 
-/* The first move u (nu) at state x; returns a {prefix}_status. */
-int {prefix}_step(const {prefix}_float *x, const {prefix}_float *r, const {prefix}_float *u_prev, {prefix}_float *u);
+/* The first move u (nu); returns a {prefix}_status. */
+int {prefix}_step(const {ft} *{first}, const {ft} *r, const {ft} *u_prev, {v_arg}{ft} *u);
+/* The same with reference and disturbance previews (nr, nvr >= 1 rows; NULL means zeros). */
+int {prefix}_step_preview(const {ft} *{first}, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr,
+    {ft} *u);
 /* The whole QP solution z ({P}_NZ entries) on {P}_OPTIMAL; returns a {prefix}_status. */
-int {prefix}_solve(const {prefix}_float *x, const {prefix}_float *r, const {prefix}_float *u_prev, {prefix}_float *z);
+int {prefix}_solve(const {ft} *{first}, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr,
+    {ft} *z);
 /* A static text for a status code. */
 const char *{prefix}_status_message(int status);
-/* Forget the warm-start active set. */
+/* Forget the warm-start active set{" and the estimate" if observer is not None else ""}. */
 void {prefix}_reset(void);
 /* Of the last solve: iterations, and on {P}_OPTIMAL the objective 1/2 z'Hz + f'z (without the terms in
  * theta alone) and the active set (indices of one-sided constraints, up to {P}_NZ of them); returns the
  * active set's size. Any pointer may be NULL. */
-int {prefix}_statistics(int *iterations, {prefix}_float *objective, int *active_set);
-
+int {prefix}_statistics(int *iterations, {ft} *objective, int *active_set);
+{extra_api}
 #endif /* {guard} */
 """
 
 
-def _data_files(prefix: str, data: CodeData, float_type: str) -> tuple[str, str]:
+def _data_files(prefix: str, data: CodeData, float_type: str,
+                extra: dict[str, FloatArray] | None = None) -> tuple[str, str]:
     P, ft = prefix.upper(), f"{prefix}_float"
+    extra = extra or {}
+    described = [(name, what) for name, what in _OBSERVER_ARRAYS if name in extra]
     arrays = [("LinvT", "L^-T (nz x nz, row-major): z = L^-T w"), ("g0", "L^-1 f0"),
               ("G", "L^-1 F' T (nz x nq)"), ("N", "unit constraint normals (nc x nz)"),
               ("b0", "constraint bounds at q = 0"), ("S", "bound dependence on q (nc x nq)"),
-              ("ck0", "conditions on q alone: 0 <= ck0 + Sk q"), ("Sk", "(ncheck x nq)")]
-    decl = "\n".join(f"extern const {ft} {prefix}_data_{name}[]; /* {what} */" for name, what in arrays)
+              ("ck0", "conditions on q alone: 0 <= ck0 + Sk q"), ("Sk", "(ncheck x nq)"),
+              ("scan", "a_i / |n_i| on its nonzero columns, all rows concatenated (the z-space scan)")]
+    decl = "\n".join(f"extern const {ft} {prefix}_data_{name}[]; /* {what} */" for name, what in arrays + described)
     header = f"""/* {prefix}_data.h -- generated by recede {_version()}; do not edit. Internal to the solver. */
 #ifndef {P}_DATA_H_INCLUDED
 #define {P}_DATA_H_INCLUDED
@@ -284,6 +344,13 @@ def _data_files(prefix: str, data: CodeData, float_type: str) -> tuple[str, str]
 
 {decl}
 extern const int {prefix}_data_u_index[]; /* entries of z holding the first move */
+extern const int {prefix}_data_scan_start[]; /* NC + 1 offsets into scan */
+extern const int {prefix}_data_scan_lo[]; /* first column of each scan row */
+/* the QP at the state x (what {prefix}_solve calls; with an observer, at the estimate) */
+int {prefix}_qp_solve(const {ft} *x, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr, {ft} *z);
+#if {P}_OBSERVER
+void {prefix}_observer_reset(void);
+#endif
 
 #endif /* {P}_DATA_H_INCLUDED */
 """
@@ -295,6 +362,11 @@ extern const int {prefix}_data_u_index[]; /* entries of z holding the first move
     for name, what in arrays:
         body.append(f"/* {what} */\n" + _array(ft, f"{prefix}_data_{name}", getattr(data, name), float_type))
     body.append(_array("int", f"{prefix}_data_u_index", data.u_index, float_type))
+    body.append("/* row i of the scan: scan[scan_start[i]..scan_start[i+1]) on columns scan_lo[i].. */\n"
+                + _array("int", f"{prefix}_data_scan_start", data.scan_start, float_type)
+                + _array("int", f"{prefix}_data_scan_lo", data.scan_lo, float_type))
+    for name, what in described:
+        body.append(f"/* {what} */\n" + _array(ft, f"{prefix}_data_{name}", extra[name], float_type))
     return header, "\n".join(body)
 
 
@@ -305,12 +377,13 @@ def _solver_file(prefix: str) -> str:
 @checked_keywords
 def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type: str = "double",
                max_iter: int | None = None) -> dict[str, Path]:
-    """Write library-free C99 for a condensed LinearMPC into ``out_dir``.
+    """Write library-free C99 for a condensed LinearMPC, an OffsetFreeMPC or an ExplicitMPC into ``out_dir``.
 
     Parameters
     ----------
-    controller : LinearMPC
-        A condensed LinearMPC without measured disturbances (read, never changed).
+    controller : LinearMPC, OffsetFreeMPC or ExplicitMPC
+        The controller (read, never changed). A LinearMPC (or an OffsetFreeMPC's inner one) must be
+        condensed with a positive definite Hessian.
     out_dir : str or os.PathLike
         Directory for the files (created if missing; existing files of the same names are
         overwritten).
@@ -319,24 +392,29 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
     float_type : {"double", "float"}, default "double"
         The C type of every number (``<prefix>_float``), data included.
     max_iter : int, optional
-        Iteration cap of the QP solver (default ``10 * (nz + nc) + 50``).
+        Iteration cap of the QP solver (default ``10 * (nz + nc) + 50``); checked but unused for an
+        ExplicitMPC.
 
     Returns
     -------
     dict of str to Path
         ``{"header", "data_header", "data", "solver"}``: ``<prefix>.h``, ``<prefix>_data.h``,
-        ``<prefix>_data.c`` and ``<prefix>_qp.c``.
+        ``<prefix>_data.c`` and the fixed logic file (``<prefix>_qp.c``, or ``<prefix>_explicit.c``
+        for an ExplicitMPC); an OffsetFreeMPC adds ``"observer"``: ``<prefix>_observer.c``.
 
     Raises
     ------
     InvalidParameterError
-        If the controller is not a condensed LinearMPC without measured disturbances, its
-        Hessian is not positive definite, or ``prefix`` is not a C identifier.
+        If the controller is none of the above, its Hessian is not positive definite, an explicit
+        law has no region, or ``prefix`` is not a C identifier.
 
     Notes
     -----
-    ``<prefix>_step(x, r, u_prev, u)`` solves the controller's QP with a dense dual active-set
-    method (Goldfarb-Idnani) warm-started from the last active set; see docs/codegen.md.
+    ``<prefix>_step(x, r, u_prev, u)`` (with measured disturbances ``(x, r, u_prev, v, u)``; for an
+    OffsetFreeMPC the first argument is the measurement y) gives the first move.
+    ``<prefix>_step_preview`` takes reference and disturbance previews. A QP controller is solved by
+    a dense dual active-set method (Goldfarb-Idnani) warm-started from the last active set; an explicit
+    law is evaluated after point location in a binary search tree. See docs/codegen.md.
     """
     controller = _check_controller(controller, _OWNER)
     float_type = as_choice(float_type, "float_type", owner=_OWNER, choices=("double", "float"))
@@ -345,24 +423,77 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
         raise InvalidParameterError(
             f"The 'out_dir' parameter of {_OWNER} must be a path (str or os.PathLike). "
             f"Got {describe(out_dir)} instead.")
-    return write_sources(controller, Path(out_dir), prefix, float_type, max_iter)[0]
+    return write_any(controller, Path(out_dir), prefix, float_type, max_iter)[0]
 
 
-def write_sources(controller: LinearMPC, directory: Path, prefix: str, float_type: str,
+def write_any(controller: Any, directory: Path, prefix: str, float_type: str,
+              max_iter: int | None) -> tuple[dict[str, Path], Any]:
+    """Write the sources of any supported controller (already checked by ``_check_controller``)."""
+    if isinstance(controller, ExplicitMPC):
+        from ._generate_explicit import write_explicit_sources
+
+        return write_explicit_sources(controller, directory, prefix, float_type, max_iter)
+    return write_sources(controller, directory, prefix, float_type, max_iter)
+
+
+_OBSERVER_ARRAYS = (("obs_A", "A of the filter's model (NXA x NXA)"), ("obs_B", "B (NXA x NU)"),
+                    ("obs_Bv", "Bv (NXA x NV)"), ("obs_C", "measured rows of C (NYM x NXA)"),
+                    ("obs_Dv", "measured rows of Dv (NYM x NV)"), ("obs_M", "innovation gain M (NXA x NYM)"),
+                    ("obs_x0", "prior x(0|-1) (NXA)"))
+
+
+def observer_data(controller: OffsetFreeMPC) -> dict[str, FloatArray]:
+    """The steady-state Kalman filter of an OffsetFreeMPC, from its public ``observer``."""
+    obs = controller.observer
+    model = obs.system
+    rows = list(obs.measured)
+    if np.any(model.D[rows]):
+        raise InvalidParameterError(f"{_OWNER}: the filter's model has D != 0 on the measured outputs; the "
+                                    "generated filter supports strictly proper models only.")
+    arrays = {"obs_A": model.A, "obs_B": model.B, "obs_Bv": model.Bv, "obs_C": obs.C_m, "obs_Dv": model.Dv[rows],
+              "obs_M": obs.M, "obs_x0": obs.initial_state().x}
+    out = {name: np.ascontiguousarray(value, dtype=np.float64) for name, value in arrays.items()}
+    for name, value in out.items():
+        if not np.all(np.isfinite(value)):
+            raise InvalidParameterError(f"{_OWNER}: the filter's array {name} is not finite.")
+    return out
+
+
+def write_sources(controller: LinearMPC | OffsetFreeMPC, directory: Path, prefix: str, float_type: str,
                   max_iter: int | None) -> tuple[dict[str, Path], CodeData]:
-    """Write the four files (arguments already checked); also return the data written."""
-    data = code_data(controller, float_type)
+    """Write the files (arguments already checked); also return the data written.
+
+    A LinearMPC gets four files; an OffsetFreeMPC also ``<prefix>_observer.c`` (the filter) and the
+    filter's matrices in the data file.
+    """
+    observer = isinstance(controller, OffsetFreeMPC)
+    mpc = controller.mpc if isinstance(controller, OffsetFreeMPC) else controller
+    data = code_data(mpc, float_type)
+    extra: dict[str, FloatArray] = {}
+    if isinstance(controller, OffsetFreeMPC):
+        extra = observer_data(controller)
+        digest = hashlib.sha256(data.digest.encode())
+        for name in sorted(extra):
+            digest.update(name.encode())
+            digest.update(extra[name].tobytes())
+        data = dataclasses.replace(data, digest=digest.hexdigest())
     default_iter = 10 * (data.sizes["nz"] + data.sizes["nc"]) + 50
     cap = default_iter if max_iter is None else as_int(max_iter, "max_iter", owner=_OWNER, minimum=1)
     data.sizes["max_iter"] = cap
     directory.mkdir(parents=True, exist_ok=True)
-    data_header, data_source = _data_files(prefix, data, float_type)
+    data_header, data_source = _data_files(prefix, data, float_type, extra)
+    sizes = None
+    if observer:
+        sizes = {"nxa": int(extra["obs_A"].shape[0]), "nym": int(extra["obs_C"].shape[0])}
     files = {
-        "header": (directory / f"{prefix}.h", _header(prefix, data, float_type, cap, controller)),
+        "header": (directory / f"{prefix}.h", _header(prefix, data, float_type, cap, controller, sizes)),
         "data_header": (directory / f"{prefix}_data.h", data_header),
         "data": (directory / f"{prefix}_data.c", data_source),
         "solver": (directory / f"{prefix}_qp.c", _solver_file(prefix)),
     }
+    if observer:
+        files["observer"] = (directory / f"{prefix}_observer.c",
+                             OBSERVER_TEMPLATE.replace("RCG", prefix.upper()).replace("rcg", prefix))
     for path, text in files.values():
         path.write_text(text)
     return {key: path for key, (path, _) in files.items()}, data

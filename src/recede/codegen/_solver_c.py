@@ -24,7 +24,8 @@ SOLVER_TEMPLATE = r"""/* rcg_qp.c -- dense dual active-set QP solver (Goldfarb-I
  * Hand-written and fixed: recede's generator copies this file and changes only the symbol
  * prefix. The problem data lives in rcg_data.c. C99, no dynamic memory, no recursion.
  *
- * Per step: q = [x; r; u_prev] (the blocks the controller uses), w0 = -(g0 + G q),
+ * Per step: q = [x; dr; u_prev; dv] (the blocks the controller uses; dr and dv are the row
+ * increments of the reference and disturbance previews), w0 = -(g0 + G q),
  * b = b0 + S q; then min 1/2 |w - w0|^2 s.t. n_i' w <= b_i (unit normals n_i), and
  * z = L^-T w. Constraints whose normal vanishes are checked as conditions on q alone.
  */
@@ -43,6 +44,7 @@ SOLVER_TEMPLATE = r"""/* rcg_qp.c -- dense dual active-set QP solver (Goldfarb-I
 /* static workspaces (internal linkage) */
 static rcg_float ws_w[WS];      /* current primal point (transformed) */
 static rcg_float ws_w0[WS];     /* unconstrained minimiser */
+static rcg_float ws_z[WS];      /* z = L^-T w, for the constraint scan */
 static rcg_float ws_b[CS];      /* one-sided bounds at this step */
 static rcg_float ws_Q[WS * WS]; /* orthogonal factor, column j at ws_Q[j * NZ] */
 static rcg_float ws_R[WS * WS]; /* upper-triangular factor, R(i, j) at ws_R[i + j * NZ] */
@@ -51,10 +53,13 @@ static rcg_float ws_d[WS];      /* Q' n */
 static rcg_float ws_dir[WS];    /* primal step direction */
 static rcg_float ws_rd[WS];     /* dual step direction */
 static rcg_float ws_q[NQ > 0 ? NQ : 1];
+static int ws_span1;           /* q[0..span1) and q[Q_U_PREV..span2) are the columns in use */
+static int ws_span2;
 static int ws_act[WS];          /* indices of the active constraints */
 static int ws_nact;
 static int ws_prev[WS];         /* last optimal active set (warm start) */
 static int ws_nprev;
+static int ws_reuses;           /* solves since the factors were last built from scratch */
 static int ws_is_active[CS];
 static int ws_iterations;
 static rcg_float ws_objective;   /* 1/2 z'Hz + f'z of the last optimal solve */
@@ -77,6 +82,10 @@ const char *rcg_status_message(int status)
 void rcg_reset(void)
 {
     ws_nprev = 0;
+    ws_reuses = 0;
+#if RCG_OBSERVER
+    rcg_observer_reset();
+#endif
 }
 
 int rcg_statistics(int *iterations, rcg_float *objective, int *active_set)
@@ -255,22 +264,84 @@ static int finite_vector(const rcg_float *v, int n)
     return 1;
 }
 
-int rcg_solve(const rcg_float *x, const rcg_float *r, const rcg_float *u_prev, rcg_float *z)
+/* ws_z = L^-T w (L^-T is upper triangular) */
+static void primal_z(void)
+{
+    int i, j;
+    for (i = 0; i < NZ; ++i) {
+        const rcg_float *row = rcg_data_LinvT + i * NZ;
+        rcg_float s = (rcg_float)0;
+        for (j = i; j < NZ; ++j) {
+            s += row[j] * ws_w[j];
+        }
+        ws_z[i] = s;
+    }
+}
+
+/* n_i' w = a_i' z / |n_i| over the nonzero columns of a_i only (a simple bound costs one product) */
+static rcg_float scan_row(int i)
+{
+    const rcg_float *a = rcg_data_scan + rcg_data_scan_start[i];
+    const rcg_float *zc = ws_z + rcg_data_scan_lo[i];
+    int k, length = rcg_data_scan_start[i + 1] - rcg_data_scan_start[i];
+    rcg_float s = (rcg_float)0;
+    for (k = 0; k < length; ++k) {
+        s += a[k] * zc[k];
+    }
+    return s;
+}
+
+/* dot product of a data row (NQ entries) with q over the columns in use */
+static rcg_float dot_q(const rcg_float *row)
+{
+    rcg_float s = (rcg_float)0;
+    int i;
+    for (i = 0; i < ws_span1; ++i) {
+        s += row[i] * ws_q[i];
+    }
+    for (i = RCG_Q_U_PREV; i < ws_span2; ++i) {
+        s += row[i] * ws_q[i];
+    }
+    return s;
+}
+
+#if RCG_USES_R || RCG_USES_V
+/* increments of an (nrows x width) preview into `rows` row blocks of q from `start` (last row held:
+ * increments beyond the given rows are zero); returns the number of row blocks written */
+static int fill_increments(int start, int rows, int width, const rcg_float *values, int nrows)
+{
+    int k, i, used = values == NULL ? 0 : (nrows < 1 ? 1 : (nrows > rows ? rows : nrows));
+    for (k = 0; k < rows; ++k) {
+        for (i = 0; i < width; ++i) {
+            rcg_float value = (rcg_float)0;
+            if (k < used) {
+                value = values[k * width + i] - (k > 0 ? values[(k - 1) * width + i] : (rcg_float)0);
+            }
+            ws_q[start + k * width + i] = value;
+        }
+    }
+    return used;
+}
+#endif
+
+int rcg_qp_solve(const rcg_float *x, const rcg_float *r, int nr, const rcg_float *u_prev, const rcg_float *v,
+                 int nvr, rcg_float *z)
 {
     int i, j, k, status = (int)RCG_ITERATION_LIMIT;
     ws_iterations = 0;
 
-    /* q = [x; r; u_prev] (missing pointers mean zeros, as in Python) */
+    /* q = [x; dr; u_prev; dv] (missing pointers mean zeros, as in Python) */
     for (i = 0; i < RCG_NX; ++i) {
         ws_q[i] = x[i];
     }
+    ws_span1 = RCG_NX;
 #if RCG_USES_R
-    for (i = 0; i < RCG_NY; ++i) {
-        ws_q[RCG_NX + i] = r != NULL ? r[i] : (rcg_float)0;
-    }
+    ws_span1 = RCG_NX + RCG_NY * fill_increments(RCG_NX, RCG_HORIZON, RCG_NY, r, nr);
 #else
     (void)r;
+    (void)nr;
 #endif
+    ws_span2 = RCG_Q_U_PREV;
 #if RCG_USES_U_PREV
     for (i = 0; i < RCG_NU; ++i) {
 #if RCG_INPUT_DELAY > 0
@@ -279,51 +350,71 @@ int rcg_solve(const rcg_float *x, const rcg_float *r, const rcg_float *u_prev, r
         ws_q[RCG_Q_U_PREV + i] = u_prev != NULL ? u_prev[i] : (rcg_float)0;
 #endif
     }
+    ws_span2 = RCG_Q_V;
 #else
     (void)u_prev;
 #endif
-    if (!finite_vector(ws_q, NQ)) {
+#if RCG_USES_V
+    ws_span2 = RCG_Q_V + RCG_NV * fill_increments(RCG_Q_V, RCG_V_ROWS, RCG_NV, v, nvr);
+#else
+    (void)v;
+    (void)nvr;
+#endif
+    if (!finite_vector(ws_q, ws_span1) || !finite_vector(ws_q + RCG_Q_U_PREV, ws_span2 - RCG_Q_U_PREV)) {
+        ws_nprev = 0;
         return (int)RCG_NUMERICAL_ERROR;
     }
 
     /* conditions on q alone: 0 <= ck0 + Sk q */
     for (i = 0; i < RCG_NCHECK; ++i) {
-        rcg_float v = rcg_data_ck0[i] + dot_row(rcg_data_Sk + i * NQ, ws_q, NQ);
-        if (v < -RCG_TOL_PRIMAL * ((rcg_float)1 + magnitude(rcg_data_ck0[i]))) {
+        rcg_float slack = rcg_data_ck0[i] + dot_q(rcg_data_Sk + i * NQ);
+        if (slack < -RCG_TOL_PRIMAL * ((rcg_float)1 + magnitude(rcg_data_ck0[i]))) {
             ws_nprev = 0;
             return (int)RCG_INFEASIBLE;
         }
     }
 
     for (i = 0; i < NZ; ++i) {
-        ws_w0[i] = -(rcg_data_g0[i] + dot_row(rcg_data_G + i * NQ, ws_q, NQ));
+        ws_w0[i] = -(rcg_data_g0[i] + dot_q(rcg_data_G + i * NQ));
         ws_w[i] = ws_w0[i];
     }
     for (i = 0; i < NC; ++i) {
-        ws_b[i] = rcg_data_b0[i] + dot_row(rcg_data_S + i * NQ, ws_q, NQ);
+        ws_b[i] = rcg_data_b0[i] + dot_q(rcg_data_S + i * NQ);
         ws_is_active[i] = 0;
     }
-    for (i = 0; i < NZ * NZ; ++i) {
-        ws_Q[i] = (rcg_float)0;
-    }
-    for (i = 0; i < NZ; ++i) {
-        ws_Q[i + i * NZ] = (rcg_float)1;
-    }
-    ws_nact = 0;
-
-    /* warm start: re-add the last optimal active set, then restore dual feasibility */
-    for (k = 0; k < ws_nprev; ++k) {
-        project(rcg_data_N + ws_prev[k] * NZ);
-        if (ws_nact < NZ) {
-            rcg_float nrm = (rcg_float)0;
-            for (j = ws_nact; j < NZ; ++j) {
-                nrm += ws_d[j] * ws_d[j];
-            }
-            if (nrm > RCG_TOL_DEPENDENT * RCG_TOL_DEPENDENT) {
-                (void)add_to_factors(ws_prev[k]);
+    if (ws_nprev > 0 && ws_reuses < RCG_REFACTOR) {
+        /* warm start on the kept factors: Q, R still factor the last optimal active set, in order (the
+         * normals do not depend on the parameters); refactored from scratch every RCG_REFACTOR solves */
+        ++ws_reuses;
+        ws_nact = ws_nprev;
+        for (k = 0; k < ws_nprev; ++k) {
+            ws_act[k] = ws_prev[k];
+            ws_is_active[ws_prev[k]] = 1;
+        }
+    } else {
+        ws_reuses = 0;
+        for (i = 0; i < NZ * NZ; ++i) {
+            ws_Q[i] = (rcg_float)0;
+        }
+        for (i = 0; i < NZ; ++i) {
+            ws_Q[i + i * NZ] = (rcg_float)1;
+        }
+        ws_nact = 0;
+        /* warm start: re-add the last optimal active set (dependent normals skipped) */
+        for (k = 0; k < ws_nprev; ++k) {
+            project(rcg_data_N + ws_prev[k] * NZ);
+            if (ws_nact < NZ) {
+                rcg_float nrm = (rcg_float)0;
+                for (j = ws_nact; j < NZ; ++j) {
+                    nrm += ws_d[j] * ws_d[j];
+                }
+                if (nrm > RCG_TOL_DEPENDENT * RCG_TOL_DEPENDENT) {
+                    (void)add_to_factors(ws_prev[k]);
+                }
             }
         }
     }
+    /* then restore dual feasibility */
     while (ws_nact > 0) {
         k = active_multipliers();
         if (k < 0) {
@@ -353,9 +444,10 @@ int rcg_solve(const rcg_float *x, const rcg_float *r, const rcg_float *u_prev, r
         int p = -1;
         rcg_float worst = (rcg_float)0;
         rcg_float lam_p = (rcg_float)0;
+        primal_z();
         for (i = 0; i < NC; ++i) {
             if (!ws_is_active[i]) {
-                rcg_float viol = dot_row(rcg_data_N + i * NZ, ws_w, NZ) - ws_b[i];
+                rcg_float viol = scan_row(i) - ws_b[i];
                 if (viol > RCG_TOL_PRIMAL * ((rcg_float)1 + magnitude(ws_b[i])) && viol > worst) {
                     worst = viol;
                     p = i;
@@ -448,11 +540,20 @@ int rcg_solve(const rcg_float *x, const rcg_float *r, const rcg_float *u_prev, r
     return status;
 }
 
-int rcg_step(const rcg_float *x, const rcg_float *r, const rcg_float *u_prev, rcg_float *u)
+#if !RCG_OBSERVER
+int rcg_solve(const rcg_float *x, const rcg_float *r, int nr, const rcg_float *u_prev, const rcg_float *v, int nvr,
+              rcg_float *z)
+{
+    return rcg_qp_solve(x, r, nr, u_prev, v, nvr, z);
+}
+#endif
+
+int rcg_step_preview(const rcg_float *x, const rcg_float *r, int nr, const rcg_float *u_prev, const rcg_float *v,
+                     int nvr, rcg_float *u)
 {
     static rcg_float z[WS];
     int i;
-    int status = rcg_solve(x, r, u_prev, z);
+    int status = rcg_solve(x, r, nr, u_prev, v, nvr, z);
     if (status != (int)RCG_OPTIMAL) {
         return status;
     }
@@ -461,4 +562,16 @@ int rcg_step(const rcg_float *x, const rcg_float *r, const rcg_float *u_prev, rc
     }
     return status;
 }
+
+#if RCG_NV > 0
+int rcg_step(const rcg_float *x, const rcg_float *r, const rcg_float *u_prev, const rcg_float *v, rcg_float *u)
+{
+    return rcg_step_preview(x, r, 1, u_prev, v, 1, u);
+}
+#else
+int rcg_step(const rcg_float *x, const rcg_float *r, const rcg_float *u_prev, rcg_float *u)
+{
+    return rcg_step_preview(x, r, 1, u_prev, NULL, 1, u);
+}
+#endif
 """
