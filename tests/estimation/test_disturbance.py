@@ -233,3 +233,20 @@ def test_bad_inputs_raise(case):
     with pytest.raises(error) as info:
         make()
     assert isinstance(info.value, RecedeError)
+
+
+def test_disturbance_models_and_offset_free_controllers_pickle():
+    import pickle
+
+    import recede as rc
+
+    plant = rc.examples.afti16().plant
+    model = rc.estimation.output_disturbance_model(plant)
+    clone = pickle.loads(pickle.dumps(model))
+    for key in ("Bd", "Dd", "Abar", "Cbar", "Atilde", "Ctilde"):
+        np.testing.assert_array_equal(getattr(clone, key), getattr(model, key))
+    assert clone.names == model.names and clone.channels == model.channels
+    ctrl = rc.OffsetFreeMPC(plant, 5, disturbance=model, weights=rc.Weights(y=[1.0, 1.0], du=[0.1, 0.1]))
+    again = pickle.loads(pickle.dumps(ctrl))
+    y = np.array([0.1, -0.2])
+    np.testing.assert_allclose(again.solve(y, r=[0.0, 1.0]).u, ctrl.solve(y, r=[0.0, 1.0]).u, atol=1e-12)

@@ -251,3 +251,13 @@ def test_bad_calls_raise_and_leave_the_integral():
     with pytest.raises(InvalidParameterError):
         ctrl.solve([0.0], v=[1.0])
     assert not ctrl.integral.any() and ctrl.estimate is None
+
+
+def test_integral_mpc_pickles_as_its_arguments():
+    import pickle
+
+    plant = rc.examples.afti16().plant
+    ctrl = rc.IntegralMPC(plant, 5, weights=rc.Weights(y=[1.0, 1.0], du=[0.1, 0.1]))
+    again = pickle.loads(pickle.dumps(ctrl))
+    y = np.array([0.1, -0.2])
+    np.testing.assert_allclose(again.solve(y, r=[0.0, 1.0]).u, ctrl.solve(y, r=[0.0, 1.0]).u, atol=1e-12)

@@ -165,6 +165,11 @@ class DisturbanceModel:
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"DisturbanceModel is immutable; cannot set {name!r}. Build a new one instead.")
 
+    def __setstate__(self, state: tuple[Any, dict[str, Any]]) -> None:
+        """Unpickle: the default state of a slotted object is ``(None, {slot: value})``."""
+        for key, value in state[1].items():
+            object.__setattr__(self, key, value)
+
     def __delattr__(self, name: str) -> None:
         raise AttributeError(f"DisturbanceModel is immutable; cannot delete {name!r}.")
 
@@ -423,3 +428,4 @@ def input_disturbance_model(system: LinearSystem, measured: Any = None) -> Distu
     )
     _check_detectable(system, model, indices, owner)
     return model
+

@@ -352,6 +352,11 @@ class _LinearObserver:
     def __delattr__(self, name: str) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable; cannot delete {name!r}.")
 
+    def __setstate__(self, state: tuple[Any, dict[str, Any]]) -> None:
+        """Unpickle: the default state of a slotted object is ``(None, {slot: value})``."""
+        for key, value in state[1].items():
+            object.__setattr__(self, key, value)
+
 
 class LuenbergerObserver(_LinearObserver):
     """A fixed-gain observer ``x(k|k) = x(k|k-1) + M (y_m - yhat_m)``, ``x(k+1|k) = A x(k|k) + B u + Bv v``.

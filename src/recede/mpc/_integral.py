@@ -13,7 +13,7 @@ from ..estimation import EstimatorState, KalmanFilter, LuenbergerObserver, Stead
 from ..estimation._observer import check_measured
 from ..systems import LinearSystem
 from ._constraints import Constraints
-from ._controller import reject_keywords, resolve_design
+from ._controller import rebuild_controller, reject_keywords, resolve_design
 from ._linear import LinearMPC
 from ._offset_free import _pad, _padded_constraints
 from ._solution import Solution
@@ -307,6 +307,10 @@ class IntegralMPC:
         """The filtered plant state ``x(t|t)`` after the last call; None before it (or without observer)."""
         filtered = self._memory.filtered
         return None if filtered is None else filtered.x.copy()
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the constructor arguments: unpickling rebuilds a fresh controller (no estimate)."""
+        return rebuild_controller, (type(self), self._args)
 
     def replace(self, **changes: Any) -> IntegralMPC:
         """A new controller with some constructor arguments changed (fresh integral, estimate, solver state).

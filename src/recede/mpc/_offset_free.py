@@ -14,7 +14,7 @@ from ..estimation import (DisturbanceModel, EstimatorState, SteadyStateKalmanFil
 from ..sets import Polytope
 from ..systems import LinearSystem
 from ._constraints import Constraints
-from ._controller import reject_keywords, resolve_design
+from ._controller import rebuild_controller, reject_keywords, resolve_design
 from ._linear import LinearMPC
 from ._solution import Solution
 from ._weights import Weights
@@ -254,6 +254,10 @@ class OffsetFreeMPC:
         """The current filtered augmented state ``[x; x_d; x_m](t|t)``; None before the first call."""
         filtered = self._estimate.filtered
         return None if filtered is None else filtered.x.copy()
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the constructor arguments: unpickling rebuilds a fresh controller (no estimate)."""
+        return rebuild_controller, (type(self), self._args)
 
     def replace(self, **changes: Any) -> OffsetFreeMPC:
         """A new controller with some constructor arguments changed (fresh estimate and solver state).
