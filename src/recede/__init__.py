@@ -9,6 +9,7 @@ Adaptive    AdaptiveRobustMPC (uncertainty cancellation), AdaptiveTighteningMPC 
 Robust MPC  TubeMPC, RobustMPC, ConstraintTighteningMPC, DisturbanceFeedbackMPC, OutputFeedbackTubeMPC
 Nonlinear   NonlinearMPC (SQP / RTI / LTV), NonlinearSystem
 Hybrid      HybridMPC; PWASystem, MLDSystem (``recede.systems``); MIQP (``recede.qp``)
+Stochastic  StochasticMPC, ScenarioMPC, Gaussian, Empirical (disturbance laws)
 Estimation  Kalman filters, observers, disturbance models (``recede.estimation``)
 Simulation  simulate, SimulationResult
 Monte Carlo monte_carlo (closed loops under random disturbances, serial / processes / Dask)
@@ -21,6 +22,7 @@ from . import errors, estimation, examples, sets
 from .codegen import compile, generate_c
 from .control import dare, dlqr
 from .errors import RecedeError
+from .mpc import Empirical, Gaussian, ScenarioMPC, StochasticMPC
 from .mpc import HybridMPC
 from .systems import MLDSystem, PWASystem
 from .mpc import AdaptiveRobustMPC, AdaptiveTighteningMPC
@@ -37,6 +39,7 @@ __version__ = "0.1.0"
 __all__ = [
     "AdaptiveRobustMPC", "AdaptiveTighteningMPC",
     "TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "OutputFeedbackTubeMPC",
+    "StochasticMPC", "ScenarioMPC", "Gaussian", "Empirical",
     "HybridMPC", "PWASystem", "MLDSystem",
     "LinearSystem", "dlqr", "dare", "Polytope", "Box", "LinearMPC", "ExplicitMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC", "Weights",
     "Constraints", "Solution", "Status", "simulate", "SimulationResult", "monte_carlo", "RecedeError", "errors", "sets",

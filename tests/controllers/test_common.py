@@ -44,8 +44,13 @@ CONTROLLERS = {
                                                    [rc.Polytope([[-1.0, 0.0]], [0.0]), rc.Polytope([[1.0, 0.0]], [0.0])],
                                                    C=[[1.0, 0.0]]), 5, weights=rc.Weights(y=1.0, u=0.1),
                                       constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0), x=(-5.0, 5.0))),
+    # stochastic: the robust case with Gaussian w (std 0.01) in place of the box
+    "StochasticMPC": lambda **kw: robust(lambda p, _, n, **k: rc.StochasticMPC(p, GAUSS, n, **k), **kw),
+    "ScenarioMPC": lambda **kw: robust(lambda p, _, n, **k: rc.ScenarioMPC(p, GAUSS, n, **k), **kw),
 }
-REGULATORS = {"TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC"}  # no reference
+GAUSS = rc.Gaussian([0.0, 0.0], 1e-4 * np.eye(2))
+REGULATORS = {"TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "StochasticMPC",
+              "ScenarioMPC"}  # no reference
 FEASIBLE = np.array([0.5, 0.0])
 INFEASIBLE = np.array([0.0, 3.0])
 

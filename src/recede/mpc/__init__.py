@@ -13,7 +13,10 @@ OutputFeedbackTubeMPC    tube MPC on a Luenberger estimate (Mayne, Rakovic, Find
 AdaptiveTighteningMPC    adaptive constraint-tightening MPC: tightened nominal model for safety, learned model in the cost
 AdaptiveRobustMPC        adaptive robust MPC by matched-uncertainty cancellation (Sinha et al.), D shrinking online
 RobustCertificate        what a robust controller's ``certificate()`` checked, by LPs
+StochasticMPC  chance constraints by tightening with the error law of A + B K (indirect feedback or reset)
 HybridMPC      MPC of an MLD/PWA system as a MIQP (DAQP or our branch-and-bound) or MILP (HiGHS); HybridSolution
+ScenarioMPC    scenario MPC, the scenario count from the Campi-Garatti bound (scenario_count)
+Gaussian, Empirical      disturbance laws (mean and covariance; a sample array) with sample(rng, n)
 linear_law   the unconstrained MPC law u = K theta + k, by parameter block
 closed_loop  the plant under that law, as an LTI system (poles, frequency responses)
 IntegralMPC  offset-free by error feedback: integrals of the measured outputs as states (Kwakernaak)
@@ -47,7 +50,10 @@ from ._output_feedback import OutputFeedbackTubeMPC
 from ._review import CHECKS, Finding, review
 from ._robust_design import Check, RobustCertificate
 from ._scaling import ScaledMPC, scaled_mpc
+from ._distributions import Empirical, Gaussian
+from ._scenario import ScenarioMPC, scenario_count
 from ._hybrid import HybridMPC, HybridSolution
+from ._stochastic import StochasticMPC
 from ._solution import Solution
 from ._tightening import ConstraintTighteningMPC, RobustMPC
 from ._tube import TubeMPC
@@ -62,5 +68,6 @@ __all__ = [
     "IntegralMPC", "linear_controller", "closed_loop_poles", "sensitivity", "complementary_sensitivity",
     "frequency_response", "FrequencyResponse", "review", "Finding", "CHECKS", "scaled_mpc", "ScaledMPC",
     "NonlinearMPC", "NonlinearSolution",
+    "StochasticMPC", "ScenarioMPC", "scenario_count", "Gaussian", "Empirical",
     "HybridMPC", "HybridSolution",
 ]

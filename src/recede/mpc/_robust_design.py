@@ -144,8 +144,10 @@ def _constraint_sets(cons: ResolvedConstraints, C: FloatArray, owner: str) -> tu
 
 
 def resolve_robust(owner: str, model: Any, disturbance: Any, horizon: Any, weights: Any, constraints: Any,
-                   K: Any, *, interior: bool) -> RobustSetup:
-    """Check a robust design's arguments and resolve them (see the module docstring for the cost)."""
+                   K: Any, *, interior: bool, check: Callable[[Any, int, str], Any] | None = None) -> RobustSetup:
+    """Check a robust design's arguments and resolve them (see the module docstring for the cost).
+
+    ``check(disturbance, nx, owner)`` replaces the bounded-set check (stochastic MPC passes a distribution)."""
     if not isinstance(model, LinearSystem):
         raise InvalidParameterError(f"The 'model' parameter of {owner} must be a LinearSystem; got {describe(model)}.")
     if np.any(model.D != 0) or model.nv:
@@ -154,7 +156,8 @@ def resolve_robust(owner: str, model: Any, disturbance: Any, horizon: Any, weigh
             f"got max |D| = {float(np.abs(model.D).max()) if model.D.size else 0.0:g}, nv = {model.nv}.")
     nx, nu, ny = model.nx, model.nu, model.ny
     N = as_int(horizon, "horizon", owner=owner, minimum=1)
-    W = check_disturbance(disturbance, nx, owner, interior=interior)
+    W = check_disturbance(disturbance, nx, owner, interior=interior) if check is None else \
+        check(disturbance, nx, owner)
     weights = Weights(x=np.ones(nx), u=np.ones(nu), terminal="lqr") if weights is None else weights
     constraints = Constraints() if constraints is None else constraints
     if not isinstance(weights, Weights):

@@ -241,8 +241,9 @@ def monte_carlo(
         Initial states; runs cycle through them.
     steps : int
         Steps per run, >= 1.
-    disturbance : Box, Polytope or Zonotope, optional
-        The bounded, nonempty set W (dimension nx) that ``w_t`` is drawn from. None means w = 0.
+    disturbance : Box, Polytope, Zonotope or a distribution, optional
+        The bounded, nonempty set W (dimension nx) that ``w_t`` is drawn from, or a distribution with
+        ``sample(rng, n)`` and ``dim`` (``recede.mpc.Gaussian``, ``Empirical``), drawn i.i.d. None means w = 0.
     runs : int, optional
         Number of runs >= 1; default ``len(x0s) * len(modes)``.
     mode : {"uniform", "vertex", "constant"} or list of them, default "uniform"

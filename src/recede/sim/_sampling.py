@@ -54,9 +54,17 @@ class SetSampler:
     """
 
     __slots__ = ("dim", "kind", "lo", "hi", "vertices", "_origin", "_basis", "_simplices", "_cumulative",
-                 "_rank")
+                 "_rank", "_law")
 
     def __init__(self, S: Any, name: str, owner: str, dim: int) -> None:
+        self._law = None
+        if not isinstance(S, (Polytope, Zonotope)) and callable(getattr(S, "sample", None)):
+            # a distribution (recede.mpc.Gaussian, Empirical): w_t drawn i.i.d. by S.sample(rng, n)
+            if getattr(S, "dim", None) != dim:
+                raise DimensionError(f"{name} of {owner} has dimension {getattr(S, 'dim', None)} but must have "
+                                     f"dimension {dim}.")
+            self.dim, self.kind, self._law, self.vertices = dim, "distribution", S, np.zeros((0, dim))
+            return
         if not isinstance(S, (Polytope, Zonotope)):
             raise InvalidParameterError(
                 f"The '{name}' parameter of {owner} must be a Box, Polytope or Zonotope (or None); "
@@ -160,7 +168,14 @@ class SetSampler:
         return V[rng.integers(V.shape[0], size=n)]
 
     def draw(self, mode: str, rng: np.random.Generator, n: int) -> FloatArray:
-        """``n`` rows for a run in ``mode`` (one of :data:`MODES`)."""
+        """``n`` rows for a run in ``mode`` (one of :data:`MODES`); a distribution: i.i.d. draws
+        (``"uniform"``) or one draw held (``"constant"``)."""
+        if self._law is not None:
+            if mode == "vertex":
+                raise InvalidParameterError("mode 'vertex' needs a set; a distribution is drawn in mode "
+                                            "'uniform' (i.i.d.) or 'constant' (one draw held).")
+            rows = self._law.sample(rng, n if mode == "uniform" else 1)
+            return np.asarray(rows if mode == "uniform" else np.repeat(rows, n, axis=0), dtype=np.float64)
         if mode == "uniform":
             return self.uniform(rng, n)
         if mode == "vertex":
