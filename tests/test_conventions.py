@@ -27,6 +27,7 @@ PUBLIC_CALLABLES = [
     rc.sim.MonteCarloResult.plot, rc.estimation.RLS, rc.estimation.BayesianRLS, rc.estimation.SetMembershipEstimator,
     rc.control.MRAC, rc.control.StateFeedbackMRAC, rc.control.L1AdaptiveController, rc.mpc.PartialEnumerationMPC,
     rc.mpc.PartialEnumerationMPC.solve, rc.sim.SampledController, rc.sim.SampledController.solve,
+    rc.ExplicitMPC.evaluate, rc.ExplicitMPC.locate, rc.ExplicitMPC.plot,
     rc.StochasticMPC, rc.StochasticMPC.solve, rc.ScenarioMPC, rc.Gaussian, rc.Empirical, rc.mpc.scenario_count,
     rc.HybridMPC, rc.HybridMPC.solve, rc.HybridMPC.__call__, rc.PWASystem, rc.PWASystem.step, rc.PWASystem.mode,
     rc.PWASystem.to_mld, rc.MLDSystem, rc.MLDSystem.from_rows, rc.MLDSystem.step, rc.MLDSystem.auxiliary,

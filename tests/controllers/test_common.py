@@ -22,6 +22,11 @@ def robust(cls, **kw):
                constraints=rc.Constraints(u=(-0.5, 0.5), x=(-1.0, 1.0)), **kw)
 
 
+def regulator_mpc():
+    return rc.LinearMPC(double_integrator(), 5, weights=rc.Weights(x=[1.0, 1.0], u=1.0),
+                        constraints=rc.Constraints(u=(-0.5, 0.5), x=(-1.0, 1.0)))
+
+
 CONTROLLERS = {
     "LinearMPC": lambda: linear_mpc(),
     "LinearMPC-sparse-osqp": lambda: linear_mpc(formulation="sparse", solver="osqp"),
@@ -44,13 +49,17 @@ CONTROLLERS = {
                                                    [rc.Polytope([[-1.0, 0.0]], [0.0]), rc.Polytope([[1.0, 0.0]], [0.0])],
                                                    C=[[1.0, 0.0]]), 5, weights=rc.Weights(y=1.0, u=0.1),
                                       constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0), x=(-5.0, 5.0))),
+    # explicit and partial enumeration of a regulator (theta = x), |x_i| <= 4 explored
+    "ExplicitMPC": lambda: rc.ExplicitMPC(regulator_mpc(), region=rc.Box([-4.0, -4.0], [4.0, 4.0])),
+    "PartialEnumerationMPC": lambda: rc.mpc.PartialEnumerationMPC(regulator_mpc(),
+                                                                  region=rc.Box([-4.0, -4.0], [4.0, 4.0])),
     # stochastic: the robust case with Gaussian w (std 0.01) in place of the box
     "StochasticMPC": lambda **kw: robust(lambda p, _, n, **k: rc.StochasticMPC(p, GAUSS, n, **k), **kw),
     "ScenarioMPC": lambda **kw: robust(lambda p, _, n, **k: rc.ScenarioMPC(p, GAUSS, n, **k), **kw),
 }
 GAUSS = rc.Gaussian([0.0, 0.0], 1e-4 * np.eye(2))
-REGULATORS = {"TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "StochasticMPC",
-              "ScenarioMPC"}  # no reference
+REGULATORS = {"TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "ExplicitMPC",
+              "PartialEnumerationMPC", "StochasticMPC", "ScenarioMPC"}  # no reference
 FEASIBLE = np.array([0.5, 0.0])
 INFEASIBLE = np.array([0.0, 3.0])
 

@@ -72,7 +72,7 @@ def test_input_increment_formulation_theta_is_x_and_u_prev():
     assert mpc.layout.u_prev is not None and mpc.layout.size == 3
     lo = np.r_[-5.0, -3.0, -2.0]  # |u_prev| > 1.5 cannot reach |u| <= 1 in one move
     empc = rc.ExplicitMPC(mpc, parameter_region=rc.Box(lo, -lo))
-    P = np.random.default_rng(8).uniform(lo, -lo, (3000, 3))
+    P = np.random.default_rng(8).uniform(lo, -lo, (10_000, 3))
     online = moves(mpc, P[:, :2], u_prev=P[:, 2:])
     explicit = moves(empc, P[:, :2], u_prev=P[:, 2:])
     assert np.isnan(online).any() and not np.isnan(online).all()  # the du bound makes some states infeasible
@@ -229,3 +229,60 @@ def test_pickles_with_its_partition(constrained):
     assert len(copy.regions) == len(empc.regions)
     X = np.random.default_rng(9).uniform(-10, 10, (200, 2))
     np.testing.assert_allclose(moves(copy, X), moves(empc, X), atol=0, equal_nan=True)
+
+
+def test_evaluate_is_the_law_at_theta_and_checks_on_failure():
+    mpc = regulator(5)
+    empc = rc.ExplicitMPC(mpc, region=BOX)
+    X = np.random.default_rng(11).uniform(-10, 10, (2000, 2))
+    fast = np.array([empc.evaluate(mpc.parameters(x)) for x in X])
+    np.testing.assert_allclose(fast, moves(mpc, X), atol=1e-8)
+    np.testing.assert_array_equal(fast, moves(empc, X))
+    with pytest.raises(InfeasibleError, match="outside every region"):
+        empc.evaluate(np.array([10.5, 0.0]))  # outside the box the law was computed on
+    with pytest.raises(DimensionError, match=r"shape \(2,\)"):
+        empc.evaluate(np.zeros(3))
+    np.testing.assert_array_equal(empc.evaluate([3.0, 1.0]), empc([3.0, 1.0]))  # a list works too
+    for bad in ([np.nan, 0.0], [np.inf, 0.0]):
+        with pytest.raises(InvalidParameterError, match="finite"):
+            empc.evaluate(np.array(bad))
+        with pytest.raises(InvalidParameterError, match="finite"):
+            empc(bad)  # the fast path of __call__ hands bad input to the full check
+
+
+def test_replace_builds_a_new_law_and_keeps_the_original():
+    mpc = regulator(2)
+    empc = rc.ExplicitMPC(mpc, region=BOX)
+    longer = empc.replace(horizon=4)  # a LinearMPC argument: goes to mpc.replace
+    assert longer.horizon == 4 and len(longer.regions) == 33
+    assert empc.horizon == 2 and len(empc.regions) == 9
+    seq = empc.replace(location="sequential")
+    assert seq.location == "sequential" and len(seq.regions) == 9
+    X = np.random.default_rng(12).uniform(-10, 10, (300, 2))
+    np.testing.assert_allclose(moves(seq, X), moves(empc, X), atol=1e-12)
+    np.testing.assert_allclose(moves(longer, X), moves(regulator(4), X), atol=1e-8)
+    with pytest.raises(UnknownParameterError):
+        empc.replace(horizn=3)
+    pe = rc.mpc.PartialEnumerationMPC(mpc, BOX, max_regions=5)
+    pe([3.0, 1.0])
+    other = pe.replace(max_regions=7, horizon=3)
+    assert other.max_regions == 7 and other.horizon == 3 and other.statistics["calls"] == 0
+    assert pe.statistics["calls"] == 1 and pe.horizon == 2
+    copy = pickle.loads(pickle.dumps(pe))  # as its arguments: a fresh table
+    assert copy.statistics["calls"] == 0 and copy.max_regions == 5
+
+
+def test_three_state_partition_with_state_constraints():
+    # the triple integrator with |x_i| <= 5 over the horizon: facets that border several regions and active
+    # sets that the facet guess misses (the QP and the LP facet route take over)
+    plant = rc.LinearSystem([[1.0, 1.0, 0.5], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0]], [[1 / 6], [0.5], [1.0]],
+                            np.eye(3), dt=1.0)
+    mpc = rc.LinearMPC(plant, 3, weights=rc.Weights(x=np.eye(3), u=1.0),
+                       constraints=rc.Constraints(u=(-1, 1), x=(-5, 5)))
+    box = rc.Box(-5.0 * np.ones(3), 5.0 * np.ones(3))
+    empc = rc.ExplicitMPC(mpc, region=box)
+    X = np.random.default_rng(13).uniform(-5, 5, (10_000, 3))
+    online, explicit = moves(mpc, X), moves(empc, X)
+    assert 300 < np.isnan(online[:, 0]).sum() < 9700
+    np.testing.assert_array_equal(np.isnan(explicit), np.isnan(online))
+    np.testing.assert_allclose(explicit, online, atol=1e-8, equal_nan=True)

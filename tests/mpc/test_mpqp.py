@@ -32,11 +32,24 @@ def with_rows(qp, A, wl, Sl, wu, Su, equality=None):
                         qp.Y, qp.y0, qp.c0)
 
 
+_STACKS = {}
+
+
 def law_at(sol, theta):
-    for reg in sol.regions:
-        if reg.polytope.contains(theta, tol=1e-8):
-            return reg.F @ theta + reg.g, reg
-    return None, None
+    """The law of the first region of ``sol`` holding theta (all region rows in one product), or (None, None)."""
+    if id(sol) not in _STACKS:
+        A = np.vstack([r.polytope.A for r in sol.regions]) if sol.regions else np.zeros((0, sol.bound.dim))
+        b = np.concatenate([r.polytope.b for r in sol.regions]) if sol.regions else np.zeros(0)
+        starts = np.cumsum([0] + [r.polytope.b.shape[0] for r in sol.regions])[:-1]
+        _STACKS[id(sol)] = (sol, A, b, starts)
+    _, A, b, starts = _STACKS[id(sol)]
+    if not sol.regions:
+        return None, None
+    hit = np.flatnonzero(np.maximum.reduceat(A @ theta - b, starts) <= 1e-8)
+    if not hit.size:
+        return None, None
+    reg = sol.regions[hit[0]]
+    return reg.F @ theta + reg.g, reg
 
 
 def clarabel(qp, theta):
@@ -83,7 +96,7 @@ def test_laws_match_clarabel_and_value_function(notes3):
 def test_region_data_consistent(notes3):
     mpc, sol = notes3
     backend = make_backend(mpc.qp, "daqp")
-    assert sol.regions and sol.qp_solves >= len(sol.regions)
+    assert sol.regions and sol.qp_solves >= 1
     for reg in sol.regions:
         assert reg.radius > 0 and reg.polytope.contains(reg.center)
         res = backend.solve(np.asarray(reg.center))
@@ -178,3 +191,64 @@ def test_empty_bound_and_infeasible_everywhere():
     # velocities below -3 cannot be brought above -1 in one step with |u| <= 1
     sol = solve_mpqp(mpc.qp, rc.Box([-1.0, -6.0], [1.0, -5.0]))
     assert sol.regions == ()
+
+
+def test_scaled_duplicate_rows():
+    # 2 u0 <= 2 and -3 u0 <= 3 repeat the bounds of u0 at another scale: dependent active rows again
+    mpc = regulator(3)
+    qp = mpc.qp
+    nz = qp.n_variables
+    rows = np.zeros((2, nz))
+    rows[0, 0], rows[1, 0] = 2.0, -3.0
+    sol = solve_mpqp(with_rows(qp, rows, [-np.inf, -np.inf], np.zeros((2, 2)), [2.0, 3.0], np.zeros((2, 2))), BOX)
+    base = solve_mpqp(qp, BOX)
+    assert len(sol.regions) == len(base.regions) == 19
+    _agree(sol, base, mpc)
+
+
+def test_facet_routes_agree(monkeypatch):
+    # the vertex route (one step from each facet's centroid, neighbour guessed from the facet's row) and the
+    # LP route (facet pieces by Chebyshev LPs, a QP at every step) find the same partition
+    import recede.mpc._mpqp as mpqp
+
+    mpc = regulator(4, x=([-np.inf, -1.0], None))
+    fast = solve_mpqp(mpc.qp, BOX)
+    monkeypatch.setattr(mpqp, "_VERTEX_DIM", 0)
+    slow = solve_mpqp(mpc.qp, BOX)
+    assert len(fast.regions) == len(slow.regions) and slow.qp_solves >= len(slow.regions) > fast.qp_solves
+    assert {r.sides for r in fast.regions} == {r.sides for r in slow.regions}
+    _agree(fast, slow, mpc, n=1000)
+
+
+def ppopt_solution(qp, bound, algorithm="geometric"):
+    """The same mpQP solved by PPOPT (min 1/2 z'Hz + theta'F z + f0'z s.t. G z <= W + S theta, theta in bound)."""
+    import contextlib
+    import io
+
+    from ppopt.mp_solvers.solve_mpqp import mpqp_algorithm
+    from ppopt.mp_solvers.solve_mpqp import solve_mpqp as ppopt_solve_mpqp
+    from ppopt.mpqp_program import MPQP_Program
+
+    G, W, S = qp.one_sided()
+    with contextlib.redirect_stdout(io.StringIO()):  # Gurobi's licence banner
+        program = MPQP_Program(G, W.reshape(-1, 1), np.asarray(qp.f0).reshape(-1, 1), np.asarray(qp.F).T,
+                               np.asarray(qp.H), bound.A, bound.b.reshape(-1, 1), S)
+        return ppopt_solve_mpqp(program, getattr(mpqp_algorithm, algorithm))
+
+
+@pytest.mark.parametrize("N", [2, 3, 4, 5])
+def test_regions_and_laws_match_ppopt(N):
+    mpc = regulator(N, x=([-np.inf, -1.0], None))  # a state constraint: the feasible set is part of the box
+    ours = solve_mpqp(mpc.qp, BOX)
+    theirs = ppopt_solution(mpc.qp, BOX)
+    assert len(theirs.critical_regions) == len(ours.regions)
+    rng = np.random.default_rng(N)
+    inside = 0
+    for theta in rng.uniform(-10, 10, (600, 2)):
+        z, _ = law_at(ours, theta)
+        ref = theirs.evaluate(theta.reshape(-1, 1))
+        assert (z is None) == (ref is None), theta
+        if z is not None:
+            inside += 1
+            np.testing.assert_allclose(z, np.asarray(ref).reshape(-1), atol=1e-6)
+    assert 100 < inside < 550

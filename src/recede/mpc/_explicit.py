@@ -19,12 +19,12 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
 from .._validate import as_choice, checked_keywords, describe
-from ..errors import DimensionError, InvalidParameterError
+from ..errors import DimensionError, InfeasibleError, InvalidParameterError
 from ..qp import Status
 from ..sets import Polytope
 from ._controller import _Predictor, reject_keywords
 from ._linear import LinearMPC
-from ._mpqp import CriticalRegion, solve_mpqp
+from ._mpqp import CriticalRegion, _vertices, solve_mpqp
 from ._solution import Solution
 
 FloatArray = NDArray[np.float64]
@@ -67,7 +67,7 @@ class _Tree:
 
     __slots__ = ("normal", "offset", "left", "right", "leaf", "depth")
 
-    def __init__(self, regions: list[Polytope], tol: float) -> None:
+    def __init__(self, regions: list[Polytope], tol: float, centers: list[FloatArray | None] | None = None) -> None:
         self.normal: list[FloatArray] = []
         self.offset: list[float] = []
         self.left: list[int] = []
@@ -93,7 +93,9 @@ class _Tree:
         hi = np.empty_like(lo)
         for i, P in enumerate(regions):
             if n <= 6:
-                V = P.vertices()
+                center = centers[i] if centers is not None else None
+                V = _vertices(P.A, P.b, center) if center is not None else None
+                V = P.vertices() if V is None else V
                 vals = V @ H.T
                 lo[i], hi[i] = vals.min(axis=0), vals.max(axis=0)
             else:
@@ -135,6 +137,47 @@ class _Tree:
         return len(self.leaf)
 
 
+def _linear(coefficients: Any, constant: float | None = None) -> str:
+    """Python source of ``sum_j c_j t_j (+ constant)``; zero coefficients kept so that NaN propagates."""
+    terms = " + ".join(f"{float(c)!r}*t{j}" for j, c in enumerate(coefficients))
+    return terms if constant is None else f"{terms} + {float(constant)!r}"
+
+
+def _compile_point(tree: _Tree, regions: tuple[Region, ...], n: int, tol: float) -> Callable[..., Any]:
+    """The tree as one generated Python function ``point(t0, .., t{n-1}) -> (k, u)``, ``(-1, None)`` outside.
+
+    Every node is an ``if`` on its hyperplane; every leaf checks its regions' rows (``<= b + tol``) and
+    returns the region index and its first move as a tuple. Plain float arithmetic, so a call costs
+    about a microsecond; NaN or infinite entries fail every row and give ``(-1, None)``.
+    """
+    lines = [f"def point({', '.join(f't{j}' for j in range(n))}):"]
+
+    def emit(node: int, depth: int) -> None:
+        pad = "    " * (depth + 1)
+        if tree.left[node] >= 0:
+            lines.append(f"{pad}if {_linear(tree.normal[node])} <= {float(tree.offset[node])!r}:")
+            emit(tree.left[node], depth + 1)
+            lines.append(f"{pad}else:")
+            emit(tree.right[node], depth + 1)
+            return
+        for k in tree.leaf[node]:
+            reg = regions[k]
+            rows = " and ".join(f"{_linear(a)} <= {float(b) + tol!r}" for a, b in zip(reg.polytope.A, reg.polytope.b))
+            law = ", ".join(_linear(g, o) for g, o in zip(reg.gain, reg.offset))
+            lines.append(f"{pad}if {rows}:")
+            lines.append(f"{pad}    return {k}, ({law},)")
+        lines.append(f"{pad}return -1, None")
+
+    if regions:
+        emit(0, 0)
+    else:
+        lines.append("    return -1, None")
+    namespace: dict[str, Any] = {}
+    exec(compile("\n".join(lines), "<explicit-mpc point location>", "exec"), namespace)  # noqa: S102 (our floats only)
+    point: Callable[..., Any] = namespace["point"]
+    return point
+
+
 class ExplicitMPC:
     """The explicit (piecewise-affine) form of a condensed LinearMPC, exact on a bounded parameter region.
 
@@ -153,7 +196,8 @@ class ExplicitMPC:
         most 6 entries). A merged region's ``active_set`` is that of its first constituent; ``solve``
         still reports the plan and active set of the unmerged critical region holding theta.
     location : {"tree", "sequential"}, default "tree"
-        Point location online: a binary search tree over region facets, or a search of the regions in turn.
+        Point location online: a binary search tree over region facets (compiled once into a Python
+        function of plain float comparisons), or a search of the regions in turn (one matrix product).
     progress : bool or callable, optional
         ``True`` prints a one-line progress count to stderr while the partition is built; a callable is
         called as ``progress(regions_found, regions_queued)``.
@@ -163,13 +207,18 @@ class ExplicitMPC:
     ``empc.regions`` holds :class:`Region` objects, ``u = gain @ theta + offset`` with theta from
     ``mpc.parameters(x, r=, u_prev=, v=)``. ``solve`` returns a :class:`Solution` whose ``message``
     names the region (``"explicit law, region k"``) and whose ``active_set`` is the region's; ``locate``
-    gives the region index alone (-1 outside the partition). Outside every region (the QP is infeasible
-    there, or theta lies outside the given region) ``solve`` returns status INFEASIBLE and ``empc(...)``
-    raises InfeasibleError. The controller keeps no state between calls.
+    gives the region index alone (-1 outside the partition); ``evaluate(theta)`` is the lean path from a
+    ready parameter vector to the move. Outside every region (the QP is infeasible there, or theta lies
+    outside the given region) ``solve`` returns status INFEASIBLE and ``empc(...)`` raises
+    InfeasibleError. Points within ``1e-8 (1 + max |theta| over the bound)`` of a region count as inside.
+    The controller keeps no state between calls. ``replace(**changes)`` takes this class's arguments and
+    the LinearMPC's (``horizon=``, ``weights=``, ...; those go to ``mpc.replace``) and builds a new law.
     """
 
-    __slots__ = ("mpc", "regions", "bound", "build_time", "location", "_critical", "_members", "_stack", "_tree",
-                 "_tol")
+    __slots__ = ("_args", "mpc", "regions", "bound", "build_time", "location", "_critical", "_members", "_stack",
+                 "_tree", "_tol", "_point", "_x_only")
+    _loop_state: tuple[str, ...] = ()  # no per-loop state (read by monte_carlo)
+    _args: dict[str, Any]
     mpc: LinearMPC
     regions: tuple[Region, ...]
     bound: Polytope
@@ -180,11 +229,15 @@ class ExplicitMPC:
     _stack: tuple[FloatArray, FloatArray, NDArray[np.intp]]
     _tree: _Tree
     _tol: float
+    _point: Callable[..., Any]
+    _x_only: bool
 
     @checked_keywords
     def __init__(self, mpc: LinearMPC, region: Polytope | None = None, *, parameter_region: Polytope | None = None,
                  merge: bool = False, location: str = "tree",
                  progress: bool | Callable[[int, int], None] | None = None) -> None:
+        args = dict(mpc=mpc, region=region, parameter_region=parameter_region, merge=merge, location=location,
+                    progress=progress)
         if not isinstance(mpc, LinearMPC):
             raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got {describe(mpc)}.")
         if mpc.formulation != "condensed":
@@ -213,19 +266,49 @@ class ExplicitMPC:
         A = np.vstack([r.polytope.A for r in regions]) if regions else np.zeros((0, bound.dim))
         b = np.concatenate([r.polytope.b for r in regions]) if regions else np.zeros(0)
         starts = np.cumsum([0] + [r.polytope.b.shape[0] for r in regions])[:-1].astype(np.intp)
-        tree = _Tree([r.polytope for r in regions], 1e-9)
-        fields = dict(mpc=mpc, regions=tuple(regions), bound=sol.bound, build_time=time.perf_counter() - start,
-                      location=location, _critical=sol.regions, _members=tuple(members), _stack=(A, b, starts),
-                      _tree=tree, _tol=1e-8)
+        centers: list[FloatArray | None] = ([cr.center for cr in sol.regions] if not merge
+                                            else [None] * len(regions))
+        tree = _Tree([r.polytope for r in regions], 1e-9, centers)
+        extent = sol.bound.support(np.vstack([np.eye(bound.dim), -np.eye(bound.dim)]))
+        tol = 1e-8 * (1.0 + float(np.max(np.abs(extent))))
+        fields = dict(_args=args, mpc=mpc, regions=tuple(regions), bound=sol.bound, location=location,
+                      _critical=sol.regions, _members=tuple(members), _stack=(A, b, starts), _tree=tree, _tol=tol,
+                      _x_only=bool(mpc.layout.size == mpc.nx))
         for name, value in fields.items():
             object.__setattr__(self, name, value)
+        object.__setattr__(self, "_point", _compile_point(tree, self.regions, bound.dim, tol))
+        object.__setattr__(self, "build_time", time.perf_counter() - start)
 
     def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{_OWNER} is immutable; build a new one for a changed design.")
+        raise AttributeError(f"{_OWNER} is immutable; use empc.replace(...) for a changed design.")
 
     def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle the computed partition (unpickling does not rebuild it)."""
-        return _restore, (tuple(getattr(self, name) for name in self.__slots__),)
+        """Pickle the computed partition (unpickling does not rebuild it; the compiled locator is regenerated)."""
+        return _restore, (tuple(getattr(self, name) for name in self.__slots__ if name != "_point"),)
+
+    def replace(self, **changes: Any) -> ExplicitMPC:
+        """A new ExplicitMPC with some arguments changed; the LinearMPC's own arguments go to ``mpc.replace``.
+
+        Parameters
+        ----------
+        **changes
+            ``mpc``, ``region``, ``parameter_region``, ``merge``, ``location``, ``progress``, or any
+            argument of :class:`LinearMPC` (``horizon=7``, ``weights=...``); the law is computed anew.
+
+        Returns
+        -------
+        ExplicitMPC
+        """
+        own = {k: v for k, v in changes.items() if k in self._args}
+        design = {k: v for k, v in changes.items() if k not in self._args}
+        args = {**self._args, **own}
+        if design:  # an unknown name raises UnknownParameterError in LinearMPC.__init__
+            mpc = args["mpc"]
+            if not isinstance(mpc, LinearMPC):
+                raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got "
+                                            f"{describe(mpc)}.")
+            args["mpc"] = mpc.replace(**design)
+        return ExplicitMPC(**args)
 
     # -- views used by simulate and friends ---------------------------------------------------------
     @property
@@ -280,24 +363,15 @@ class ExplicitMPC:
 
     # -- point location ------------------------------------------------------------------------------
     def _locate(self, theta: FloatArray, method: str) -> int:
-        tol = self._tol * (1.0 + float(np.abs(theta).max(initial=0.0)))
         if method == "sequential":
             A, b, starts = self._stack
             if not starts.size:
                 return -1
             worst = np.maximum.reduceat(A @ theta - b, starts)
-            hit = np.flatnonzero(worst <= tol)
+            hit = np.flatnonzero(worst <= self._tol)
             return int(hit[0]) if hit.size else -1
-        tree = self._tree
-        node = 0
-        left, right, normal, offset = tree.left, tree.right, tree.normal, tree.offset
-        while left[node] >= 0:
-            node = left[node] if normal[node] @ theta <= offset[node] else right[node]
-        for k in tree.leaf[node]:
-            P = self.regions[k].polytope
-            if np.all(P.A @ theta - P.b <= tol):
-                return int(k)
-        return -1
+        k: int = self._point(*theta.tolist())[0]
+        return k
 
     def _member(self, k: int, theta: FloatArray) -> int:
         """The critical region (index into the unmerged partition) of region ``k`` that holds theta."""
@@ -325,6 +399,48 @@ class ExplicitMPC:
         how = self.location if method is None else as_choice(method, "method", owner=f"{_OWNER}.locate",
                                                              choices=("tree", "sequential"))
         return self._locate(self.mpc._theta(x, r, u_prev, v), how)
+
+    def evaluate(self, theta: Any) -> FloatArray:
+        """The move at a ready parameter vector: the lean per-step path (about a microsecond of lookup).
+
+        Parameters
+        ----------
+        theta : ndarray (n_theta,) of float
+            ``mpc.parameters(x, r=, u_prev=, v=)``, or theta assembled by the caller in ``mpc.layout``'s
+            order. Only the length is checked (and NaN, on the failure path).
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+            ``gain @ theta + offset`` of the region holding theta (found by the compiled tree, whatever
+            ``location`` says).
+
+        Raises
+        ------
+        InfeasibleError
+            Outside every region.
+        DimensionError, InvalidParameterError
+            theta of the wrong length, or not finite.
+        """
+        try:
+            k, u = self._point(*theta.tolist())
+        except (TypeError, AttributeError):  # wrong length, or not an ndarray
+            arr = np.asarray(theta, dtype=np.float64)
+            if arr.shape != (self.bound.dim,):
+                raise DimensionError(f"theta of {_OWNER}.evaluate must have shape ({self.bound.dim},) "
+                                     f"(mpc.layout: {self.layout}); got {arr.shape}.") from None
+            k, u = self._point(*arr.tolist())
+        if k < 0:
+            self._outside(np.asarray(theta, dtype=np.float64), "evaluate")
+        return np.array(u)
+
+    def _outside(self, theta: FloatArray, where: str) -> None:
+        """Raise for a theta outside every region: InvalidParameterError if not finite, else InfeasibleError."""
+        if not np.all(np.isfinite(theta)):
+            raise InvalidParameterError(f"theta of {_OWNER}.{where} must be finite; got {describe(theta)}.")
+        raise InfeasibleError(f"theta = {np.array2string(theta, precision=4)} lies outside every region of the "
+                              "explicit law (the QP is infeasible there, or theta is outside the region the law "
+                              "was computed on).")
 
     # -- per-step path ------------------------------------------------------------------------------
     def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
@@ -387,13 +503,19 @@ class ExplicitMPC:
         """
         if unknown:
             reject_keywords(f"{_OWNER}.__call__", unknown)
+        if self._x_only and r is None and u_prev is None and v is None and self.location == "tree":
+            xa = np.asarray(x, dtype=np.float64)  # theta = x: no assembly; bad input falls through to _theta
+            if xa.shape == (self.bound.dim,):
+                k, u = self._point(*xa.tolist())
+                if k >= 0:
+                    return np.array(u)
         theta = self.mpc._theta(x, r, u_prev, v)
         k = self._locate(theta, self.location)
         if k < 0:
             self.solve(x, r=r, u_prev=u_prev, v=v).raise_for_status()
         reg = self.regions[k]
-        u: FloatArray = reg.gain @ theta + reg.offset
-        return u
+        move: FloatArray = reg.gain @ theta + reg.offset
+        return move
 
     # -- figures ------------------------------------------------------------------------------------
     def plot(self, ax: Any = None, *, trajectory: Any = None, fixed: Any = None, alpha: float = 0.8) -> Any:
@@ -457,8 +579,9 @@ class ExplicitMPC:
 
 def _restore(values: tuple[Any, ...]) -> ExplicitMPC:
     obj = ExplicitMPC.__new__(ExplicitMPC)
-    for name, value in zip(ExplicitMPC.__slots__, values):
+    for name, value in zip([n for n in ExplicitMPC.__slots__ if n != "_point"], values):
         object.__setattr__(obj, name, value)
+    object.__setattr__(obj, "_point", _compile_point(obj._tree, obj.regions, obj.bound.dim, obj._tol))
     return obj
 
 

@@ -9,10 +9,14 @@ For an active set ``A`` with linearly independent rows ``G_A`` the KKT condition
     z(theta)      = -H^-1 (f0 + F' theta + G_A' lambda(theta)),
 
 and the critical region is ``{theta in Theta : G_i z(theta) <= W_i + S_i theta (i inactive),
-lambda_i(theta) >= 0 (i active inequality)}``. Regions are found by exploring across facets
-(Tondel, Johansen, Bemporad 2003; Spjotvold et al. 2006): every facet of a region is covered by
-stepping a short distance across it from the Chebyshev centre of the still-uncovered part of the
-facet and solving the QP there. Rows that hold with equality at the optimum but are linearly
+lambda_i(theta) >= 0 (i active inequality)}`` (Chebyshev ball and redundancy removal by DAQP).
+Regions are found by exploring across facets (Tondel, Johansen, Bemporad 2003; Spjotvold et al.
+2006). For theta of at most 4 entries a facet is first crossed at the centroid of its vertices, with
+the neighbour's active set guessed from the facet's row (an inactive row joins, or an active row
+with a vanishing multiplier leaves) and accepted only if its region holds the stepped point; that
+settles the facet when the neighbour holds all of the facet's vertices. Otherwise every facet is
+covered by stepping a short distance across it from the Chebyshev centre of the still-uncovered
+part of the facet and solving the QP there. Rows that hold with equality at the optimum but are linearly
 dependent (duplicates, degenerate vertices) or weakly active are resolved by trying linearly
 independent subsets until the region is full-dimensional and holds the point; lower-dimensional
 regions are never kept.
@@ -27,9 +31,11 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import daqp
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
+from scipy.spatial import HalfspaceIntersection, QhullError
 
 from ..errors import DimensionError, InvalidParameterError, RecedeWarning
 from ..qp import ParametricQP, Status, make_backend, solve_lp
@@ -165,13 +171,14 @@ class _Solver:
         bb = np.concatenate([bound.b, pb]) if pb.size else bound.b
         self.bound = Polytope(Ab, bb).minimal()
         self.regions: list[CriticalRegion] = []
+        self.keys: list[tuple[int, ...]] = []  # active set (rows of _Rows) of each region
         self.seen: dict[tuple[int, ...], int] = {}
+        self.origin: dict[tuple[int, ...], NDArray[np.intp]] = {}  # per active set: where each region row comes from
         self.qp_solves = 0
         self.unresolved = 0  # facet pieces given up on (no full-dimensional region found there)
         # stacked region rows for fast "already covered?" checks
         self._stack_A: list[FloatArray] = []
         self._stack_b: list[FloatArray] = []
-        self._owner: list[NDArray[np.intp]] = []
         self._cached: tuple[FloatArray, FloatArray, NDArray[np.intp]] | None = None
 
     # -- laws ----------------------------------------------------------------------------------
@@ -200,29 +207,39 @@ class _Solver:
             return None
         Fz, gz, Fl, gl = laws
         r = self.rows
-        inactive = np.setdiff1d(np.arange(r.G.shape[0]), np.array(act, dtype=np.intp))
+        n_rows = r.G.shape[0]
+        is_active = np.zeros(n_rows, dtype=bool)
+        is_active[list(act)] = True
+        inactive = np.flatnonzero(~is_active)
         # primal: G_i (Fz th + gz) <= W_i + S_i th
-        A1 = r.G[inactive] @ Fz - r.S[inactive]
-        b1 = r.W[inactive] - r.G[inactive] @ gz
+        Gi = r.G[inactive]
+        A1 = Gi @ Fz - r.S[inactive]
+        b1 = r.W[inactive] - Gi @ gz
         ineq = [k for k, i in enumerate(act) if not r.eq[i]]
-        A2 = -Fl[ineq]
-        b2 = gl[ineq]
-        A = np.vstack([A1, A2, self.bound.A])
-        b = np.concatenate([b1, b2, self.bound.b])
+        A = np.vstack([A1, -Fl[ineq], self.bound.A])
+        b = np.concatenate([b1, gl[ineq], self.bound.b])
+        # where each row comes from: row i + 1 (primal, crossing adds i), -(i + 1) (lambda_i >= 0,
+        # crossing drops i), 0 (the bound)
+        origin = np.concatenate([inactive + 1, -np.array(act, dtype=np.intp)[ineq] - 1,
+                                 np.zeros(self.bound.b.shape[0], dtype=np.intp)])
         # rows with no theta dependence either hold (drop) or make the region empty
-        norms = np.linalg.norm(A, axis=1)
+        norms = np.sqrt(np.einsum("ij,ij->i", A, A))
         const = norms <= 1e-10 * max(1.0, float(np.abs(b).max(initial=0.0)))
         if np.any(b[const] < -self.tol):
             return None
-        A, b = A[~const], b[~const]
-        P = Polytope(A, b)
-        try:
-            center, radius = P.chebyshev_center()
-        except Exception:  # empty (InfeasibleError)
-            return None
-        if not np.isfinite(radius) or radius <= self.tol:
-            return None
-        P = P.minimal()
+        live = np.flatnonzero(~const)
+        A, b, norms, origin = A[live], b[live], norms[live], origin[live]
+        A, b = A / norms[:, None], b / norms
+        first = _unique_rows(A, b)
+        if first is not None:
+            A, b, origin = A[first], b[first], origin[first]
+        ball = _ball(A, b)
+        if ball is None or ball[1] <= self.tol:
+            return None  # empty or lower-dimensional
+        center, radius = ball
+        keep = np.asarray(daqp.minrep(A, b)) == 0  # DAQP's redundancy removal: 1 = redundant (inputs untouched)
+        P = Polytope(A[keep], b[keep])
+        self.origin[tuple(act)] = origin[keep]
         qp = self.qp
         # value: 1/2 (Fz th + gz)' H (Fz th + gz) + (f0 + F' th)'(Fz th + gz)
         Q = Fz.T @ self.H @ Fz + qp.F @ Fz + Fz.T @ qp.F.T
@@ -296,15 +313,15 @@ class _Solver:
         key = act
         if key in self.seen:
             old = self.regions[self.seen[key]]
-            return old if old.polytope.contains(theta, tol=1e-7) else None
+            return old if _inside(old.polytope, theta, 1e-7) else None
         reg = self.region(act)
-        if reg is None or not reg.polytope.contains(theta, tol=1e-7):
+        if reg is None or not _inside(reg.polytope, theta, 1e-7):
             return None
         self.seen[key] = len(self.regions)
+        self.keys.append(key)
         self.regions.append(reg)
         self._stack_A.append(reg.polytope.A)
         self._stack_b.append(reg.polytope.b)
-        self._owner.append(np.full(reg.polytope.b.shape[0], len(self.regions) - 1, dtype=np.intp))
         self._cached = None
         return reg
 
@@ -313,38 +330,87 @@ class _Solver:
         if not self.regions:
             return -1
         if self._cached is None:
-            self._cached = (np.vstack(self._stack_A), np.concatenate(self._stack_b), np.concatenate(self._owner))
-        A, b, owner = self._cached
-        viol = A @ theta - b
-        worst = np.full(len(self.regions), -np.inf)
-        np.maximum.at(worst, owner, viol)
-        hit = np.flatnonzero(worst <= tol)
+            starts = np.cumsum([0] + [a.shape[0] for a in self._stack_A[:-1]]).astype(np.intp)
+            self._cached = (np.vstack(self._stack_A), np.concatenate(self._stack_b), starts)
+        A, b, starts = self._cached
+        hit = np.flatnonzero(np.maximum.reduceat(A @ theta - b, starts) <= tol)
         return int(hit[0]) if hit.size else -1
+
+
+_BIG = 1e30  # DAQP's infinity
+
+
+def _inside(P: Polytope, theta: FloatArray, tol: float) -> bool:
+    """``P.contains(theta, tol)`` without the input checks (theta is ours)."""
+    return bool(np.all(P.A @ theta <= P.b + tol))
+
+
+def _unique_rows(A: FloatArray, b: FloatArray) -> NDArray[np.intp] | None:
+    """Indices of the unit-norm rows to keep, one per distinct row (the tightest ``b``); None if all are distinct."""
+    m = A.shape[0]
+    if m <= 1:
+        return None
+    same = np.triu(A @ A.T >= 1.0 - 1e-12, 1)
+    if not same.any():
+        return None
+    keep = np.ones(m, dtype=bool)
+    for i, j in zip(*np.nonzero(same)):
+        if keep[i] and keep[j]:
+            keep[j if b[i] <= b[j] else i] = False
+    return np.flatnonzero(keep)
+
+
+def _ball(A: FloatArray, b: FloatArray, a_eq: FloatArray | None = None, b_eq: float = 0.0
+          ) -> tuple[FloatArray, float] | None:
+    """Chebyshev centre and radius of ``{A theta <= b}`` (within ``a_eq' theta = b_eq`` if given); None if empty.
+
+    One small dense LP, solved by DAQP (proximal-point LP, tens of microseconds); a status other than
+    optimal or infeasible, or an answer that fails the feasibility check, is solved again by HiGHS.
+    The radius is capped at 1e6.
+    """
+    m, n = A.shape
+    k = m if a_eq is None else m + 1
+    M = np.empty((k, n + 1))
+    M[:m, :n] = A
+    upper = np.empty(n + 1 + k)
+    lower = np.empty(n + 1 + k)
+    upper[:n], lower[:n] = _BIG, -_BIG
+    upper[n], lower[n] = 1e6, 0.0
+    upper[n + 1:n + 1 + m], lower[n + 1:n + 1 + m] = b, -_BIG
+    sense = np.zeros(n + 1 + k, dtype=np.int32)
+    if a_eq is None:
+        M[:m, n] = np.sqrt(np.einsum("ij,ij->i", A, A))
+    else:  # the ball within the hyperplane: row norms of the projection onto it
+        proj = A - np.outer(A @ a_eq, a_eq) / float(a_eq @ a_eq)
+        M[:m, n] = np.sqrt(np.einsum("ij,ij->i", proj, proj))
+        M[m, :n], M[m, n] = a_eq, 0.0
+        upper[-1] = lower[-1] = b_eq
+        sense[-1] = 5  # equality
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    x, _, flag, _ = daqp.solve(None, cost, M, upper, lower, sense, eps_prox=1e-2)
+    if flag == -1:
+        return None
+    scale = 1e-8 * (1.0 + float(np.abs(b).max(initial=0.0)))
+    if flag == 1 and np.all(M[:m] @ x <= b + scale) and (a_eq is None or abs(a_eq @ x[:n] - b_eq) <= scale):
+        return x[:n], float(x[n])
+    res = solve_lp(cost, M[:m], b, bounds=(np.append(np.full(n, -np.inf), 0.0), np.append(np.full(n, np.inf), 1e6)),
+                   A_eq=None if a_eq is None else M[m:], b_eq=None if a_eq is None else [b_eq])
+    if res.status is not Status.OPTIMAL:
+        return None
+    return res.x[:n], float(res.x[n])
 
 
 def _facet_center(A: FloatArray, b: FloatArray, i: int, extra: list[tuple[FloatArray, float]]
                   ) -> tuple[FloatArray, float] | None:
     """Chebyshev centre (within the hyperplane ``A_i theta = b_i``) of the facet piece."""
-    a = A[i]
-    others = [j for j in range(A.shape[0]) if j != i]
-    rows = [A[j] for j in others] + [e[0] for e in extra]
-    rhs = [b[j] for j in others] + [e[1] for e in extra]
-    n = A.shape[1]
-    if rows:
-        R = np.array(rows)
-        proj = R - np.outer(R @ a, a)
-        norms = np.linalg.norm(proj, axis=1)
-        Aub = np.column_stack([R, norms])
-        bub = np.array(rhs)
+    others = np.arange(A.shape[0]) != i
+    if extra:
+        R = np.vstack([A[others], np.array([e[0] for e in extra])])
+        rhs = np.concatenate([b[others], [e[1] for e in extra]])
     else:
-        Aub, bub = np.zeros((0, n + 1)), np.zeros(0)
-    cost = np.zeros(n + 1)
-    cost[-1] = -1.0
-    res = solve_lp(cost, Aub, bub, bounds=(np.r_[np.full(n, -np.inf), 0.0], np.r_[np.full(n, np.inf), 1e6]),
-                   A_eq=np.r_[a, 0.0][None, :], b_eq=[b[i]])
-    if res.status is not Status.OPTIMAL:
-        return None
-    return res.x[:n], float(res.x[n])
+        R, rhs = A[others], b[others]
+    return _ball(R, rhs, A[i], float(b[i]))
 
 
 def solve_mpqp(qp: ParametricQP, bound: Polytope, *, tol: float = 1e-8, step: float = 1e-6,
@@ -402,10 +468,14 @@ def solve_mpqp(qp: ParametricQP, bound: Polytope, *, tol: float = 1e-8, step: fl
         reg = solver.regions[k]
         A, b = reg.polytope.A, reg.polytope.b
         before = len(solver.regions)
+        V = _vertices(A, b, reg.center) if A.shape[1] <= _VERTEX_DIM else None
+        act = solver.keys[k]
+        origin = solver.origin[act]
         for i in range(A.shape[0]):
-            if _on_bound(A[i], b[i], solver.bound):
+            if origin[i] == 0 and _on_bound(A[i], b[i], solver.bound):
                 continue
-            _cover_facet(solver, A, b, i, step)
+            if V is None or not _cross_at_centroid(solver, act, origin[i], A, b, V, i, step):
+                _cover_facet(solver, A, b, i, step)
         queue.extend(range(before, len(solver.regions)))
         done += 1
         if len(solver.regions) > max_regions:
@@ -424,7 +494,8 @@ def _seed(solver: _Solver) -> CriticalRegion | None:
     r, bound = solver.rows, solver.bound
     n, nz = bound.dim, r.G.shape[1]
     # Chebyshev centre in theta of {(theta, z) : G z - S theta <= W, theta in bound}
-    Aineq = np.vstack([np.column_stack([-r.S[~r.eq], r.G[~r.eq]]), np.column_stack([bound.A, np.zeros((bound.A.shape[0], nz))])])
+    Aineq = np.vstack([np.column_stack([-r.S[~r.eq], r.G[~r.eq]]),
+                       np.column_stack([bound.A, np.zeros((bound.A.shape[0], nz))])])
     bineq = np.concatenate([r.W[~r.eq], bound.b])
     norms = np.linalg.norm(Aineq[:, :n], axis=1)
     Aeq = np.column_stack([-r.S[r.eq], r.G[r.eq], np.zeros(int(r.eq.sum()))]) if r.eq.any() else None
@@ -448,13 +519,73 @@ def _seed(solver: _Solver) -> CriticalRegion | None:
 
 def _on_bound(a: FloatArray, b: float, bound: Polytope) -> bool:
     """True when the facet ``a' theta <= b`` is (a facet of) the parameter bound."""
-    A, bb = bound.A, bound.b
-    na = np.linalg.norm(a)
-    for j in range(A.shape[0]):
-        nj = np.linalg.norm(A[j])
-        if np.allclose(A[j] / nj, a / na, atol=1e-9) and abs(bb[j] / nj - b / na) <= 1e-9 * (1 + abs(b / na)):
-            return True
-    return False
+    nb = np.linalg.norm(bound.A, axis=1)
+    na = float(np.linalg.norm(a))
+    same = np.abs(bound.A / nb[:, None] - a / na).max(axis=1) <= 1e-9
+    return bool(np.any(same & (np.abs(bound.b / nb - b / na) <= 1e-9 * (1 + abs(b / na)))))
+
+
+_VERTEX_DIM = 4  # up to this theta dimension, facets are first crossed at the centroid of their vertices
+
+
+def _vertices(A: FloatArray, b: FloatArray, center: FloatArray) -> FloatArray | None:
+    """Vertices of the bounded region ``{A theta <= b}`` from its Chebyshev centre (None if Qhull fails)."""
+    if A.shape[1] == 1:
+        a = A[:, 0]
+        return np.array([[np.max(b[a < 0] / a[a < 0])], [np.min(b[a > 0] / a[a > 0])]])
+    if A.shape[1] == 2:  # irredundant rows of a polygon: consecutive normals (by angle) meet at the vertices
+        order = np.argsort(np.arctan2(A[:, 1], A[:, 0]))
+        P, q = A[order], b[order]
+        P2, q2 = np.roll(P, -1, axis=0), np.roll(q, -1)
+        det = P[:, 0] * P2[:, 1] - P[:, 1] * P2[:, 0]
+        if np.any(det <= 1e-12):
+            return None
+        return np.column_stack([(q * P2[:, 1] - q2 * P[:, 1]) / det, (P[:, 0] * q2 - P2[:, 0] * q) / det])
+    try:
+        return np.asarray(HalfspaceIntersection(np.column_stack([A, -b]), center).intersections)
+    except QhullError:
+        return None
+
+
+def _cross_at_centroid(solver: _Solver, act: tuple[int, ...], origin: int, A: FloatArray, b: FloatArray,
+                       V: FloatArray, i: int, step: float) -> bool:
+    """Cover facet ``i`` of the region of ``act`` by one step from the centroid of the facet's vertices.
+
+    The neighbour is first guessed from where the facet comes from (a primal row becomes active, or an
+    active row with a vanishing multiplier leaves the set) and accepted only if its region holds the
+    stepped point; otherwise the QP is solved there. True when the region found holds every vertex
+    of the facet (so the whole facet), or when the step leaves the feasible set (then, by convexity,
+    the whole facet is on its boundary). False leaves the facet to :func:`_cover_facet` (it borders
+    several regions, or a degenerate case).
+    """
+    n = A.shape[1]
+    scale = 1.0 + float(np.abs(V).max())
+    on = np.abs(V @ A[i] - b[i]) <= 1e-9 * scale
+    if np.count_nonzero(on) < n:
+        return False
+    Vi = V[on]
+    theta = Vi.mean(axis=0) + step * scale * A[i]
+    if not _inside(solver.bound, theta, 0.0):
+        return False
+    k = solver.covering(theta)
+    if k >= 0:
+        reg = solver.regions[k]
+    else:
+        guess: CriticalRegion | None = None
+        if origin > 0:
+            guess = solver._accept(tuple(sorted(act + (int(origin) - 1,))), theta)
+        elif origin < 0:
+            guess = solver._accept(tuple(j for j in act if j != -int(origin) - 1), theta)
+        if guess is None:
+            found = solver.region_at(theta)
+            if found is False:
+                return True
+            if not isinstance(found, CriticalRegion):
+                return False
+            guess = found
+        reg = guess
+    P = reg.polytope
+    return bool(np.all(Vi @ P.A.T <= P.b + 1e-7 * scale))
 
 
 def _cover_facet(solver: _Solver, A: FloatArray, b: FloatArray, i: int, step: float) -> None:
@@ -471,7 +602,7 @@ def _cover_facet(solver: _Solver, A: FloatArray, b: FloatArray, i: int, step: fl
         point, rad = fc
         eps = min(step * (1.0 + float(np.abs(point).max())), 0.5 * rad)
         theta = point + eps * a
-        if not solver.bound.contains(theta, tol=0.0):
+        if not _inside(solver.bound, theta, 0.0):
             continue
         k = solver.covering(theta)
         if k < 0:

@@ -14,7 +14,7 @@ from .._validate import as_int, checked_keywords, describe
 from ..errors import InvalidParameterError
 from ..qp import Status
 from ..sets import Polytope
-from ._controller import _Predictor, reject_keywords
+from ._controller import _Predictor, rebuild_controller, reject_keywords
 from ._explicit import parameter_bound
 from ._linear import LinearMPC
 from ._mpqp import CriticalRegion, _Solver
@@ -45,8 +45,9 @@ class PartialEnumerationMPC:
     cached critical regions. On a hit the region's affine law gives the plan, with no QP; on a miss the QP is
     solved, the critical region of its active set is computed (the same construction as
     :class:`ExplicitMPC`) and added to the table, evicting the least recently used region beyond
-    ``max_regions`` (one QP solve per miss). The moves equal ``mpc``'s (to solver tolerance) wherever the QP is feasible; where it is
-    not, ``solve`` returns the QP's own result (status INFEASIBLE, or the fallback of ``on_failure``).
+    ``max_regions`` (one QP solve per miss). The moves equal ``mpc``'s (to solver tolerance) wherever the QP
+    is feasible; where it is not, ``solve`` returns the QP's own result (status INFEASIBLE, or the fallback of
+    ``on_failure``). ``__call__`` on a hit returns the cached law's first move without building a Solution.
 
     Parameters
     ----------
@@ -61,11 +62,15 @@ class PartialEnumerationMPC:
 
     Notes
     -----
-    The table lives in the controller (it learns along the loop); ``statistics`` reports hits, misses, QP
-    solves, evictions and the table size. ``replace()`` is not offered: build a new one for a fresh table.
+    The table lives in the controller (it learns along the loop, the controller's only per-loop state);
+    ``statistics`` reports hits, misses, QP solves, evictions and the table size. ``replace(**changes)``
+    takes this class's arguments and the LinearMPC's (those go to ``mpc.replace``) and starts with an
+    empty table; pickling does the same (the table is not shipped).
     """
 
-    __slots__ = ("mpc", "bound", "max_regions", "_solver", "_table")
+    __slots__ = ("_args", "mpc", "bound", "max_regions", "_solver", "_table")
+    _loop_state: tuple[str, ...] = ("_table",)  # per-loop state, reset between Monte Carlo runs
+    _args: dict[str, Any]
     mpc: LinearMPC
     bound: Polytope
     max_regions: int
@@ -81,12 +86,39 @@ class PartialEnumerationMPC:
         size = as_int(max_regions, "max_regions", owner=_OWNER, minimum=1)
         bound = parameter_bound(mpc, region, parameter_region, _OWNER)
         solver = _Solver(mpc.qp, bound, 1e-8)
-        for name, value in dict(mpc=mpc, bound=solver.bound, max_regions=size, _solver=solver,
+        args = dict(mpc=mpc, region=region, parameter_region=parameter_region, max_regions=max_regions)
+        for name, value in dict(_args=args, mpc=mpc, bound=solver.bound, max_regions=size, _solver=solver,
                                 _table=_Table()).items():
             object.__setattr__(self, name, value)
 
     def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{_OWNER} is immutable apart from its table; build a new one for a changed design.")
+        raise AttributeError(f"{_OWNER} is immutable apart from its table; use replace(...) for a changed design.")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the constructor arguments: unpickling gives a fresh controller with an empty table."""
+        return rebuild_controller, (type(self), self._args)
+
+    def replace(self, **changes: Any) -> PartialEnumerationMPC:
+        """A new controller (empty table) with some arguments changed; LinearMPC arguments go to ``mpc.replace``.
+
+        Parameters
+        ----------
+        **changes
+            ``mpc``, ``region``, ``parameter_region``, ``max_regions``, or any argument of :class:`LinearMPC`.
+
+        Returns
+        -------
+        PartialEnumerationMPC
+        """
+        own = {k: v for k, v in changes.items() if k in self._args}
+        design = {k: v for k, v in changes.items() if k not in self._args}
+        args = {**self._args, **own}
+        if design:  # an unknown name raises UnknownParameterError in LinearMPC.__init__
+            if not isinstance(args["mpc"], LinearMPC):
+                raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a condensed LinearMPC; got "
+                                            f"{describe(args['mpc'])}.")
+            args["mpc"] = args["mpc"].replace(**design)
+        return PartialEnumerationMPC(**args)
 
     nx = property(lambda self: self.mpc.nx, doc="Length of the state solve expects.")
     nu = property(lambda self: self.mpc.nu, doc="Number of inputs.")
@@ -112,12 +144,10 @@ class PartialEnumerationMPC:
             regs = list(t.regions.values())
             A = np.vstack([r.polytope.A for r in regs])
             b = np.concatenate([r.polytope.b for r in regs])
-            owner = np.concatenate([np.full(r.polytope.b.shape[0], k, dtype=np.intp) for k, r in enumerate(regs)])
-            t.stack = (A, b, owner, regs)
-        A, b, owner, regs = t.stack
-        worst = np.full(len(regs), -np.inf)
-        np.maximum.at(worst, owner, A @ theta - b)
-        hit = np.flatnonzero(worst <= 1e-9 * (1.0 + np.abs(b).max()))
+            starts = np.cumsum([0] + [r.polytope.b.shape[0] for r in regs[:-1]]).astype(np.intp)
+            t.stack = (A, b + 1e-9 * (1.0 + np.abs(b).max()), starts, regs)
+        A, b, starts, regs = t.stack
+        hit = np.flatnonzero(np.maximum.reduceat(A @ theta - b, starts) <= 0.0)
         return regs[int(hit[0])] if hit.size else None
 
     def _remember(self, cr: CriticalRegion) -> None:
@@ -184,6 +214,15 @@ class PartialEnumerationMPC:
         """The move at ``x`` (see :meth:`solve`); raises InfeasibleError / SolverError as the MPC would."""
         if unknown:
             reject_keywords(f"{_OWNER}.__call__", unknown)
+        theta = self.mpc._theta(x, r, u_prev, v)
+        cr = self._lookup(theta)
+        if cr is not None:  # a hit: the first move of the cached law, no Solution built
+            t = self._table
+            t.hits += 1
+            t.regions.move_to_end(cr.sides)
+            first = self.mpc._u_index[0]
+            move: FloatArray = cr.F[first] @ theta + cr.g[first]
+            return move
         sol = self.solve(x, r=r, u_prev=u_prev, v=v)
         if not sol.usable:
             sol.raise_for_status()
