@@ -38,6 +38,9 @@ PUBLIC_CALLABLES = [
     rc.NonlinearMPC.solve, rc.NonlinearMPC.__call__, rc.examples.quadcopter, rc.examples.quadcopter_system,
     rc.AdaptiveRobustMPC, rc.AdaptiveTighteningMPC, rc.examples.planar_drone, rc.examples.planar_drone_plant,
     rc.examples.PlanarDrone.simulate, rc.examples.PlanarDrone.true_parameters,
+    rc.DCTubeMPC, rc.DCTubeMPC.solve, rc.DCTubeMPC.__call__, rc.DCTubeMPC.solve_tube, rc.systems.fit_dc_polynomial,
+    rc.systems.dc_split, rc.systems.fit_dc_network, rc.systems.DCDynamics, rc.examples.bioreactor,
+    rc.examples.quadcopter_dc,
 ]
 
 

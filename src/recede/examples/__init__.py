@@ -17,8 +17,12 @@ double_integrator_plant, tracking_plant, afti16_plant, dc_servo_plant
                          the plants alone
 quadcopter               the notes' planar quadcopter: velocities and pitch to zero by NonlinearMPC
                          (modes "sqp", "rti", "ltv"); ``quadcopter_system`` the NonlinearSystem alone
-planar_drone             the notes' planar drone on a windy day: adaptive robust MPC vs tube MPC under unknown
-                         wind drag (``PlanarDrone``, ``planar_drone_plant``, ``DragFeatures``)
+planar_drone             the notes' planar drone on a windy day: adaptive robust MPC, adaptive tightening MPC and
+                         tube MPC under unknown wind drag (``PlanarDrone``, ``planar_drone_plant``,
+                         ``DragFeatures``); ``windy_planar_drone`` the same as an Example
+bioreactor               the fed-batch bioreactor with DC-TMPC and set-membership estimation
+                         (``BioreactorExample``, ``BioreactorPlant``); ``bioreactor_comparison`` as an Example
+quadcopter_dc            the quadcopter's velocity/pitch dynamics under DC-TMPC on a DC polynomial model
 EXAMPLES                 name -> example function
 """
 
@@ -28,34 +32,26 @@ from collections.abc import Callable, Mapping
 from types import MappingProxyType
 
 from ._afti16 import afti16, afti16_plant
+from ._bioreactor import BioreactorExample, BioreactorPlant, bioreactor, bioreactor_comparison
+from ._dc_quadcopter import quadcopter_dc
 from ._dc_servo import dc_servo, dc_servo_plant
 from ._double_integrator import double_integrator, double_integrator_plant
 from ._example import Example
-from ._quadcopter import quadcopter, quadcopter_system
 from ._pid_matching import PIDMatching, pid_gain, pid_matching, pid_matching_plant
+from ._planar_drone import DragFeatures, PlanarDrone, planar_drone, planar_drone_plant, windy_planar_drone
+from ._quadcopter import quadcopter, quadcopter_system
 from ._tracking import tracking, tracking_plant
 
 __all__ = [
-    "Example",
-    "double_integrator",
-    "tracking",
-    "afti16",
-    "dc_servo",
-    "double_integrator_plant",
-    "tracking_plant",
-    "afti16_plant",
-    "dc_servo_plant",
-    "EXAMPLES",
-    "pid_matching",
-    "pid_matching_plant",
-    "pid_gain",
-    "PIDMatching",
-    "quadcopter",
-    "quadcopter_system",
+    "Example", "EXAMPLES",
+    "double_integrator", "tracking", "afti16", "dc_servo",
+    "double_integrator_plant", "tracking_plant", "afti16_plant", "dc_servo_plant",
+    "pid_matching", "pid_matching_plant", "pid_gain", "PIDMatching",
+    "quadcopter", "quadcopter_system",
+    "planar_drone", "planar_drone_plant", "PlanarDrone", "DragFeatures", "windy_planar_drone",
+    "bioreactor", "bioreactor_comparison", "BioreactorExample", "BioreactorPlant", "quadcopter_dc",
 ]
 
-from ._planar_drone import DragFeatures, PlanarDrone, planar_drone, planar_drone_plant, windy_planar_drone  # noqa: E402
-__all__ += ["planar_drone", "planar_drone_plant", "PlanarDrone", "DragFeatures", "windy_planar_drone"]
 EXAMPLES: Mapping[str, Callable[..., Example]] = MappingProxyType({
     "double_integrator": double_integrator,
     "tracking": tracking,
@@ -63,4 +59,5 @@ EXAMPLES: Mapping[str, Callable[..., Example]] = MappingProxyType({
     "dc_servo": dc_servo,
     "quadcopter": quadcopter,
     "planar_drone": windy_planar_drone,
+    "bioreactor": bioreactor_comparison,
 })

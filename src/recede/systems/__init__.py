@@ -12,13 +12,23 @@ LogicRows, implication, equivalence, exactly_one, product, domain_rows
                HYSDEL-style logic as big-M inequality rows (LP-derived constants)
 NonlinearSystem  ``x+ = F(x, u)``, ``y = h(x, u)`` from callables or CasADi (RK4, collocation or discrete);
                CasADi Jacobians, ``linearize`` about a point or a trajectory
+DCModel        what DCTubeMPC needs of a model ``f = g - h`` (g, h convex): value, parts, Jacobians;
+               DCDynamics, DCCombination, DCStack, ParametricDC, QuadraticOverLinear compose them
+PolynomialDC   a fitted polynomial split into convex parts by SDP (fit_dc_polynomial, dc_split, monomials)
+DCNetwork      a difference-of-convex ReLU network trained by L-BFGS-B (fit_dc_network)
 """
 
+from ._dc import DCCombination, DCDynamics, DCModel, DCStack, ParametricDC, QuadraticOverLinear
+from ._dc_fit import DCNetwork, PolynomialDC, dc_split, fit_dc_network, fit_dc_polynomial, monomials
+from ._hybrid import MLDSystem, PWASystem
 from ._linear import LinearSystem
+from ._logic import LogicRows, domain_rows, equivalence, exactly_one, implication, product
 from ._nonlinear import NonlinearSystem
 from ._scaling import Scaling, scale
-from ._hybrid import MLDSystem, PWASystem
-from ._logic import LogicRows, domain_rows, equivalence, exactly_one, implication, product
 
-__all__ = ["LinearSystem", "scale", "Scaling", "PWASystem", "MLDSystem", "LogicRows", "implication", "equivalence",
-           "exactly_one", "product", "domain_rows", "NonlinearSystem"]
+__all__ = [
+    "LinearSystem", "scale", "Scaling", "NonlinearSystem",
+    "PWASystem", "MLDSystem", "LogicRows", "implication", "equivalence", "exactly_one", "product", "domain_rows",
+    "DCModel", "DCDynamics", "DCCombination", "DCStack", "ParametricDC", "QuadraticOverLinear",
+    "PolynomialDC", "fit_dc_polynomial", "dc_split", "monomials", "DCNetwork", "fit_dc_network",
+]
