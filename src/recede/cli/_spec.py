@@ -267,9 +267,9 @@ def _plant(value: Any) -> tuple[LinearSystem, dict[str, tuple[str | None, ...]],
 
 
 def _keyword_value(value: Any, path: str) -> Any:
-    """A TOML value as a constructor argument: numbers (or "inf") and lists of them become arrays."""
-    if isinstance(value, bool) or (isinstance(value, str) and value.lower() not in _INF):
-        return value
+    """A TOML value as a constructor argument: floats (or "inf") and lists of numbers become floats and arrays."""
+    if isinstance(value, (bool, int)) or (isinstance(value, str) and value.lower() not in _INF):
+        return value  # TOML integers stay integers (steps, seeds, horizons)
     if isinstance(value, list):
         try:
             return np.array([_keyword_value(item, f"{path}[{i}]") for i, item in enumerate(value)],
