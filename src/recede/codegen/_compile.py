@@ -62,7 +62,54 @@ class _Memory:
         self.age = 0
 
 
-class CompiledMPC:
+class _SourceProperties:
+    """What simulate and the reports read from a compiled controller: the source controller's sizes and data."""
+
+    __slots__ = ()
+    controller: Any
+
+    @property
+    def nx(self) -> int:
+        """Length of the state ``solve`` expects."""
+        return self.controller.nx
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs."""
+        return self.controller.nu
+
+    @property
+    def ny(self) -> int:
+        """Number of outputs."""
+        return self.controller.ny
+
+    @property
+    def nv(self) -> int:
+        """Number of measured disturbances."""
+        return self.controller.nv
+
+    @property
+    def horizon(self) -> int:
+        """Prediction horizon N."""
+        return self.controller.horizon
+
+    @property
+    def dt(self) -> float:
+        """Sample time in seconds."""
+        return self.controller.dt
+
+    @property
+    def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
+        """Resolved bounds of the source controller."""
+        return self.controller.bounds
+
+    @property
+    def u_ref(self) -> FloatArray:
+        """Target of the input weight."""
+        return self.controller.u_ref
+
+
+class CompiledMPC(_SourceProperties):
     """A LinearMPC (or an OffsetFreeMPC) whose per-step work runs in generated, compiled C (see :func:`compile`).
 
     It takes the same ``solve(x, r=, u_prev=, v=)`` and ``__call__`` arguments as the controller it was
@@ -159,26 +206,6 @@ class CompiledMPC:
 
     # -- what simulate and the reports read ------------------------------------------------------
     @property
-    def nx(self) -> int:
-        """Length of the state ``solve`` expects."""
-        return self.controller.nx
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return self.controller.nu
-
-    @property
-    def ny(self) -> int:
-        """Number of outputs."""
-        return self.controller.ny
-
-    @property
-    def nv(self) -> int:
-        """Number of measured disturbances."""
-        return self.mpc.nv
-
-    @property
     def measures_outputs(self) -> bool:
         """True for a compiled OffsetFreeMPC: ``solve`` takes measured outputs (``simulate`` reads this)."""
         return self._measured is not None
@@ -192,29 +219,14 @@ class CompiledMPC:
         return self._x_hat.astype(np.float64)
 
     @property
-    def horizon(self) -> int:
-        """Prediction horizon N."""
-        return self.controller.horizon
-
-    @property
     def control_horizon(self) -> int:
         """Number of free moves Nu."""
         return self.controller.control_horizon
 
     @property
-    def dt(self) -> float:
-        """Sample time in seconds."""
-        return self.controller.dt
-
-    @property
     def model(self) -> Any:
         """The prediction model of the source controller."""
         return self.controller.model
-
-    @property
-    def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
-        """Resolved bounds of the source controller."""
-        return self.controller.bounds
 
     @property
     def Qy(self) -> FloatArray:  # noqa: N802 - textbook name
@@ -235,11 +247,6 @@ class CompiledMPC:
     def Rdu(self) -> FloatArray:  # noqa: N802
         """Input-increment weight."""
         return self.controller.Rdu
-
-    @property
-    def u_ref(self) -> FloatArray:
-        """Target of the input weight."""
-        return self.controller.u_ref
 
     def reset(self) -> None:
         """Forget the C solver's warm start and the fallback plan."""

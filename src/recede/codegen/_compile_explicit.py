@@ -25,6 +25,7 @@ from ..mpc._controller import _Predictor, reject_keywords
 from ..qp import QPBackend, make_backend
 from ._generate import _STATUS
 from ._generate_explicit import ExplicitData
+from ._compile import _rebuild, _SourceProperties
 
 FloatArray = NDArray[np.float64]
 
@@ -84,7 +85,7 @@ def plan_laws(empc: ExplicitMPC, backend: QPBackend) -> list[tuple[FloatArray, F
     return laws
 
 
-class CompiledExplicitMPC:
+class CompiledExplicitMPC(_SourceProperties):
     """An ExplicitMPC run by its generated C (see :func:`recede.compile`); a drop-in for ``simulate``.
 
     ``solve(x, r=, u_prev=, v=)`` and ``__call__`` take what the ExplicitMPC takes (references and
@@ -143,51 +144,9 @@ class CompiledExplicitMPC:
 
     def __reduce__(self) -> tuple[Any, ...]:
         """Pickle as the source controller: unpickling compiles it again (in a fresh directory)."""
-        from ._compile import _rebuild
-
         return _rebuild, (self.controller, self.prefix, self.float_type, None)
 
     # -- what simulate and the reports read ------------------------------------------------------
-    @property
-    def nx(self) -> int:
-        """Length of the state ``solve`` expects."""
-        return self.controller.nx
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return self.controller.nu
-
-    @property
-    def ny(self) -> int:
-        """Number of outputs."""
-        return self.controller.ny
-
-    @property
-    def nv(self) -> int:
-        """Number of measured disturbances."""
-        return self.controller.nv
-
-    @property
-    def horizon(self) -> int:
-        """Prediction horizon N."""
-        return self.controller.horizon
-
-    @property
-    def dt(self) -> float:
-        """Sample time in seconds."""
-        return self.controller.dt
-
-    @property
-    def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
-        """Resolved bounds of the source controller."""
-        return self.controller.bounds
-
-    @property
-    def u_ref(self) -> FloatArray:
-        """Target of the input weight."""
-        return self.controller.u_ref
-
     @property
     def regions(self) -> Any:
         """The source controller's regions (the generated table's rows, in order)."""
