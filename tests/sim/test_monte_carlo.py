@@ -433,3 +433,30 @@ def test_any_concurrent_futures_executor_gives_the_same_result():
         threaded = monte_carlo(plant(), nominal_mpc(), X0S, 15, executor=pool, **kw)
     assert threaded.executor == "ThreadPoolExecutor"
     assert_same(serial, threaded)
+
+
+def test_nonlinear_and_hybrid_plants_run_through_their_own_step():
+    """A PWA plant under HybridMPC and a nonlinear plant under NonlinearMPC: each run equals simulate's."""
+    pwa = rc.PWASystem([[[1.0, 1.0], [0.0, 1.0]], [[1.0, 1.0], [0.0, 0.8]]], [[[0.0], [1.0]]] * 2,
+                       [rc.Polytope([[-1.0, 0.0]], [0.0]), rc.Polytope([[1.0, 0.0]], [0.0])])
+    hybrid = rc.HybridMPC(pwa, 4, weights=rc.Weights(x=[1.0, 1.0], u=0.1),
+                          constraints=rc.Constraints(u=(-1.0, 1.0), x=(-5.0, 5.0)))
+    box = rc.Box([-0.02, -0.02], [0.02, 0.02])
+    mc = rc.monte_carlo(pwa, hybrid, [[2.0, 0.0], [-1.5, 0.5]], steps=8, disturbance=box, runs=4, seed=3,
+                        keep="all")
+    assert mc.status.max() == 0 and mc.y.shape == (4, 9, 2)
+    again = rc.simulate(pwa, hybrid.replace(), mc.x0s[1], 8, w=mc.w[1])
+    np.testing.assert_allclose(mc.x[1], again.x, atol=1e-9)
+
+    def f(x, u):
+        return np.array([x[0] + 0.1 * x[1], x[1] + 0.1 * (np.sin(x[0]) + u[0])])
+
+    plant = rc.NonlinearSystem(f, 2, 1, dt=0.1, time="discrete", output=lambda x: x[:1])
+    nmpc = rc.NonlinearMPC(plant, 5, mode="rti", weights=rc.Weights(x=[1.0, 0.1], u=0.1),
+                           constraints=rc.Constraints(u=(-2.0, 2.0), y=(-1.0, 1.0)))
+    mc = rc.monte_carlo(plant, nmpc, [[0.5, 0.0]], steps=6, runs=2, keep="all")
+    np.testing.assert_allclose(mc.y[..., 0], mc.x[..., 0])  # the plant's own output map
+    alone = rc.simulate(plant, nmpc.replace(), [0.5, 0.0], 6)
+    np.testing.assert_allclose(mc.x[0], alone.x, atol=1e-9)
+    with pytest.raises(rc.errors.InvalidParameterError, match="without 'step'"):
+        rc.monte_carlo(object(), nmpc, [[0.5, 0.0]], steps=2)

@@ -199,6 +199,19 @@ class Task:
     use_solve: bool
     measures: bool
     n_meas: int
+    plant: Any = None  # a plant with step/output when it is not linear (then A, B, C are unused)
+
+    def outputs(self, X: FloatArray) -> FloatArray:
+        """``y`` of every state in X (..., nx): ``X C'`` for a linear plant, else ``plant.output`` per state."""
+        if self.plant is None:
+            return X @ self.C.T
+        flat = X.reshape(-1, X.shape[-1])
+        ny = self.C.shape[0]
+        Y = np.full((flat.shape[0], ny), np.nan)
+        for i, x in enumerate(flat):
+            if np.isfinite(x).all():
+                Y[i] = self.plant.output(x)
+        return Y.reshape(*X.shape[:-1], ny)
 
     def seed_sequence(self, run: int) -> np.random.SeedSequence:
         """The random stream of run ``run``: child ``run`` of the batch's SeedSequence."""
@@ -300,7 +313,7 @@ def _run_one(task: Task, ctrl: Any, run: int, X: FloatArray, U: FloatArray, W: F
              V: FloatArray | None, status: NDArray[np.int8]) -> tuple[int, str | None]:
     """One closed loop; fills X, U and status; returns (steps completed, failure message or None)."""
     steps = task.steps
-    A, B, C = task.A, task.B, task.C
+    A, B, C, plant = task.A, task.B, task.C, task.plant
     measures, use_solve = task.measures, task.use_solve
     refs = task.r_table if task.has_r else None
     call = ctrl.solve if use_solve else ctrl
@@ -311,7 +324,7 @@ def _run_one(task: Task, ctrl: Any, run: int, X: FloatArray, U: FloatArray, W: F
     failure = None
     for t in range(steps):
         if measures:
-            seen = C.dot(x)
+            seen = C.dot(x) if plant is None else plant.output(x)
             if V is not None:
                 seen += V[t]
         else:
@@ -339,9 +352,13 @@ def _run_one(task: Task, ctrl: Any, run: int, X: FloatArray, U: FloatArray, W: F
                 raise
             failure = f"step {t}: the plant state is not finite (the closed loop diverged)"
             break
-        x = A.dot(x)
-        x += B.dot(u)
-        x += W[t]
+        if plant is None:
+            x = A.dot(x)
+            x += B.dot(u)
+            x += W[t]
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported below
+                x = np.asarray(plant.step(x, u, w=W[t]), dtype=np.float64)
         xs.append(x)
         us.append(u)
     k = len(us)
@@ -371,23 +388,24 @@ def _failure_of(solution: Any) -> Exception:
     return SolverError(f"solve ended with status {solution.status.name}")
 
 
-def stacked_samples(C: FloatArray, u0: FloatArray, X: FloatArray, U: FloatArray) -> FloatArray:
-    """``z_t = [x_{t+1}, u_t, du_t, y_{t+1}]`` for runs (n, T+1, nx) and (n, T, nu): shape (n, T, nz)."""
+def stacked_samples(Y: FloatArray, u0: FloatArray, X: FloatArray, U: FloatArray) -> FloatArray:
+    """``z_t = [x_{t+1}, u_t, du_t, y_{t+1}]`` for runs X (n, T+1, nx), U (n, T, nu) and the outputs
+    Y (n, T, ny) of ``X[:, 1:]``: shape (n, T, nz)."""
     n, T, nu = U.shape
     nx = X.shape[2]
-    Z = np.empty((n, T, nx + 2 * nu + C.shape[0]))
+    Z = np.empty((n, T, nx + 2 * nu + Y.shape[2]))
     Z[..., :nx] = X[:, 1:]
     Z[..., nx: nx + nu] = U
     Z[:, 0, nx + nu: nx + 2 * nu] = U[:, 0] - u0
     Z[:, 1:, nx + nu: nx + 2 * nu] = U[:, 1:] - U[:, :-1]
-    Z[..., nx + 2 * nu:] = X[:, 1:] @ C.T
+    Z[..., nx + 2 * nu:] = Y
     return Z
 
 
 def _summarise(task: Task, X: FloatArray, U: FloatArray, completed: NDArray[np.int64]) -> dict[str, Any]:
     """Violations per row and closed-loop costs of a chunk, over each run's simulated steps."""
     checks: Checks = task.checks
-    Z = stacked_samples(task.C, task.u0, X, U)
+    Z = stacked_samples(task.outputs(X[:, 1:]), task.u0, X, U)
     valid = np.arange(task.steps)[None, :] < completed[:, None]
     Z[~valid] = 0.0
     excess = Z @ checks.G - checks.g

@@ -220,7 +220,7 @@ def monte_carlo(
     reset: str = "auto",
     progress: bool | Callable[[int, int], Any] = False,
 ) -> MonteCarloResult:
-    """Run many closed loops ``x+ = A x + B u + w``, ``w_t`` in the set ``W``, and collect statistics.
+    """Run many closed loops ``x+ = A x + B u + w`` (or ``plant.step(x, u, w=w)``), ``w_t`` in ``W``, and collect statistics.
 
     Run ``i`` starts from ``x0s[i % len(x0s)]`` with fresh controller state, draws its disturbance
     sequence (and measurement noise) from child ``i`` of ``SeedSequence(seed)``, and applies the
@@ -231,8 +231,10 @@ def monte_carlo(
 
     Parameters
     ----------
-    plant : LinearSystem
-        The simulated plant.
+    plant : LinearSystem, NonlinearSystem or PWASystem
+        The simulated plant: a LinearSystem (no measured disturbance, D = 0) runs as matrix products;
+        any other plant with ``step(x, u, w=)``, ``output(x)``, ``nx``, ``nu``, ``ny``, ``dt`` through
+        its own ``step`` and ``output``.
     controller : controller
         Called as ``controller(x, r=, u_prev=)`` (or ``solve`` when its ``on_failure`` is
         ``"fallback"``, to see the status). It is never mutated: each chunk of runs works on
@@ -292,14 +294,21 @@ def monte_carlo(
     Raises
     ------
     InvalidParameterError
-        If a set is unbounded, empty or not a set, ``mode``, ``keep``, ``reset`` or ``executor``
+        If the plant lacks step or output, a linear plant has D != 0 or measured disturbances, a set is unbounded, empty or not a set, ``mode``, ``keep``, ``reset`` or ``executor``
         is unknown, or ``runs``, ``steps`` or ``chunk_size`` is not an int >= 1.
     DimensionError
         If ``x0s``, a set or ``r`` does not fit the plant, or the controller's sizes differ from it.
     """
-    if not isinstance(plant, LinearSystem):
-        raise InvalidParameterError(f"The 'plant' parameter of {_OWNER} must be a LinearSystem; "
-                                    f"got {describe(plant)}.")
+    for attribute in ("step", "output", "nx", "nu", "ny", "dt"):
+        if not hasattr(plant, attribute):
+            raise InvalidParameterError(
+                f"The 'plant' parameter of {_OWNER} must be a LinearSystem, NonlinearSystem or PWASystem (with "
+                f"step, output, nx, nu, ny, dt); got {describe(plant)} without {attribute!r}.")
+    linear = isinstance(plant, LinearSystem)
+    if linear and (plant.nv or np.any(plant.D != 0)):
+        raise InvalidParameterError(
+            f"The 'plant' parameter of {_OWNER} must have no measured disturbance and D = 0; got nv = {plant.nv}, "
+            f"max |D| = {float(np.abs(plant.D).max()) if plant.D.size else 0.0:g}.")
     if not callable(controller) or not callable(getattr(controller, "replace", None)):
         raise InvalidParameterError(
             f"The 'controller' parameter of {_OWNER} must be a callable controller with replace() "
@@ -339,17 +348,21 @@ def monte_carlo(
     r_table = _signal_table(r, "r", ny, steps + 1, dt, owner=_OWNER)
     n_kept = runs * ((steps + 1) * nx + steps * (nu + nx + (n_meas if v_sampler else 0)))
     kept = keep == "all" or (keep == "auto" and 8 * n_kept <= KEEP_BYTES)
-    names = {key: tuple(value) for key, value in plant.names.items()}
+    names = {key: tuple(value) for key, value in getattr(plant, "names", {}).items()}
+    for key, size in (("x", nx), ("u", nu), ("y", ny)):
+        if len(names.get(key, ())) != size:
+            names[key] = tuple(f"{key}{i + 1}" for i in range(size))
     rows = constraint_rows(controller, {"x": nx, "u": nu, "y": ny}, names, _OWNER)
     weights = _controller_weights(controller, nu)
     root = _seed(seed)
     task = Task(
-        controller=Portable(controller), A=np.array(plant.A), B=np.array(plant.B), C=np.array(plant.C),
+        controller=Portable(controller), A=np.array(plant.A) if linear else np.zeros((nx, nx)),
+        B=np.array(plant.B) if linear else np.zeros((nx, nu)), C=np.array(plant.C) if linear else np.zeros((ny, nx)),
         x0s=x0_table, steps=steps, runs=runs, modes=modes, w_sampler=w_sampler, v_sampler=v_sampler,
         r_table=r_table, has_r=r is not None, u0=u_start, entropy=root.entropy, spawn_key=tuple(root.spawn_key),
         pool_size=root.pool_size, keep=kept, checks=Checks(rows, weights, weights.get("u_ref"), r_table, nx, nu, ny),
         reset=reset, use_solve=getattr(controller, "on_failure", "raise") != "raise", measures=measures,
-        n_meas=n_meas,
+        n_meas=n_meas, plant=None if linear else plant,
     )
     reporter = _Progress(progress, runs)
     start = time.perf_counter()
@@ -372,7 +385,7 @@ def monte_carlo(
         violation_count={k: _frozen(v) for k, v in merged["violation_count"].items()},
         violation_max={k: _frozen(v) for k, v in merged["violation_max"].items()},
         x=_frozen(X), u=_frozen(merged.get("u")),
-        y=None if X is None else _frozen(X @ np.asarray(plant.C).T),
+        y=None if X is None else _frozen(task.outputs(X)),
         w=_frozen(merged.get("w")), noise=_frozen(merged.get("noise")),
         names=names, weights=weights, reset=fresh, chunk_size=chunk_size, executor=where, elapsed=elapsed,
         cpu_seconds=merged["cpu_seconds"],
