@@ -220,7 +220,7 @@ def monte_carlo(
     reset: str = "auto",
     progress: bool | Callable[[int, int], Any] = False,
 ) -> MonteCarloResult:
-    """Run many closed loops ``x+ = A x + B u + w`` (or ``plant.step(x, u, w=w)``), ``w_t`` in ``W``, and collect statistics.
+    """Run many closed loops ``x+ = A x + B u + w`` (or ``plant.step``), ``w_t`` in ``W``; collect statistics.
 
     Run ``i`` starts from ``x0s[i % len(x0s)]`` with fresh controller state, draws its disturbance
     sequence (and measurement noise) from child ``i`` of ``SeedSequence(seed)``, and applies the
@@ -294,8 +294,9 @@ def monte_carlo(
     Raises
     ------
     InvalidParameterError
-        If the plant lacks step or output, a linear plant has D != 0 or measured disturbances, a set is unbounded, empty or not a set, ``mode``, ``keep``, ``reset`` or ``executor``
-        is unknown, or ``runs``, ``steps`` or ``chunk_size`` is not an int >= 1.
+        If the plant lacks step or output, a linear plant has D != 0 or measured disturbances, a set
+        is unbounded, empty or not a set, ``mode``, ``keep``, ``reset`` or ``executor`` is unknown, or
+        ``runs``, ``steps`` or ``chunk_size`` is not an int >= 1.
     DimensionError
         If ``x0s``, a set or ``r`` does not fit the plant, or the controller's sizes differ from it.
     """
