@@ -447,6 +447,9 @@ def test_nonlinear_and_hybrid_plants_run_through_their_own_step():
     assert mc.status.max() == 0 and mc.y.shape == (4, 9, 2)
     again = rc.simulate(pwa, hybrid.replace(), mc.x0s[1], 8, w=mc.w[1])
     np.testing.assert_allclose(mc.x[1], again.x, atol=1e-9)
+    pooled = rc.monte_carlo(pwa, hybrid, [[2.0, 0.0], [-1.5, 0.5]], steps=8, disturbance=box, runs=4, seed=3,
+                            executor="processes", workers=2)
+    np.testing.assert_array_equal(pooled.x_final, mc.x_final)  # the plant travels to the workers too
 
     def f(x, u):
         return np.array([x[0] + 0.1 * x[1], x[1] + 0.1 * (np.sin(x[0]) + u[0])])
