@@ -266,6 +266,12 @@ def _plant(value: Any) -> tuple[LinearSystem, dict[str, tuple[str | None, ...]],
     return plant, units, None
 
 
+def _saturation(lo: Any, hi: Any, nu: int) -> tuple[FloatArray, FloatArray]:
+    """Actuator limits as two length-nu arrays (scalars broadcast)."""
+    return (np.broadcast_to(np.asarray(lo, dtype=np.float64), (nu,)).copy(),
+            np.broadcast_to(np.asarray(hi, dtype=np.float64), (nu,)).copy())
+
+
 def _keyword_value(value: Any, path: str) -> Any:
     """A TOML value as a constructor argument: floats (or "inf") and lists of numbers become floats and arrays."""
     if isinstance(value, (bool, int)) or (isinstance(value, str) and value.lower() not in _INF):
@@ -297,8 +303,7 @@ def _sampled_controller(table: Mapping[str, Any], path: str, plant: LinearSystem
     saturation = None
     if "actuator_limits" in table:
         lo, hi = _bounds(table["actuator_limits"], f"{path}.actuator_limits", plant.nu, "nu")
-        saturation = (np.broadcast_to(np.asarray(lo, dtype=np.float64), (plant.nu,)).copy(),
-                      np.broadcast_to(np.asarray(hi, dtype=np.float64), (plant.nu,)).copy())
+        saturation = _saturation(lo, hi, plant.nu)
     try:
         controller = SampledController(design(**arguments), plant.dt, **sampler)
     except RecedeError as exc:
@@ -372,8 +377,7 @@ def _controller(value: Any, path: str, plant: LinearSystem) -> ControllerSpec:
     saturation = None
     if "actuator_limits" in table:
         lo, hi = _bounds(table["actuator_limits"], f"{path}.actuator_limits", plant.nu, "nu")
-        saturation = (np.broadcast_to(np.asarray(lo, dtype=np.float64), (plant.nu,)).copy(),
-                      np.broadcast_to(np.asarray(hi, dtype=np.float64), (plant.nu,)).copy())
+        saturation = _saturation(lo, hi, plant.nu)
     try:
         constraints = Constraints(**limits, soft=soft or None)
         classes: dict[str, Any] = {"LinearMPC": LinearMPC, "LPMPC": LPMPC, "OffsetFreeMPC": OffsetFreeMPC,
@@ -605,9 +609,7 @@ def build_spec(data: Mapping[str, Any]) -> Spec:
     if own:  # the example's own controllers and settings
         for name, ctrl in example.controllers.items():
             limits = example.actuator_limits.get(name)
-            saturation = None if limits is None else (
-                np.broadcast_to(np.asarray(limits[0], dtype=np.float64), (plant.nu,)).copy(),
-                np.broadcast_to(np.asarray(limits[1], dtype=np.float64), (plant.nu,)).copy())
+            saturation = None if limits is None else _saturation(limits[0], limits[1], plant.nu)
             controllers[name] = ControllerSpec(ctrl, saturation)
     if not controllers:
         raise SpecError("controller: missing; expected a [controller] table or [controllers.NAME] "
