@@ -33,11 +33,7 @@ HORIZON = 8
 
 def plant() -> PWASystem:
     """The PWA system: mode 0 for x1 >= 0 (a = pi/3), mode 1 for x1 <= 0 (a = -pi/3)."""
-    def rot(a: float) -> Any:
-        return 0.8 * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
-    B = np.array([[0.0], [1.0]])
-    regions = [rc.Polytope([[-1.0, 0.0]], [0.0]), rc.Polytope([[1.0, 0.0]], [0.0])]
-    return PWASystem([rot(np.pi / 3), rot(-np.pi / 3)], [B, B], regions)
+    return rc.examples.pwa_rotation_plant()
 
 
 def controller(pwa: PWASystem, norm: Any = 2, solver: str | None = None, warm_start: bool = True) -> HybridMPC:

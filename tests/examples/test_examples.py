@@ -45,7 +45,7 @@ def test_every_example_runs(runs, function, variant):
 
 def test_registry_and_bad_variant():
     assert set(EXAMPLES) == {"double_integrator", "tracking", "afti16", "dc_servo", "quadcopter", "planar_drone",
-                             "bioreactor"}
+                             "bioreactor", "pwa_rotation"}
     with pytest.raises(InvalidParameterError, match="variant"):
         afti16("unstable")
     with pytest.raises(InvalidParameterError, match="reference"):
@@ -136,3 +136,14 @@ def test_plant_matrices_follow_the_notes():
     dc_gain = (G.C @ np.linalg.solve(np.eye(2) - G.A, G.B))[0, 0]
     assert dc_gain == pytest.approx(1.0)
     assert np.sort(np.abs(np.linalg.eigvals(G.A))) == pytest.approx(np.exp(-0.2 * 0.5) * np.ones(2))
+
+
+def test_pwa_rotation_solvers_agree_and_switch_modes():
+    from recede.examples import pwa_rotation
+
+    runs = pwa_rotation(steps=10).run()
+    np.testing.assert_allclose(runs["bnb"].u, runs["miqp"].u, atol=1e-4)  # the same MIQP, two solvers
+    assert np.abs(runs["miqp"].x[-1]).max() < 0.05 and np.abs(runs["milp"].x[-1]).max() < 0.05
+    signs = {bool(x[0] >= 0) for x in runs["miqp"].x}
+    assert signs == {True, False}  # the loop visits both modes
+    assert np.abs(runs["milp"].u).max() <= 1.0 + 1e-9

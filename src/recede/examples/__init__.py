@@ -23,6 +23,8 @@ planar_drone             the notes' planar drone on a windy day: adaptive robust
 bioreactor               the fed-batch bioreactor with DC-TMPC and set-membership estimation
                          (``BioreactorExample``, ``BioreactorPlant``); ``bioreactor_comparison`` as an Example
 quadcopter_dc            the quadcopter's velocity/pitch dynamics under DC-TMPC on a DC polynomial model
+pwa_rotation             the PWA system of Bemporad & Morari (1999) under HybridMPC (MIQP, our branch-and-bound,
+                         MILP); ``pwa_rotation_plant`` the PWASystem alone
 EXAMPLES                 name -> example function
 """
 
@@ -39,6 +41,7 @@ from ._double_integrator import double_integrator, double_integrator_plant
 from ._example import Example
 from ._pid_matching import PIDMatching, pid_gain, pid_matching, pid_matching_plant
 from ._planar_drone import DragFeatures, PlanarDrone, planar_drone, planar_drone_plant, windy_planar_drone
+from ._pwa_rotation import pwa_rotation, pwa_rotation_plant
 from ._quadcopter import quadcopter, quadcopter_system
 from ._tracking import tracking, tracking_plant
 
@@ -50,6 +53,7 @@ __all__ = [
     "quadcopter", "quadcopter_system",
     "planar_drone", "planar_drone_plant", "PlanarDrone", "DragFeatures", "windy_planar_drone",
     "bioreactor", "bioreactor_comparison", "BioreactorExample", "BioreactorPlant", "quadcopter_dc",
+    "pwa_rotation", "pwa_rotation_plant",
 ]
 
 EXAMPLES: Mapping[str, Callable[..., Example]] = MappingProxyType({
@@ -60,4 +64,5 @@ EXAMPLES: Mapping[str, Callable[..., Example]] = MappingProxyType({
     "quadcopter": quadcopter,
     "planar_drone": windy_planar_drone,
     "bioreactor": bioreactor_comparison,
+    "pwa_rotation": pwa_rotation,
 })
