@@ -27,25 +27,17 @@ from scipy.stats import beta
 
 import recede as rc
 
-SPEED, RISK, HORIZON, STEPS = 0.5, 0.1, 8, 10
+SPEED, RISK, STEPS = 0.5, 0.1, 10  # the case itself is rc.examples.chance_constrained_controllers()
+
+
+NAMES = {"indirect": "StochasticMPC (indirect feedback)", "reset": "StochasticMPC (reset)",
+         "scenario": "ScenarioMPC", "nominal": "LinearMPC (nominal)"}
 
 
 def case() -> dict[str, Any]:
-    plant = rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], dt=1.0)
-    noise = rc.Gaussian([0.0, 0.0], np.diag([0.02**2, 0.05**2]))
-    cons = rc.Constraints(u=(-1.0, 1.0), x=([-10.0, -10.0], [10.0, SPEED]))
-    weights = rc.Weights(x=[1.0, 1.0], u=1.0, terminal="lqr")
-    controllers = {
-        "StochasticMPC (indirect feedback)": rc.StochasticMPC(plant, noise, HORIZON, risk=RISK, constraints=cons,
-                                                              weights=weights),
-        "StochasticMPC (reset)": rc.StochasticMPC(plant, noise, HORIZON, risk=RISK, constraints=cons, weights=weights,
-                                                  initialization="reset"),
-        "ScenarioMPC": rc.ScenarioMPC(plant, noise, HORIZON, risk=RISK, constraints=cons, weights=weights,
-                                      on_failure="fallback"),
-        "LinearMPC (nominal)": rc.LinearMPC(plant, HORIZON, weights=weights, constraints=rc.Constraints(
-            u=(-1.0, 1.0), x=([-10.0, -10.0], [10.0, SPEED]), soft={"x": 1e4})),
-    }
-    return {"plant": plant, "noise": noise, "controllers": controllers, "x0": np.array([-3.0, 0.0])}
+    plant, noise, controllers = rc.examples.chance_constrained_controllers()
+    return {"plant": plant, "noise": noise, "controllers": {NAMES[k]: c for k, c in controllers.items()},
+            "x0": np.array([-3.0, 0.0])}
 
 
 def clopper_pearson(count: np.ndarray, n: int, level: float = 0.99) -> tuple[np.ndarray, np.ndarray]:

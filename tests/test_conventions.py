@@ -26,7 +26,7 @@ PUBLIC_CALLABLES = [
     rc.examples.pid_matching, rc.ExplicitMPC, rc.ExplicitMPC.solve, rc.generate_c, rc.compile, rc.monte_carlo,
     rc.sim.MonteCarloResult.plot, rc.estimation.RLS, rc.estimation.BayesianRLS, rc.estimation.SetMembershipEstimator,
     rc.control.MRAC, rc.control.StateFeedbackMRAC, rc.control.L1AdaptiveController, rc.mpc.PartialEnumerationMPC,
-    rc.mpc.PartialEnumerationMPC.solve, rc.sim.SampledController, rc.sim.SampledController.solve, rc.examples.pwa_rotation,
+    rc.mpc.PartialEnumerationMPC.solve, rc.sim.SampledController, rc.sim.SampledController.solve, rc.examples.pwa_rotation, rc.examples.chance_constrained,
     rc.examples.bioreactor_comparison, rc.examples.windy_planar_drone,
     rc.ExplicitMPC.evaluate, rc.ExplicitMPC.locate, rc.ExplicitMPC.plot,
     rc.StochasticMPC, rc.StochasticMPC.solve, rc.ScenarioMPC, rc.Gaussian, rc.Empirical, rc.mpc.scenario_count,

@@ -45,7 +45,7 @@ def test_every_example_runs(runs, function, variant):
 
 def test_registry_and_bad_variant():
     assert set(EXAMPLES) == {"double_integrator", "tracking", "afti16", "dc_servo", "quadcopter", "planar_drone",
-                             "bioreactor", "pwa_rotation"}
+                             "bioreactor", "pwa_rotation", "chance_constrained"}
     with pytest.raises(InvalidParameterError, match="variant"):
         afti16("unstable")
     with pytest.raises(InvalidParameterError, match="reference"):

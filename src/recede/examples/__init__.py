@@ -23,6 +23,8 @@ planar_drone             the notes' planar drone on a windy day: adaptive robust
 bioreactor               the fed-batch bioreactor with DC-TMPC and set-membership estimation
                          (``BioreactorExample``, ``BioreactorPlant``); ``bioreactor_comparison`` as an Example
 quadcopter_dc            the quadcopter's velocity/pitch dynamics under DC-TMPC on a DC polynomial model
+chance_constrained       a speed limit held with probability 0.9 on a noisy double integrator: StochasticMPC,
+                         ScenarioMPC and a nominal LinearMPC (``chance_constrained_controllers``)
 pwa_rotation             the PWA system of Bemporad & Morari (1999) under HybridMPC (MIQP, our branch-and-bound,
                          MILP); ``pwa_rotation_plant`` the PWASystem alone
 EXAMPLES                 name -> example function
@@ -35,6 +37,7 @@ from types import MappingProxyType
 
 from ._afti16 import afti16, afti16_plant
 from ._bioreactor import BioreactorExample, BioreactorPlant, bioreactor, bioreactor_comparison
+from ._chance_constrained import chance_constrained, chance_constrained_controllers
 from ._dc_quadcopter import quadcopter_dc
 from ._dc_servo import dc_servo, dc_servo_plant
 from ._double_integrator import double_integrator, double_integrator_plant
@@ -53,7 +56,7 @@ __all__ = [
     "quadcopter", "quadcopter_system",
     "planar_drone", "planar_drone_plant", "PlanarDrone", "DragFeatures", "windy_planar_drone",
     "bioreactor", "bioreactor_comparison", "BioreactorExample", "BioreactorPlant", "quadcopter_dc",
-    "pwa_rotation", "pwa_rotation_plant",
+    "pwa_rotation", "pwa_rotation_plant", "chance_constrained", "chance_constrained_controllers",
 ]
 
 EXAMPLES: Mapping[str, Callable[..., Example]] = MappingProxyType({
@@ -65,4 +68,5 @@ EXAMPLES: Mapping[str, Callable[..., Example]] = MappingProxyType({
     "planar_drone": windy_planar_drone,
     "bioreactor": bioreactor_comparison,
     "pwa_rotation": pwa_rotation,
+    "chance_constrained": chance_constrained,
 })
