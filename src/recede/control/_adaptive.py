@@ -450,30 +450,9 @@ class L1AdaptiveController:
             ``x_model`` is the predictor state ``x_hat``; ``lyapunov`` is
             ``x_tilde' P x_tilde + ||theta_hat - theta||^2 / Gamma`` for constant theta and no delay.
         """
-        owner = "L1AdaptiveController.simulate"
-        n = self.n
-        constant = not callable(theta)
-        th_true = as_vector(theta, "theta", owner=owner, size=n, label="n") if constant else None
-        theta_of: Callable[[float], Any] = (lambda t: th_true) if constant else theta
-        x_init = np.zeros(n) if x0 is None else as_vector(x0, "x0", owner=owner, size=n, label="n")
-        th_init = np.zeros(n) if theta0 is None else as_vector(theta0, "theta0", owner=owner, size=n, label="n")
-        r_of = _signal(command, "command", owner)
-        steps, h, d = _grid(t_final, dt, input_delay, owner)
-        A, bv, P, G = self.A_m, self.b, self.P, self.adaptation_rate
-
-        def control(z: FloatArray, r: float) -> float:
-            return float(z[3 * n])
-
-        def derivative(t: float, z: FloatArray, u_plant: float, r: float) -> FloatArray:
-            x = z[:n]
-            true = np.asarray(theta_of(t), dtype=np.float64)
-            out = np.empty(3 * n + 1)
-            out[:n] = A @ x + bv * (u_plant + true @ x)
-            out[n:] = self.rate(z[n:], x, r)
-            return out
-
-        z0 = np.concatenate([x_init, self.initial_state(x_init, th_init)])
-        t, Z, U, R = _rk4(derivative, control, z0, r_of, steps, h, d)
+        t, Z, U, R, th_true, d = _state_feedback_loop(self, self.A_m, self.b, "L1AdaptiveController.simulate", theta,
+                                                      command, t_final, dt, x0, theta0, input_delay)
+        n, P, G = self.n, self.P, self.adaptation_rate
         V = None
         if th_true is not None and d == 0:
             xt = Z[:, n:2 * n] - Z[:, :n]
@@ -600,35 +579,14 @@ class StateFeedbackMRAC:
             ``x_model`` is the reference-model state ``x_m``; ``lyapunov`` is ``V`` for constant theta
             and no delay.
         """
-        owner = "StateFeedbackMRAC.simulate"
         des = self._design
+        t, Z, U, R, th_true, d = _state_feedback_loop(self, des.A_m, des.b, "StateFeedbackMRAC.simulate", theta,
+                                                      command, t_final, dt, x0, theta0, input_delay)
         n = des.n
-        constant = not callable(theta)
-        th_true = as_vector(theta, "theta", owner=owner, size=n, label="n") if constant else None
-        theta_of: Callable[[float], Any] = (lambda t: th_true) if constant else theta
-        x_init = np.zeros(n) if x0 is None else as_vector(x0, "x0", owner=owner, size=n, label="n")
-        th_init = np.zeros(n) if theta0 is None else as_vector(theta0, "theta0", owner=owner, size=n, label="n")
-        r_of = _signal(command, "command", owner)
-        steps, h, d = _grid(t_final, dt, input_delay, owner)
-        A, bv, G = des.A_m, des.b, des.adaptation_rate
-
-        def control(z: FloatArray, r: float) -> float:
-            return self.law(z[n:], z[:n], r)
-
-        def derivative(t: float, z: FloatArray, u_plant: float, r: float) -> FloatArray:
-            x = z[:n]
-            true = np.asarray(theta_of(t), dtype=np.float64)
-            out = np.empty(3 * n)
-            out[:n] = A @ x + bv * (u_plant + true @ x)
-            out[n:] = self.rate(z[n:], x, r)
-            return out
-
-        z0 = np.concatenate([x_init, self.initial_state(x_init, th_init)])
-        t, Z, U, R = _rk4(derivative, control, z0, r_of, steps, h, d)
         V = None
         if th_true is not None and d == 0:
             e = Z[:, :n] - Z[:, n:2 * n]
-            V = np.einsum("ti,ij,tj->t", e, des.P, e) + np.sum((Z[:, 2 * n:] - th_true) ** 2, axis=1) / G
+            V = np.einsum("ti,ij,tj->t", e, des.P, e) + np.sum((Z[:, 2 * n:] - th_true) ** 2, axis=1) / des.adaptation_rate
         return AdaptiveResponse(t, Z[:, :n], Z[:, n:2 * n], U, Z[:, 2 * n:], R, V)
 
     # The controller as an ODE driven by the measured plant state (see MRAC): z = (x_m, theta_hat).
@@ -668,6 +626,38 @@ class StateFeedbackMRAC:
 
     def __repr__(self) -> str:
         return f"StateFeedbackMRAC(n={self._design.n}, adaptation_rate={self.adaptation_rate:g})"
+
+
+def _state_feedback_loop(ctrl: Any, A: FloatArray, bv: FloatArray, owner: str, theta: Any, command: Any, t_final: Any, dt: Any, x0: Any, theta0: Any,
+                         input_delay: Any) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray | None,
+                                                    int]:
+    """RK4 of ``dx/dt = A x + bv (u + theta(t)' x)`` under a state-feedback design's ODE (L1 or its MRAC).
+
+    Returns ``(t, Z, U, R, theta_true, delay_steps)`` with ``Z = [x, controller state]``; ``theta_true`` is
+    None when theta is a function of time.
+    """
+    n = A.shape[0]
+    constant = not callable(theta)
+    th_true = as_vector(theta, "theta", owner=owner, size=n, label="n") if constant else None
+    theta_of: Callable[[float], Any] = (lambda t: th_true) if constant else theta
+    x_init = np.zeros(n) if x0 is None else as_vector(x0, "x0", owner=owner, size=n, label="n")
+    th_init = np.zeros(n) if theta0 is None else as_vector(theta0, "theta0", owner=owner, size=n, label="n")
+    r_of = _signal(command, "command", owner)
+    steps, h, d = _grid(t_final, dt, input_delay, owner)
+
+    def control(z: FloatArray, r: float) -> float:
+        return float(ctrl.law(z[n:], z[:n], r))
+
+    def derivative(t: float, z: FloatArray, u_plant: float, r: float) -> FloatArray:
+        x = z[:n]
+        out = np.empty(z.size)
+        out[:n] = A @ x + bv * (u_plant + np.asarray(theta_of(t), dtype=np.float64) @ x)
+        out[n:] = ctrl.rate(z[n:], x, r)
+        return out
+
+    z0 = np.concatenate([x_init, ctrl.initial_state(x_init, th_init)])
+    t, Z, U, R = _rk4(derivative, control, z0, r_of, steps, h, d)
+    return t, Z, U, R, th_true, d
 
 
 def _rebuild(cls: type, args: tuple[Any, ...], kwargs: dict[str, Any]) -> Any:
