@@ -49,3 +49,22 @@ def test_luenberger_given_gain():
     assert obs.initial_state().P is None
     with pytest.raises(InvalidParameterError, match="unstable"):
         LuenbergerObserver(plant(), gain=np.zeros((3, 2)) - 5.0)
+
+
+def test_observers_and_filters_pickle_and_estimate_alike():
+    """The immutability guard must not block unpickling (monte_carlo ships observers to workers)."""
+    import pickle
+
+    from recede.estimation import KalmanFilter
+
+    observers = [LuenbergerObserver(plant(), poles=[0.1, 0.2, 0.3]), SteadyStateKalmanFilter(plant(), Q, R),
+                 KalmanFilter(plant(), Q, R, P0=np.eye(3))]
+    y, u = np.array([0.3, -0.1]), np.array([0.2])
+    for obs in observers:
+        clone = pickle.loads(pickle.dumps(obs))
+        assert type(clone) is type(obs)
+        a = obs.update(obs.initial_state(), y[: C.shape[0]], u)
+        b = clone.update(clone.initial_state(), y[: C.shape[0]], u)
+        assert_allclose(b.x, a.x, atol=0)
+        with pytest.raises(AttributeError, match="immutable"):
+            clone.system = None

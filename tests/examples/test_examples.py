@@ -147,3 +147,16 @@ def test_pwa_rotation_solvers_agree_and_switch_modes():
     signs = {bool(x[0] >= 0) for x in runs["miqp"].x}
     assert signs == {True, False}  # the loop visits both modes
     assert np.abs(runs["milp"].u).max() <= 1.0 + 1e-9
+
+
+def test_chance_constrained_example_shares_one_noise_sequence_and_tightens():
+    from recede.examples import chance_constrained, chance_constrained_controllers
+
+    ex = chance_constrained(steps=6, seed=4)
+    assert list(ex.controllers) == ["indirect", "reset", "scenario", "nominal"]
+    assert ex.w.shape == (6, 2) and np.array_equal(ex.w, chance_constrained(steps=6, seed=4).w)
+    _, noise, controllers = chance_constrained_controllers()
+    assert np.all(controllers["indirect"].tightening["x"][1:, 1] > 0)  # the speed bound is tightened
+    runs = ex.run()
+    np.testing.assert_allclose(runs["indirect"].x[1] - runs["nominal"].x[1],
+                               ex.plant.B @ (runs["indirect"].u[0] - runs["nominal"].u[0]), atol=1e-12)
