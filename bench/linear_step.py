@@ -9,10 +9,13 @@ Two problems (see ``docs/benchmarks.md``):
 afti16  the notes' AFTI-16 (ZOH at Ts = 0.05 s), N = 10, Nu = 3, output tracking, soft |y1| <= 0.5
 chain   six masses in a line (12 states, 3 forces), ZOH at 0.5 s, N = 20, LQR terminal weight,
         |u| <= 0.5 and |positions| <= 4
+afti16_n100, afti16_n200   AFTI-16 over N = 100 and 200 steps (not run unless named in --problems):
+        condensed, this unstable plant's QP is lost to round-off; the default route keeps the states
 
 Methods, each driving the same nominal closed loop ``x+ = A x + B u`` for ``--steps`` steps:
 
-linearmpc             ``mpc(x, r=..., u_prev=...)`` of recede.LinearMPC (DAQP, condensed: the defaults)
+linearmpc             ``mpc(x, r=..., u_prev=...)`` of recede.LinearMPC with its defaults (DAQP; condensed,
+                      or sparse where condensing is unsound: the long AFTI-16 horizons)
 daqp_model            a daqp.Model set up once on LinearMPC's condensed QP (H, F, f0, A, wl, Sl, wu, Su,
                       lb, ub of ``mpc.qp``); theta formed by hand in a preallocated vector, then
                       f = f0 + F' theta, bupper = (ub, wu + Su theta), blower = (lb, wl + Sl theta) written in
@@ -88,7 +91,7 @@ class Bench:
                             weights=self.weights, constraints=self.constraints, **kwargs)
 
 
-def afti16() -> Bench:
+def afti16(horizon: int = 10) -> Bench:
     """AFTI-16 of the notes: 4 states, 2 inputs, 2 outputs; track [0, 10] with soft |y1| <= 0.5."""
     Ac = np.array([[-0.0151, -60.5651, 0.0, -32.174],
                    [-0.0001, -1.3411, 0.9929, 0.0],
@@ -100,8 +103,9 @@ def afti16() -> Bench:
     Qy, Rdu, rho = np.array([100.0, 100.0]), np.array([1e-4, 1e-4]), 1e5
     y_lo, y_hi = np.array([-0.5, -np.inf]), np.array([0.5, np.inf])
     return Bench(
-        name="afti16", title="AFTI-16 (nx=4, nu=2, N=10, Nu=3, soft |y1|<=0.5)", plant=plant,
-        horizon=10, control_horizon=3, weights=rc.Weights(y=Qy, du=Rdu),
+        name="afti16" if horizon == 10 else f"afti16_n{horizon}",
+        title=f"AFTI-16 (nx=4, nu=2, N={horizon}, Nu=3, soft |y1|<=0.5)", plant=plant,
+        horizon=horizon, control_horizon=3, weights=rc.Weights(y=Qy, du=Rdu),
         constraints=rc.Constraints(u=(-25.0, 25.0), y=(y_lo, y_hi), soft={"y": rho}),
         x0=np.zeros(4), r=np.array([0.0, 10.0]), uses_u_prev=True,
         raw=dict(Qy=np.diag(Qy), Rdu=np.diag(Rdu), rho=rho, u_max=25.0, y_lo=y_lo, y_hi=y_hi),
@@ -130,7 +134,11 @@ def chain() -> Bench:
     )
 
 
-PROBLEMS = {"afti16": afti16, "chain": chain}
+PROBLEMS = {"afti16": afti16, "chain": chain,
+            # long horizons on the unstable AFTI-16 (spectral radius 1.31 per step): condensing loses the
+            # problem to round-off, so LinearMPC's default ("auto") keeps the states (the sparse form)
+            "afti16_n100": lambda: afti16(100), "afti16_n200": lambda: afti16(200)}
+DEFAULT_PROBLEMS = ("afti16", "chain")
 
 
 # -- methods -------------------------------------------------------------------------------------
@@ -160,7 +168,7 @@ def make_daqp_model(b: Bench, stacked: bool = False) -> Step:
     """
     import daqp
 
-    mpc = b.mpc()  # only for its QP data and the parameter layout
+    mpc = b.mpc(formulation="condensed")  # only for its QP data and the parameter layout
     qp, lay = mpc.qp, mpc.layout
     nz, nth, nu, m = qp.n_variables, qp.n_parameters, b.plant.nu, qp.n_constraints
     H = np.array(qp.H, dtype=np.float64, order="C")
@@ -297,7 +305,7 @@ def _cvxpy_problem(b: Bench) -> tuple[Any, dict[str, Any], Any]:
     params: dict[str, Any] = {"x0": x0}
     cons = [x[0] == x0, cp.abs(u) <= raw["u_max"]]
     cost: Any = 0
-    if b.name == "afti16":
+    if b.name.startswith("afti16"):
         r = cp.Parameter(b.plant.ny, name="r")
         u_prev = cp.Parameter(nu, name="u_prev")
         params.update(r=r, u_prev=u_prev)
@@ -419,7 +427,7 @@ class Method:
 
 
 METHODS = [
-    Method("linearmpc", "recede LinearMPC (DAQP, condensed)", lambda b: make_linearmpc(b), 0.0),
+    Method("linearmpc", "recede LinearMPC (defaults: DAQP, auto)", lambda b: make_linearmpc(b), 0.0),
     Method("daqp_model", "hand-written daqp.Model", make_daqp_model, 1e-6),
     Method("daqp_model_stacked", "hand-written daqp.Model, stacked", lambda b: make_daqp_model(b, True), 1e-6),
     Method("osqp_model", "hand-written osqp.OSQP (sparse QP)", make_osqp_model, 1e-6),
@@ -656,7 +664,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", help="write the results to this JSON file")
     parser.add_argument("--steps", type=int, default=200, help="closed-loop steps per run (default 200)")
     parser.add_argument("--repeat", type=int, default=3, help="closed-loop runs per method (default 3)")
-    parser.add_argument("--problems", default=",".join(PROBLEMS), help="comma-separated: afti16,chain")
+    parser.add_argument("--problems", default=",".join(DEFAULT_PROBLEMS),
+                        help=f"comma-separated, of {','.join(PROBLEMS)} (default afti16,chain)")
     parser.add_argument("--only", help="comma-separated method keys (LinearMPC and daqp_model always run)")
     args = parser.parse_args(argv)
     if args.steps < 1 or args.repeat < 1:

@@ -15,7 +15,7 @@ from typing import Any, NoReturn, ParamSpec, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import DimensionError, InvalidParameterError, UnknownParameterError
+from .errors import DimensionError, InvalidParameterError, MissingParameterError, UnknownParameterError
 
 __all__ = [
     "describe",
@@ -329,9 +329,34 @@ def checked_keywords(func: Callable[P, R]) -> Callable[P, R]:
         if not accepts_any and not allowed.issuperset(kwargs):
             reject_unknown_keywords(owner, {k: v for k, v in kwargs.items() if k not in allowed},
                                     allowed - {"self", "cls"})
-        return func(*args, **kwargs)
+        try:
+            return func(*args, **kwargs)
+        except TypeError:
+            _reject_missing(owner, signature, args, kwargs)  # a binding error becomes a RecedeError
+            raise
 
     return wrapper
+
+
+# what the commonly required arguments mean, for the "missing argument" message
+_MEANINGS = {"dt": "the sample time in seconds", "horizon": "the prediction horizon N >= 1",
+             "model": "the prediction model", "x0": "the initial state"}
+
+
+def _reject_missing(owner: str, signature: inspect.Signature, args: Any, kwargs: Any) -> None:
+    """Raise MissingParameterError when ``args, kwargs`` leave a required parameter unbound; else return."""
+    try:
+        signature.bind(*args, **kwargs)
+    except TypeError:
+        bound = signature.bind_partial(*args, **kwargs).arguments
+        missing = [p.name for p in signature.parameters.values()
+                   if p.default is p.empty and p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)
+                   and p.name not in bound]
+        if not missing:
+            return
+        parts = [f"{name!r} ({_MEANINGS[name]})" if name in _MEANINGS else repr(name) for name in missing]
+        raise MissingParameterError(f"{owner} needs the argument(s) {', '.join(parts)}, which "
+                                    f"{'was' if len(missing) == 1 else 'were'} not given.") from None
 
 
 def reject_unknown_keywords(owner: str, unknown: Mapping[str, Any], allowed: Iterable[str]) -> NoReturn:

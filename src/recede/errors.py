@@ -7,6 +7,7 @@ RecedeError               base of everything recede raises on purpose
 InvalidParameterError     a value is outside what the parameter accepts (also a ValueError)
 DimensionError            an array has the wrong shape for the system (also a ValueError)
 UnknownParameterError     a keyword the function does not take (also a TypeError)
+MissingParameterError     a required argument was not given (also a TypeError)
 InfeasibleError           the optimisation problem has no solution (also a RuntimeError)
 SolverError               the solver failed for another reason (also a RuntimeError)
 BackendNotInstalledError  an optional package is missing (also an ImportError)
@@ -21,6 +22,7 @@ __all__ = [
     "InvalidParameterError",
     "DimensionError",
     "UnknownParameterError",
+    "MissingParameterError",
     "InfeasibleError",
     "SolverError",
     "BackendNotInstalledError",
@@ -43,6 +45,10 @@ class DimensionError(RecedeError, ValueError):
 
 class UnknownParameterError(RecedeError, TypeError):
     """A keyword argument the function does not take."""
+
+
+class MissingParameterError(RecedeError, TypeError):
+    """A required argument was not given."""
 
 
 class InfeasibleError(RecedeError, RuntimeError):

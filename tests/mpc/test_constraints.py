@@ -84,3 +84,9 @@ def test_constraints_pickle_as_their_fields():
     assert a.rho == b.rho == 100.0
     np.testing.assert_array_equal(a.soft["y"][0], b.soft["y"][0])
     np.testing.assert_array_equal(back.terminal_set.b, [1.0, 1.0])
+
+
+def test_pair_of_vectors_of_different_lengths_is_rejected_at_once():
+    with pytest.raises(DimensionError, match=r"Constraints.du has lo of length 2 and hi of length 1"):
+        rc.Constraints(du=([1.0, 2.0], [0.5]))
+    rc.Constraints(du=([-1.0, -2.0], 0.5))  # a scalar still broadcasts

@@ -74,7 +74,10 @@ def test_nominal_closed_loop_feasible_monotone_and_inside_the_tube(model, tube):
     ctrl = design(model, tube=tube, horizon=10)
     results, states = closed_loop(ctrl, [0.6, 0.0], 8)
     for t, res in enumerate(results):
-        assert all(s is rc.Status.OPTIMAL for s in res.statuses)              # every convexified problem
+        # every convexified problem solved; one whose cutting planes stopped early (Clarabel's insufficient
+        # progress on round 2, say) is INACCURATE, and the forward pass below still makes its tube exact
+        assert all(s in (rc.Status.OPTIMAL, rc.Status.INACCURATE) for s in res.statuses)
+        assert res.solution.status is rc.Status.OPTIMAL
         J = np.array(res.costs)
         assert np.all(np.diff(J) <= 1e-9 * (1 + J[:-1]))                     # non-increasing in iterations
         assert res.contains(1, states[t + 1], tol=1e-9)                       # the true state is in the tube
@@ -172,3 +175,15 @@ def test_invalid_designs_raise(model):
         rc.DCTubeMPC(model, 5, nu=1, estimator=object())
     with pytest.raises(rc.errors.RecedeError):
         rc.DCTubeMPC(model, 5, nu=1, horizn=3)
+
+
+def test_a_solve_that_does_not_settle_is_inaccurate_with_a_feasible_tube(model):
+    """One convexification cannot show that the cost settled (it needs two): the tube is feasible and
+    returned, but the status says the iteration stopped short of its tolerance, and ctrl(x) raises."""
+    ctrl = design(model, horizon=10, max_iterations=1)
+    res = ctrl.solve_tube(np.array([0.6, 0.0]))
+    assert res.solution.status is rc.Status.INACCURATE and "did not settle" in res.solution.message
+    assert np.isfinite(res.solution.u).all() and res.violation <= 1e-7
+    with pytest.raises(rc.errors.SolverError, match="INACCURATE"):
+        ctrl.replace()(np.array([0.6, 0.0]))
+    assert design(model, horizon=10).solve_tube(np.array([0.6, 0.0])).solution.ok

@@ -292,3 +292,109 @@ def test_bounds_view_is_resolved_and_independent():
     assert b["y"][0][0] == -np.inf and b["y"][1][0] == 2.0 and b["x"][0].shape == (2,)
     b["u"][0][0] = 9.0
     assert mpc.bounds["u"][0][0] == -0.5
+
+
+# -- long horizons on an unstable plant (AFTI-16, the README's design) -------------------------------------
+DAQP_TOL = 1e-6  # DAQP's default primal tolerance: moves are compared at 10x it
+
+
+def afti16_mpc(horizon, **kw):
+    plant = rc.examples.afti16_plant()
+    return rc.LinearMPC(plant, horizon, control_horizon=3, weights=rc.Weights(y=[100, 100], du=[1e-4, 1e-4]),
+                        constraints=rc.Constraints(u=(-25, 25), y=([-0.5, -np.inf], [0.5, np.inf]), soft={"y": 1e5}),
+                        **kw)
+
+
+@pytest.mark.parametrize("horizon", [100, 200])
+def test_long_horizon_on_an_unstable_plant_solves_every_step_by_default(horizon):
+    """Condensing AFTI-16 (spectral radius 1.31 per step) over 100 or 200 steps loses the input weights to
+    round-off; the default formulation keeps the states instead, silently, and every step is OPTIMAL."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        mpc = afti16_mpc(horizon)
+    assert mpc.formulation == "sparse"
+    sparse = afti16_mpc(horizon, formulation="sparse")
+    plant = mpc.model
+    x, u, r = np.zeros(4), np.zeros(2), np.array([0.0, 10.0])
+    for _ in range(80):
+        sol = mpc.solve(x, r=r, u_prev=u)
+        assert sol.ok, sol.message
+        np.testing.assert_allclose(sol.u, sparse.solve(x, r=r, u_prev=u).u, atol=1e-6)
+        assert np.all(np.abs(sol.u) <= 25 + 1e-9)
+        u = sol.u
+        x = plant.step(x, u)
+    np.testing.assert_allclose(plant.output(x), r, atol=0.05)  # pitch reached 10 deg, attack back near 0
+
+
+def test_condensing_a_long_unstable_horizon_warns_with_the_cause():
+    with pytest.warns(rc.errors.RecedeWarning, match=r"spectral radius 1\.31.*formulation='sparse'"):
+        mpc = afti16_mpc(100, formulation="condensed")
+    assert mpc.formulation == "condensed"
+    assert afti16_mpc(10).formulation == "condensed"  # the README's horizon condenses, as before
+
+
+def test_sparse_daqp_agrees_with_an_independent_route():
+    """The sparse form's Hessian is singular (unweighted states); DAQP solves it exactly once the equalities'
+    penalty makes it definite. At N = 30 (auto picks sparse) the moves match cvxpy + Clarabel."""
+    from mpc.reference_cvxpy import ReferenceMPC
+    mpc = afti16_mpc(30)
+    assert mpc.formulation == "sparse"
+    ref = ReferenceMPC(mpc.model, 30, 3, Qy=np.diag([100.0, 100.0]), Rdu=np.diag([1e-4, 1e-4]),
+                       bounds={"u": (-25, 25), "y": ([-0.5, -np.inf], [0.5, np.inf])}, soft=1e5)
+    condensed = afti16_mpc(10, formulation="condensed")
+    sparse10 = afti16_mpc(10, formulation="sparse")
+    x, u, r = np.zeros(4), np.zeros(2), np.array([0.0, 10.0])
+    for _ in range(40):
+        want = ref.solve(x, r, u, None)
+        sol = mpc.solve(x, r=r, u_prev=u)
+        assert sol.ok
+        np.testing.assert_allclose(sol.u, want.u0, atol=10 * DAQP_TOL)
+        np.testing.assert_allclose(sparse10.solve(x, r=r, u_prev=u).u, condensed.solve(x, r=r, u_prev=u).u,
+                                   atol=10 * DAQP_TOL)
+        u = want.u0
+        x = mpc.model.step(x, u)
+
+
+def test_an_inaccurate_solve_keeps_its_point_and_follows_the_policy(monkeypatch):
+    from recede.qp import QPResult
+    mpc = afti16_mpc(10)
+    good = mpc.solve(np.zeros(4), r=[0, 10], u_prev=[0, 0])
+
+    def inexact(theta, active=True):
+        return QPResult(np.asarray(good.U[:3].ravel().tolist() + [0.0]), 0.0, rc.Status.INACCURATE, 3, 1e-5, (),
+                        "DAQP exit flag 4: optimal but inexact")
+
+    for on_failure in ("raise", "fallback"):
+        ctrl = mpc.replace(on_failure=on_failure)
+        ctrl.solve(np.zeros(4), r=[0, 10], u_prev=[0, 0])  # an optimal plan for the fallback to shift
+        object.__setattr__(ctrl, "_backend", type("B", (), {"solve": staticmethod(inexact)})())
+        sol = ctrl.solve(np.zeros(4), r=[0, 10], u_prev=[0, 0])
+        assert np.isfinite(sol.u).all() and not sol.ok
+        if on_failure == "raise":
+            assert sol.status is rc.Status.INACCURATE and np.isfinite(sol.cost)
+            np.testing.assert_allclose(sol.u, good.u)
+            with pytest.raises(rc.errors.SolverError, match="INACCURATE"):
+                ctrl(np.zeros(4), r=[0, 10], u_prev=[0, 0])
+        else:
+            assert sol.status is rc.Status.FALLBACK and sol.cause is rc.Status.INACCURATE
+
+
+def test_wrong_size_u_prev_is_rejected_even_when_unused():
+    mpc = rc.LinearMPC(double_integrator(), 3, weights=rc.Weights(y=1.0, u=0.1))  # no du term: u_prev unused
+    assert mpc.layout.u_prev is None
+    with pytest.raises(DimensionError, match=r"u_prev of LinearMPC.solve must have shape \(1,\)"):
+        mpc.solve([0.0, 0.0], u_prev=[0.0, 0.0])
+    mpc.solve([0.0, 0.0], u_prev=[0.0])
+    tube = rc.TubeMPC(double_integrator(), disturbance=rc.Box([-0.1, -0.1], [0.1, 0.1]), horizon=5,
+                      weights=rc.Weights(x=[1.0, 1.0], u=1.0),
+                      constraints=rc.Constraints(x=([-5, -5], [5, 5]), u=(-1, 1)))
+    with pytest.raises(DimensionError, match="u_prev"):
+        tube.solve([0.0, 0.0], u_prev=[0.0, 0.0])
+
+
+def test_missing_required_argument_is_a_recede_error():
+    with pytest.raises(rc.errors.MissingParameterError, match=r"LinearSystem needs .*'dt' \(the sample time"):
+        rc.LinearSystem(A2, B2)
+    with pytest.raises(TypeError):  # also a TypeError, as Python's own
+        rc.LinearMPC(double_integrator())

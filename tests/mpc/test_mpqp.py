@@ -252,3 +252,32 @@ def test_regions_and_laws_match_ppopt(N):
             inside += 1
             np.testing.assert_allclose(z, np.asarray(ref).reshape(-1), atol=1e-6)
     assert 100 < inside < 550
+
+
+def test_a_failed_qp_is_not_taken_for_infeasibility(monkeypatch):
+    """Where the stepping QP fails numerically, the partition reports a gap (a warning), instead of treating
+    the point as outside the feasible set and silently leaving the piece uncovered."""
+    import recede.mpc._mpqp as mpqp
+    from recede.qp import QPResult
+
+    mpc = regulator(4, x=([-np.inf, -1.0], None))
+    monkeypatch.setattr(mpqp, "_VERTEX_DIM", 0)  # every facet is crossed by a QP at a stepped point
+    real = mpqp.make_backend
+
+    def flaky(*args, **kwargs):
+        backend = real(*args, **kwargs)
+        solve = backend.solve
+
+        class Flaky:
+            name = backend.name
+
+            def solve(self, theta, active=True):
+                if theta[0] > 5.0:
+                    return QPResult(np.full(len(solve(theta).z), np.nan), float("nan"), Status.NUMERICAL_ERROR, 0,
+                                    0.0, (), "DAQP exit flag -2: cycling")
+                return solve(theta, active)
+        return Flaky()
+
+    monkeypatch.setattr(mpqp, "make_backend", flaky)
+    with pytest.warns(rc.errors.RecedeWarning, match="could not be crossed"):
+        solve_mpqp(mpc.qp, BOX)

@@ -139,10 +139,15 @@ def test_finite_difference_and_collocation_models_reach_the_same_optimum():
     exact = rc.NonlinearMPC(NonlinearSystem(pendulum, 2, 1, dt=0.1), 15, **kw).solve(np.array([1.0, 0.0]))
     with pytest.warns(RecedeWarning, match="finite differences"):
         numeric = NonlinearSystem(branching_pendulum, 2, 1, dt=0.1)
-    fd = rc.NonlinearMPC(numeric, 15, **kw).solve(np.array([1.0, 0.0]))
+    # central differences carry errors of about 1e-9 here, so the KKT residual they give floors near 1e-8:
+    # asked for 1e-9, the SQP must say it stalled (with its best iterate), not claim the optimum
+    strict = rc.NonlinearMPC(numeric, 15, **kw).solve(np.array([1.0, 0.0]))
+    assert strict.status is rc.Status.INACCURATE and not strict.ok and strict.kkt_residual > 1e-9
+    np.testing.assert_allclose(strict.U, exact.U, atol=1e-6)
+    fd = rc.NonlinearMPC(numeric, 15, **{**kw, "tol": 1e-7}).solve(np.array([1.0, 0.0]))
     colloc = rc.NonlinearMPC(NonlinearSystem(pendulum, 2, 1, dt=0.1, integrator="collocation", substeps=2), 15,
                              **kw).solve(np.array([1.0, 0.0]))
-    assert exact.ok and fd.ok and colloc.ok
+    assert exact.ok and fd.ok and colloc.ok and fd.kkt_residual <= 1e-7
     np.testing.assert_allclose(fd.U, exact.U, atol=1e-6)  # same model, derivatives by central differences
     np.testing.assert_allclose(colloc.U, exact.U, atol=1e-3)  # another discretisation of the same ODE
     assert colloc.cost == pytest.approx(exact.cost, rel=1e-4)
@@ -275,3 +280,31 @@ def test_bad_inputs_raise_clear_errors(call, error, text):
         warnings.simplefilter("ignore", RecedeWarning)
         with pytest.raises(error, match=text):
             call()
+
+
+def test_line_search_at_round_off_does_not_fail_the_unicycle():
+    """Near the optimum the merit's decrease is below floating-point resolution: a step whose merit change is
+    within round-off is accepted, and the solve ends OPTIMAL (or, if it stalls, INACCURATE with finite u)."""
+    uni = NonlinearSystem(lambda x, u: np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]]), 3, 2, dt=0.2)
+    mpc = rc.NonlinearMPC(uni, 15, weights=rc.Weights(x=[1, 1, 0.1], u=[0.1, 0.05], terminal=[5, 5, 0.5]),
+                          constraints=rc.Constraints(u=([-1, -2], [1, 2])), x_ref=[1, 0.5, 0], tol=1e-9,
+                          max_iter=100)
+    sol = mpc.solve([0.19793212456458736, 0.09459132652394592, 0.10967934471621016])
+    assert sol.status in (rc.Status.OPTIMAL, rc.Status.INACCURATE), sol.message
+    assert np.all(np.isfinite(sol.u)) and np.all(np.isfinite(sol.U))
+    if sol.ok:
+        assert sol.kkt_residual <= 1e-9
+
+
+def test_a_stalled_solve_follows_the_failure_policy():
+    kw = dict(weights=rc.Weights(x=[10.0, 1.0], u=1.0), constraints=rc.Constraints(u=(-5, 5)), tol=1e-9)
+    with pytest.warns(RecedeWarning, match="finite differences"):
+        numeric = NonlinearSystem(branching_pendulum, 2, 1, dt=0.1)
+    strict = rc.NonlinearMPC(numeric, 15, **kw)
+    sol = strict.solve(np.array([1.0, 0.0]))
+    assert sol.status is rc.Status.INACCURATE and "stalled" in sol.message and np.isfinite(sol.u).all()
+    with pytest.raises(rc.errors.SolverError, match="INACCURATE"):
+        strict.replace()(np.array([1.0, 0.0]))
+    fallback = strict.replace(on_failure="fallback")
+    sol = fallback.solve(np.array([1.0, 0.0]))
+    assert sol.status is rc.Status.FALLBACK and sol.cause is rc.Status.INACCURATE and np.isfinite(sol.u).all()

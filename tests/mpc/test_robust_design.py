@@ -75,3 +75,25 @@ def test_unsupported_design_choices(cls: Any, changes: dict[str, Any], match: st
 def test_unknown_keyword_names_a_close_match() -> None:
     with pytest.raises(TypeError, match="disturbance"):
         _build(rc.TubeMPC, disturbances=None)
+
+
+def test_inclusion_check_tolerates_round_off_and_reports_real_violations() -> None:
+    """A certificate's tolerance is relative to the numbers it compares (CERTIFICATE_RTOL): a margin of
+    -3e-9 on sets of size 1 (LP round-off) holds, a violation of 1e-4 does not, and both are reported."""
+    from recede.mpc._robust_design import CERTIFICATE_RTOL, inclusion_check
+    U = rc.Box([-1.0], [1.0])
+    inner = rc.Box([-0.6], [0.6])
+    part = rc.Box([-0.4 - 3e-9], [0.4 + 3e-9])  # inner + part exceeds U by 3e-9
+    check = inclusion_check("round-off", [inner, part], U)
+    assert check.ok and check.margin == pytest.approx(-3e-9, abs=1e-12)
+    assert check.tolerance == pytest.approx(CERTIFICATE_RTOL * (1 + 1 + 0.6 + 0.4), rel=1e-6)
+    bad = inclusion_check("real", [inner, rc.Box([-0.4 - 1e-4], [0.4 + 1e-4])], U)
+    assert not bad.ok and bad.margin == pytest.approx(-1e-4, rel=1e-6)
+    assert "tolerance" in repr(rc.mpc.RobustCertificate("test", (check, bad)))
+
+
+def test_output_feedback_certificate_holds_on_a_flat_noise_image() -> None:
+    from mpc.test_output_feedback import _design
+    cert = _design(noise=rc.Box([-0.05], [0.05])).certificate()
+    assert cert.ok, cert
+    assert all(c.margin >= -c.tolerance for c in cert.checks)

@@ -99,7 +99,9 @@ def test_infeasible_and_node_limit_are_statuses():
     rng = np.random.default_rng(0)
     big = random_problem(rng, n=12, nb=10, m=4)
     res = MIQPSolver(big, "bnb", {"max_nodes": 2}).solve()
-    assert res.status in (Status.ITERATION_LIMIT, Status.OPTIMAL) and res.nodes <= 3
+    assert res.status in (Status.ITERATION_LIMIT, Status.INACCURATE, Status.OPTIMAL) and res.nodes <= 3
+    if res.status is Status.INACCURATE:  # the node limit left an incumbent: integer-feasible, not proven
+        assert np.isfinite(res.z).all() and np.array_equal(res.z[big.binary], np.round(res.z[big.binary]))
 
 
 def test_bad_inputs_name_the_argument():

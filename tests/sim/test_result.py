@@ -155,3 +155,17 @@ def test_plot_without_fallback_has_no_strip():
     mpc = rc.LinearMPC(plant, 3, weights=rc.Weights(y=1.0, du=0.1))
     fig = simulate(plant, mpc, [0.0], 5, r=[1.0]).plot()
     assert len(fig.get_axes()) == 2
+
+
+def test_result_pickles_and_copies_and_stays_read_only():
+    import copy
+    import pickle
+
+    import recede as rc
+    plant = rc.LinearSystem(np.eye(1), np.eye(1), dt=1.0)
+    sim = rc.simulate(plant, rc.LinearMPC(plant, 3, weights=rc.Weights(x=1.0, u=1.0),
+                                          constraints=rc.Constraints(u=(-0.5, 0.5))), [1.0], steps=4)
+    for twin in (pickle.loads(pickle.dumps(sim)), copy.copy(sim), copy.deepcopy(sim)):
+        np.testing.assert_array_equal(twin.x, sim.x)
+        assert twin.metrics() == sim.metrics() and twin.status == sim.status
+        assert not twin.x.flags.writeable and not twin.bounds["u"][0].flags.writeable

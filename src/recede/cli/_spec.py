@@ -327,7 +327,7 @@ def _controller(value: Any, path: str, plant: LinearSystem) -> ControllerSpec:
     options: dict[str, Any] = {}
     if "control_horizon" in table:
         options["control_horizon"] = _int(table["control_horizon"], f"{path}.control_horizon", 1)
-    for key, choices in (("formulation", ("condensed", "sparse")), ("solver", ("daqp", "osqp")),
+    for key, choices in (("formulation", ("auto", "condensed", "sparse")), ("solver", ("daqp", "osqp")),
                          ("on_failure", ("raise", "fallback"))):
         if key in table:
             options[key] = _text(table[key], f"{path}.{key}", choices)

@@ -31,6 +31,11 @@ def _check_form(value: Any, name: str) -> Any:
                 f"Constraints.{name} must be a pair (lo, hi), a scalar c or an array c (meaning -c..c), "
                 f"a Box or a Polytope; got a {type(value).__name__} of length {len(value)}."
             )
+        arrays = [np.asarray(v) for v in value if v is not None and np.ndim(v) >= 1]
+        if len(arrays) == 2 and arrays[0].size != arrays[1].size:
+            raise DimensionError(
+                f"Constraints.{name} has lo of length {arrays[0].size} and hi of length {arrays[1].size}; "
+                "they must have the same length (a scalar broadcasts to any length).")
         sizes = [np.size(v) for v in value if v is not None]
         size = max(sizes) if sizes else 1
         try:

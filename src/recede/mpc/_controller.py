@@ -254,14 +254,15 @@ class PredictiveController:
                 f"r was given to {type(self).__name__}.solve, but the controller has no output weight "
                 "(Weights(y=...)), so a reference would have no effect."
             )
+        if u_prev is not None:  # checked even when no term uses it: a wrong size is a caller's mistake
+            up = np.asarray(u_prev, dtype=np.float64)
+            if up.shape != (model.nu,):
+                raise DimensionError(f"u_prev of {type(self).__name__}.solve must have shape ({model.nu},); "
+                                     f"got {up.shape}.")
         if lay.u_prev is not None:
             if u_prev is None:
                 theta[lay.u_prev] = xa[-model.nu:] if self.input_delay else 0.0
             else:
-                up = np.asarray(u_prev, dtype=np.float64)
-                if up.shape != (model.nu,):
-                    raise DimensionError(f"u_prev of {type(self).__name__}.solve must have shape ({model.nu},); "
-                                         f"got {up.shape}.")
                 theta[lay.u_prev] = up
         if lay.v is not None:
             nv = model.nv

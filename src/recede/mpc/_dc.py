@@ -507,8 +507,8 @@ class DCTubeMPC:
         for _ in range(self.max_iterations):
             lin, _ = solve_convexified(self._data, branches, xt, P_seed, cut_tolerance=self.cut_tolerance,
                                        max_rounds=1, solver=self.solver)
-            if lin.status is not Status.OPTIMAL:
-                break
+            if lin.status is not Status.OPTIMAL and lin.status is not Status.INACCURATE:
+                break  # (one cutting-plane round is INACCURATE when it adds cuts: that is the LTV step)
             X, U = self._rollout(nominal, xt, lin.v)
             change = float(np.abs(lin.v - v_seed).max())
             v_seed, P_seed = lin.v, np.hstack([X[:N], U])
@@ -530,6 +530,7 @@ class DCTubeMPC:
         message = ""
         tried_phase_one = self._memory.v is not None
         phase_one = False
+        converged = False  # the cost settled to `tolerance` (otherwise the best tube so far is INACCURATE)
         it = -1
         while it + 1 < self.max_iterations:
             it += 1
@@ -538,13 +539,14 @@ class DCTubeMPC:
             statuses.append(res.status)
             cuts += res.cuts
             rounds += res.rounds
-            if res.status is not Status.OPTIMAL and not tried_phase_one:
+            usable = res.status is Status.OPTIMAL or res.status is Status.INACCURATE  # the tube is checked below
+            if not usable and not tried_phase_one:
                 # the initial seed was not feasible: find one by successive linearisation, start again
                 tried_phase_one, phase_one, it = True, True, -1
                 statuses.clear()
                 v_seed, P_seed = self._phase_one(xt, branches, nominal, v_seed, P_seed)
                 continue
-            if res.status is not Status.OPTIMAL:
+            if not usable:
                 message = res.message
                 break
             candidates = [res.v]
@@ -570,6 +572,7 @@ class DCTubeMPC:
             X_new, U_new = self._rollout(nominal, xt, vv)
             v_seed, P_seed = vv, np.hstack([X_new[:N], U_new])
             if prev - J < self.tolerance * (1.0 + abs(J)):
+                converged = True
                 break
         elapsed = time.perf_counter() - start
         mem = self._memory
@@ -579,8 +582,15 @@ class DCTubeMPC:
         X, U = self._rollout(nominal, xt, vv)
         mem.v, mem.X, mem.age = vv.copy(), X.copy(), 0
         mem.last = (xt.copy(), U[0].copy())
-        sol = _solution(U[0].copy(), U, costs[-1], Status.OPTIMAL, len(statuses), elapsed,
-                        f"{len(costs)} convexification(s), {cuts} cuts", None, X)
+        note = f"{len(costs)} convexification(s), {cuts} cuts"
+        if converged:
+            status = Status.OPTIMAL
+        else:
+            status = Status.INACCURATE
+            note += (f"; the cost did not settle to tolerance {self.tolerance:g} in {self.max_iterations} "
+                     f"convexification(s)" if not message else f"; stopped early ({message})")
+            note += "; the tube is feasible (checked by its forward pass)"
+        sol = _solution(U[0].copy(), U, costs[-1], status, len(statuses), elapsed, note, None, X)
         lower = np.array([v_.min(axis=0) for v_ in verts])
         upper = np.array([v_.max(axis=0) for v_ in verts])
         return DCTubeResult(sol, lower, upper, tuple(verts), theta, tuple(costs), tuple(statuses), cuts, rounds,

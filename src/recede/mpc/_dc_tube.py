@@ -436,7 +436,8 @@ def solve_convexified(data: TubeData, branches: list[Any], x0: FloatArray, Pseed
                 name = z_or_fail
                 if rounds > 1 and "Infeasible" not in name:
                     # more cuts only made the problem harder for Clarabel: keep the last round's point (the
-                    # final forward pass makes the tube exact) and say so
+                    # final forward pass makes the tube exact) and say that the cuts did not converge
+                    status = Status.INACCURATE
                     message = f"Clarabel status {name} in cutting-plane round {rounds}; kept round {rounds - 1}"
                     break
                 status = Status.INFEASIBLE if "Infeasible" in name else Status.NUMERICAL_ERROR
@@ -468,10 +469,14 @@ def solve_convexified(data: TubeData, branches: list[Any], x0: FloatArray, Pseed
         n_cuts += added
         if added == 0:
             break
+        if rounds == max_rounds and status is Status.OPTIMAL:  # cuts still violated: the relaxation is loose
+            status = Status.INACCURATE
+            message += f"; {added} cut(s) still violated after {max_rounds} round(s) (max violation {violation:.2e})"
     v = z[:t0].reshape(N, nu)
     theta = np.zeros((N + 1, geo.p))
-    if status is Status.OPTIMAL:
+    has_point = status is Status.OPTIMAL or status is Status.INACCURATE
+    if has_point:
         theta[1:] = z[t0:g0].reshape(N, geo.p)
-    cost = float(z[g0:].sum()) if status is Status.OPTIMAL else float("nan")
+    cost = float(z[g0:].sum()) if has_point else float("nan")
     return ConvexSolve(v, theta, cost, status, rounds, n_cuts, violation, time.perf_counter() - start,
                        message), lin

@@ -41,8 +41,12 @@ class LinearMPC(PredictiveController):
         Cost weights; omitted terms are absent.
     constraints : Constraints, optional
         Bounds, polytopes, soft outputs and a terminal set.
-    formulation : {"condensed", "sparse"}
-        Condensed (states eliminated, dense) or sparse (states kept, dynamics as equalities).
+    formulation : {"auto", "condensed", "sparse"}, default "auto"
+        Condensed (states eliminated, dense) or sparse (states kept, dynamics as equalities). ``"auto"``
+        condenses unless that loses the problem to round-off: when the condensed Hessian's condition number
+        exceeds 1e9 although an input or input-increment weight makes the problem strictly convex, and the
+        predictions grow by more than 1e2 over the horizon (``rho(A)^N``: an unstable plant over a long
+        horizon), it keeps the states. The attribute ``formulation`` holds the form chosen.
     solver : {"daqp", "osqp"}
         QP backend; both accept either formulation.
     on_failure : {"raise", "fallback"}
@@ -80,7 +84,7 @@ class LinearMPC(PredictiveController):
         control_horizon: int | None = None,
         weights: Weights | None = None,
         constraints: Constraints | None = None,
-        formulation: str = "condensed",
+        formulation: str = "auto",
         solver: str = "daqp",
         on_failure: str = "raise",
         input_delay: int = 0,
@@ -91,12 +95,20 @@ class LinearMPC(PredictiveController):
         args = dict(model=model, horizon=horizon, control_horizon=control_horizon, weights=weights,
                     constraints=constraints, formulation=formulation, solver=solver, on_failure=on_failure,
                     input_delay=input_delay, u_ref=u_ref, x_ref=x_ref, solver_options=solver_options)
-        formulation = as_choice(formulation, "formulation", owner=_OWNER, choices=("condensed", "sparse"))
+        formulation = as_choice(formulation, "formulation", owner=_OWNER, choices=("auto", "condensed", "sparse"))
         as_choice(solver, "solver", owner=_OWNER, choices=BACKENDS)
         design = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, on_failure,
                                 input_delay, u_ref, x_ref)
-        qp, layout, expr = transcribe(design.problem, formulation)
-        _check_hessian(qp, formulation)
+        problem = design.problem
+        qp, layout, expr = transcribe(problem, "sparse" if formulation == "sparse" else "condensed")
+        if formulation != "sparse":
+            lost = _condensing_lost(qp, problem)
+            if formulation == "auto" and lost is not None:
+                formulation = "sparse"
+                qp, layout, expr = transcribe(problem, "sparse")
+            else:
+                formulation = "condensed"
+                _check_hessian(qp, lost)
         backend = make_backend(qp, solver, solver_options, owner=_OWNER)
         self._settle(args, design, layout, expr, formulation=formulation, solver=solver, qp=qp,
                      _backend=backend)
@@ -125,16 +137,18 @@ class LinearMPC(PredictiveController):
             reject_keywords("LinearMPC.solve", unknown)
         theta = self._theta(x, r, u_prev, v)
         res = self._backend.solve(theta)
-        if res.status is Status.OPTIMAL:
+        # an INACCURATE solve keeps its point (finite, uncertified) unless the fallback policy takes over
+        if res.status is Status.OPTIMAL or (res.status is Status.INACCURATE and self.on_failure == "raise"):
             qp, z = self.qp, res.z
             U = z[self._u_index]
             U.flags.writeable = False  # shared by the Solution and the stored plan
-            memory = self._memory
-            memory.plan, memory.age = U, 0
+            if res.status is Status.OPTIMAL:
+                memory = self._memory
+                memory.plan, memory.age = U, 0
             # theta-only terms: 1/2 theta' Y theta + y0' theta + c0
             cost = res.objective + float(0.5 * qp.Y.dot(theta).dot(theta) + qp.y0.dot(theta)) + qp.c0
             slack = float(z[-1]) if self._resolved.soft else 0.0
-            return Solution(U[0].copy(), U, cost, Status.OPTIMAL, res.iterations, res.solve_time,
+            return Solution(U[0].copy(), U, cost, res.status, res.iterations, res.solve_time,
                             res.active, slack, res.message, None, _Predictor(self, z, theta))
         return self._failed(theta, u_prev, res.status, res.iterations, res.solve_time, res.message)
 
@@ -181,9 +195,46 @@ class LinearMPC(PredictiveController):
                 f"QP: {qp.n_variables} variables, {qp.n_constraints} rows, {qp.n_parameters} parameters)")
 
 
-def _check_hessian(qp: ParametricQP, formulation: str) -> None:
-    """Warn when the condensed Hessian is singular or badly conditioned."""
-    if formulation != "condensed" or qp.n_variables == 0:
+# the largest condition number of a condensed Hessian that double precision still solves to ~1e-6
+_CONDENSED_MAX_CONDITION = 1e9
+# ... and the growth rho(A)^N over the horizon beyond which that ill-conditioning is condensing's doing
+_CONDENSED_MAX_GROWTH = 1e2
+
+
+def _condensing_lost(qp: ParametricQP, problem: Any) -> str | None:
+    """Why the condensed QP is numerically unsound although the problem is strictly convex, or None.
+
+    The problem is strictly convex in the free moves when Ru or Rdu is positive definite (the slack has its
+    own weight); its condensed Hessian then has a positive smallest eigenvalue in exact arithmetic. When the
+    computed one is not, or the condition number is beyond ``_CONDENSED_MAX_CONDITION``, and the predictions
+    grow (``rho(A)^N``, which no change of units alters, beyond ``_CONDENSED_MAX_GROWTH``), that growth has
+    swamped the input weights in round-off. Without it the cause is the variables' scaling (``scaled_mpc``).
+    """
+    if qp.n_variables == 0:
+        return None
+    definite = [W for W in (problem.Ru, problem.Rdu) if np.any(W)]
+    if not any(np.linalg.eigvalsh(W).min() > 1e-12 * np.abs(W).max() for W in definite):
+        return None  # singular by design (no definite input weight): condensing is not the cause
+    eig = np.linalg.eigvalsh(qp.H)
+    top, low = float(eig.max()), float(eig.min())
+    if low > 0.0 and top / low <= _CONDENSED_MAX_CONDITION:
+        return None
+    radius = float(np.abs(np.linalg.eigvals(problem.A)).max())
+    if max(radius, 1.0) ** problem.horizon < _CONDENSED_MAX_GROWTH:
+        return None  # ill-conditioned without growth (badly scaled variables): keeping states does not help
+    condition = "numerically singular" if low <= 0.0 else f"ill-conditioned (condition number {top / low:.1e})"
+    return (f"the condensed QP Hessian is {condition} (eigenvalues {low:.2e}..{top:.2e}) although the input "
+            f"weights make the problem strictly convex: the predictions grow as A^k (spectral radius "
+            f"{radius:.3g}) over the horizon of {problem.horizon}")
+
+
+def _check_hessian(qp: ParametricQP, lost: str | None) -> None:
+    """Warn when the condensed Hessian is singular or badly conditioned, saying why."""
+    if qp.n_variables == 0:
+        return
+    if lost is not None:
+        warnings.warn(f"LinearMPC: {lost}. Use formulation='sparse' (or the default 'auto'), which keeps the "
+                      "states and solves this problem accurately.", RecedeWarning, stacklevel=4)
         return
     eig = np.linalg.eigvalsh(qp.H)
     top = float(eig.max())

@@ -253,11 +253,14 @@ class _Solver:
 
     # -- active set at a point -----------------------------------------------------------------
     def region_at(self, theta: FloatArray) -> CriticalRegion | None | bool:
-        """The critical region holding ``theta`` (new or found); False if the QP is infeasible there."""
+        """The critical region holding ``theta`` (new or found); False if the QP is infeasible there, None
+        when no region is found (the QP failed for another reason, or no active set passed the checks)."""
         self.qp_solves += 1
         res = self.backend.solve(theta)
-        if res.status is not Status.OPTIMAL:
+        if res.status is Status.INFEASIBLE:
             return False
+        if res.status is not Status.OPTIMAL:
+            return None  # a numerical failure is not evidence of infeasibility: the caller counts it
         z = res.z
         r = self.rows
         slack = r.W + r.S @ theta - r.G @ z

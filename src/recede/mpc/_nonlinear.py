@@ -42,7 +42,9 @@ class NonlinearSolution(Solution):
     ----------
     kkt_residual : float
         max of the inf-norms of the Lagrangian's gradient and of the constraint violation
-        (multipliers from the last QP); NaN for a failed solve.
+        (multipliers from the last QP); NaN for a failed solve. Status OPTIMAL means it is at most
+        ``tol``; INACCURATE (the SQP stalled above ``tol``) comes with the last iterate, whose residual
+        this is.
     infeasibility : float
         inf-norm of the constraint violation (dynamics defects included).
     history : tuple of float
@@ -123,8 +125,9 @@ class NonlinearMPC:
     max_iter : int, default 50
         SQP iteration limit (mode "sqp"); the status is ITERATION_LIMIT when it is hit.
     tol : float, default 1e-6
-        Stop when the KKT residual (see :class:`NonlinearSolution`) is at most ``tol``, or the step
-        and the violation are.
+        OPTIMAL when the KKT residual (see :class:`NonlinearSolution`) is at most ``tol``; a solve that
+        stalls above it (a step below round-off, or no merit decrease) is INACCURATE and returns its last
+        iterate (``ctrl(x)`` treats it as a failure: it raises, or applies the fallback).
     regularization : float, default 1e-8
         Added to the QP Hessian's diagonal.
     on_failure : {"raise", "fallback"}, default "raise"
@@ -384,8 +387,9 @@ class NonlinearMPC:
                          solver=self.solver, max_iter=self.max_iter, tol=self.tol, regularization=self.regularization,
                          solver_options=self._options)
         elapsed = time.perf_counter() - start
+        if result.status is Status.OPTIMAL or result.status is Status.INACCURATE:
+            memory.iterate = result.iterate  # an inexact iterate is still the best warm start there is
         if result.status is Status.OPTIMAL:
-            memory.iterate = result.iterate
             U, _, _ = tr.split(result.iterate.z)
             memory.plan, memory.age = U.copy(), 0
         return result, p, elapsed
@@ -417,7 +421,7 @@ class NonlinearMPC:
         result, p, elapsed = self._run(x, r, u_prev, v, owner)
         tr = self._tr
         N, nu, nx = tr.N, tr.nu, tr.nx
-        if result.status is Status.OPTIMAL:
+        if result.status is Status.OPTIMAL or (result.status is Status.INACCURATE and self.on_failure == "raise"):
             U, X, eps = tr.split(result.iterate.z)
             U, X = U.copy(), np.vstack([p[:nx], X])
             Y = np.array([np.asarray(tr.output(xk, np.zeros(nu)), dtype=np.float64).reshape(-1) for xk in X])
@@ -427,7 +431,7 @@ class NonlinearMPC:
             rows_active = np.flatnonzero(np.abs(result.iterate.y[tr.nc: tr.nc + tr.ng]) > 1e-9) + tr.nz
             active = tuple(np.concatenate([bounds_active, rows_active]).tolist())
             predictions = {"X": X, "Y": Y}
-            return NonlinearSolution(U[0].copy(), U, result.cost, Status.OPTIMAL, result.iterations, elapsed,
+            return NonlinearSolution(U[0].copy(), U, result.cost, result.status, result.iterations, elapsed,
                                      active, eps, result.message, None, predictions.__getitem__, result.kkt,
                                      result.infeasibility, tuple(result.history))
         return self._failed(p, result, elapsed)

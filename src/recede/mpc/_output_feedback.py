@@ -210,7 +210,7 @@ class OutputFeedbackTubeMPC(RobustController):
             The plan at the new estimate (``X`` is the nominal plan ``xbar``).
         """
         owner = f"{_OWNER}.solve"
-        self._check_call(owner, r, v, unknown)
+        self._check_call(owner, r, v, unknown, u_prev)
         x_hat = self._advance(y, u_prev, owner)
         sol = RobustController.solve(self, x_hat)
         self._observer.u_last = sol.u.copy() if sol.usable else self._observer.u_last
@@ -220,7 +220,7 @@ class OutputFeedbackTubeMPC(RobustController):
                  **unknown: Any) -> FloatArray:
         """The move after measuring ``y`` (``solve(y, ...).u`` without building the Solution), checked."""
         owner = f"{_OWNER}.__call__"
-        self._check_call(owner, r, v, unknown)
+        self._check_call(owner, r, v, unknown, u_prev)
         u = RobustController.__call__(self, self._advance(y, u_prev, owner))
         self._observer.u_last = u.copy()
         return u

@@ -206,12 +206,14 @@ class RobustController:
         plan.moves.append(u.copy())
         return u
 
-    def _check_call(self, owner: str, r: Any, v: Any, unknown: dict[str, Any]) -> None:
+    def _check_call(self, owner: str, r: Any, v: Any, unknown: dict[str, Any], u_prev: Any = None) -> None:
         if unknown:
             reject_keywords(owner, unknown)
         if r is not None or v is not None:
             raise InvalidParameterError(
                 f"{owner} regulates to the origin without measured disturbances; r and v must be None.")
+        if u_prev is not None and np.shape(u_prev) != (self.nu,):  # unused, but a wrong size is a mistake
+            raise DimensionError(f"u_prev of {owner} must have shape ({self.nu},); got {np.shape(u_prev)}.")
 
     def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
         """Solve the robust problem at state ``x``; never raises for infeasibility (see ``status``).
@@ -231,7 +233,7 @@ class RobustController:
             ``u`` is the move to apply; ``X``, ``Y``, ``U`` are the nominal plan ``xbar``, ``C xbar``, ``ubar``.
         """
         owner = f"{type(self).__name__}.solve"
-        self._check_call(owner, r, v, unknown)
+        self._check_call(owner, r, v, unknown, u_prev)
         theta = self._state(x, owner)
         res, p = self._solve_qp(theta, True)
         C, N, nu = self._setup.C, self.horizon, self.nu
@@ -242,6 +244,12 @@ class RobustController:
             cost = res.objective + float(0.5 * p @ self._Y @ p + self._y0 @ p) + self._c0
             return solution(u, Ubar.copy(), cost, Status.OPTIMAL, res.iterations, res.solve_time, res.active,
                             res.message, None, lambda what: Xbar.copy() if what == "X" else Xbar @ C.T)
+        if res.status is Status.INACCURATE and self.on_failure == "raise":  # its point, uncertified
+            u = self._move(res.z, theta)
+            Xi, Ui = self._nominal(res.z, theta)
+            cost = res.objective + float(0.5 * p @ self._Y @ p + self._y0 @ p) + self._c0
+            return solution(u, Ui.copy(), cost, res.status, res.iterations, res.solve_time, (), res.message, None,
+                            lambda what: Xi.copy() if what == "X" else Xi @ C.T)
         u_fb = self._fallback(theta)
         if u_fb is None:
             note = res.message if self.on_failure == "raise" else f"{res.message}; no earlier plan to fall back on"
@@ -263,7 +271,7 @@ class RobustController:
         Raises InfeasibleError or SolverError unless the solve succeeded or the fallback applied.
         """
         owner = f"{type(self).__name__}.__call__"
-        self._check_call(owner, r, v, unknown)
+        self._check_call(owner, r, v, unknown, u_prev)
         theta = self._state(x, owner)
         res, _ = self._solve_qp(theta, False)
         if res.status is Status.OPTIMAL:

@@ -33,11 +33,15 @@ from ._weights import Weights
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["RobustSetup", "resolve_robust", "Check", "RobustCertificate", "tighten", "nominal_expressions",
+__all__ = ["RobustSetup", "resolve_robust", "Check", "CERTIFICATE_RTOL", "RobustCertificate", "tighten", "nominal_expressions",
            "state_layout", "check_disturbance", "check_gain", "linear_image", "nonempty", "solution", "invariant_set",
            "admissible", "rollout"]
 
 _TOL = 1e-9
+# Certificate margins are LP values (HiGHS support functions) compared with the sets' right-hand sides: each is
+# good to HiGHS's feasibility tolerance (1e-7) relative to the numbers compared. A check holds when
+# margin >= -CERTIFICATE_RTOL * (1 + |b_i| + sum of the |support values| on that row), its scale.
+CERTIFICATE_RTOL = 1e-7
 
 
 @dataclass(frozen=True, eq=False)
@@ -306,12 +310,15 @@ def nominal_qp(setup: RobustSetup, nz: int, u_start: int, X: Sequence[Expression
 
 @dataclass(frozen=True)
 class Check:
-    """One checked condition: ``margin >= -tol`` means it holds (the smallest slack over its rows)."""
+    """One checked condition: ``ok`` when ``margin >= -tolerance`` (``margin`` is the smallest slack over its
+    rows, in the units of the sets; ``tolerance`` is the allowance for the round-off of the LPs behind it,
+    scaled to the data of the tightest row; see ``CERTIFICATE_RTOL``)."""
 
     name: str
     ok: bool
     margin: float
     detail: str
+    tolerance: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -334,7 +341,8 @@ class RobustCertificate:
     def __repr__(self) -> str:
         lines = [f"RobustCertificate({self.controller}: {'ok' if self.ok else 'FAILED'}, worst margin "
                  f"{self.worst:.3g})"]
-        lines += [f"  [{'ok' if c.ok else 'FAIL'}] {c.name}: margin {c.margin:.3g} ({c.detail})" for c in self.checks]
+        lines += [f"  [{'ok' if c.ok else 'FAIL'}] {c.name}: margin {c.margin:.3g} (tolerance {c.tolerance:.1e}; "
+                  f"{c.detail})" for c in self.checks]
         return "\n".join(lines)
 
 
@@ -345,19 +353,29 @@ def inclusion_check(name: str, parts: Sequence[Any], outer: Polytope) -> Check:
     if outer.n_constraints == 0:
         return Check(name, True, float("inf"), "no rows to check")
     total = np.zeros(outer.n_constraints)
+    scale = 1.0 + np.abs(outer.b)
     for part in parts:
         S, M = part if isinstance(part, tuple) else (part, None)
-        total += np.atleast_1d(S.support(outer.A if M is None else outer.A @ M))
-    worst = float(np.min(outer.b - total))
-    ok = bool(worst >= -_TOL * (1.0 + float(np.abs(outer.b).max())))
-    return Check(name, ok, worst, f"support of a sum of {len(parts)} set(s) against {outer.n_constraints} rows")
+        h = np.atleast_1d(S.support(outer.A if M is None else outer.A @ M))
+        total += h
+        scale = scale + np.abs(h)
+    margins = outer.b - total
+    tolerances = CERTIFICATE_RTOL * scale
+    i = int(np.argmin(margins + tolerances))  # the row closest to failing, relative to its own allowance
+    ok = bool(np.all(margins >= -tolerances))
+    return Check(name, ok, float(np.min(margins)), f"support of a sum of {len(parts)} set(s) against "
+                 f"{outer.n_constraints} rows", float(tolerances[i]))
 
 
 def invariance_check(name: str, S: Polytope, A_cl: FloatArray, W: Any = None, U: Polytope | None = None,
                      K: FloatArray | None = None) -> Check:
     """``A_cl S (+ W)`` inside S and ``K S`` inside U, by LPs (``recede.sets.is_invariant``)."""
-    cert = is_invariant(S, A_cl, W, U, K, tol=1e-8)
-    return Check(name, cert.ok, cert.worst, cert.checked)
+    scale = 1.0 + float(np.abs(S.b).max(initial=0.0))
+    if U is not None:
+        scale = max(scale, 1.0 + float(np.abs(U.b).max(initial=0.0)))
+    tol = CERTIFICATE_RTOL * scale
+    cert = is_invariant(S, A_cl, W, U, K, tol=tol)
+    return Check(name, cert.ok, cert.worst, cert.checked, tol)
 
 
 def solution(u: FloatArray, U: FloatArray, cost: float, status: Status, iterations: int, solve_time: float,
@@ -406,6 +424,8 @@ def zonotope_rpi_check(name: str, E: Zonotope, A_cl: FloatArray, W: Any) -> Chec
     rows[:k] = np.abs(Lam).sum(axis=1) + 1.0 / scale
     rows += np.abs(beta)
     margin = 1.0 - float(rows.max())
-    ok = residual <= 1e-9 * max(1.0, float(np.abs(GE).max())) and margin >= -1e-9
+    # least squares and products only (no LP): round-off of a few hundred ulps of the data
+    tol = 1e-12 * GE.shape[1]
+    ok = residual <= 1e-9 * max(1.0, float(np.abs(GE).max())) and margin >= -tol
     return Check(name, ok, margin, f"zonotope containment certificate, {GE.shape[1]} generators, residual "
-                                   f"{residual:.1e}")
+                                   f"{residual:.1e}", tol)

@@ -23,7 +23,8 @@ class Solution:
     Attributes
     ----------
     u : ndarray (nu,)
-        The move to apply now. NaN-filled unless ``usable``.
+        The move to apply now. For INACCURATE, the solver's last point (finite, not certified; ``ctrl(x)``
+        treats it as a failure); NaN-filled for the other failures.
     U : ndarray (N, nu)
         Planned inputs u_0..u_{N-1} (held after the control horizon).
     X : ndarray (N+1, nx)
@@ -31,9 +32,9 @@ class Solution:
     Y : ndarray (N+1, ny)
         Predicted outputs y_0..y_N.
     cost : float
-        DESIGN.md's objective at the plan (NaN unless ``usable``).
+        DESIGN.md's objective at the plan (NaN unless ``usable`` or INACCURATE).
     status : Status
-        OPTIMAL, FALLBACK (``cause`` says why) or the failure.
+        OPTIMAL (the requested tolerance is met), INACCURATE, FALLBACK (``cause`` says why) or the failure.
     iterations : int
         Solver iterations.
     solve_time : float

@@ -32,17 +32,15 @@ import scipy.sparse.linalg as spla
 from numpy.typing import NDArray
 
 from ..errors import InvalidParameterError
-from ..qp import Status
+from ..qp import Status, daqp_outcome, osqp_outcome, quiet_stdout
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["Transcription", "transcribe_nlp", "sqp", "Iterate", "SQPResult"]
 
 _BIG = 1e30
-_DAQP_STATUS = {1: Status.OPTIMAL, 2: Status.OPTIMAL, -1: Status.INFEASIBLE, -3: Status.UNBOUNDED,
-                -4: Status.ITERATION_LIMIT, -7: Status.ITERATION_LIMIT}
-_OSQP_STATUS = {1: Status.OPTIMAL, 3: Status.INFEASIBLE, 4: Status.INFEASIBLE, 5: Status.UNBOUNDED,
-                6: Status.UNBOUNDED, 7: Status.ITERATION_LIMIT, 8: Status.ITERATION_LIMIT}
+_EPS = float(np.finfo(np.float64).eps)
+_PATIENCE = 8  # iterations of tiny steps without the best KKT residual halving, before "stalled"
 OSQP_SETTINGS: dict[str, Any] = {"eps_abs": 1e-6, "eps_rel": 1e-6, "eps_prim_inf": 1e-9, "eps_dual_inf": 1e-9,
                                  "polishing": True, "polish_refine_iter": 10, "max_iter": 100_000,
                                  "verbose": False}
@@ -235,6 +233,9 @@ class _QP:
     ud: FloatArray
 
 
+_STEP_STATUSES = (Status.OPTIMAL, Status.INACCURATE)  # QP outcomes whose step the SQP may take
+
+
 @dataclass
 class _QPOutcome:
     status: Status
@@ -257,14 +258,15 @@ def _solve_osqp(tr: Transcription, qp: _QP, options: Mapping[str, Any], y0: Floa
                 **{**OSQP_SETTINGS, **options})
     if y0 is not None:  # the multipliers converge along the SQP iterations: start the QP's duals there
         model.warm_start(x=np.zeros(nz), y=y0)
-    res = model.solve(raise_error=False)
+    with quiet_stdout():
+        res = model.solve(raise_error=False)
     seconds = time.perf_counter() - start
-    status = _OSQP_STATUS.get(int(res.info.status_val), Status.NUMERICAL_ERROR)
+    status, message = osqp_outcome(int(res.info.status_val))
     d = np.asarray(res.x, dtype=np.float64)
     y = np.asarray(res.y, dtype=np.float64)
-    if status is Status.OPTIMAL and not (np.all(np.isfinite(d)) and np.all(np.isfinite(y))):
-        status = Status.NUMERICAL_ERROR
-    return _QPOutcome(status, d, y, int(res.info.iter), seconds, f"OSQP: {res.info.status}")
+    if status in _STEP_STATUSES and not (np.all(np.isfinite(d)) and np.all(np.isfinite(y))):
+        status, message = Status.NUMERICAL_ERROR, message + ", but its point is not finite"
+    return _QPOutcome(status, d, y, int(res.info.iter), seconds, message)
 
 
 def _solve_daqp(tr: Transcription, qp: _QP, options: Mapping[str, Any], y0: FloatArray | None = None) -> _QPOutcome:
@@ -302,7 +304,7 @@ def _solve_daqp(tr: Transcription, qp: _QP, options: Mapping[str, Any], y0: Floa
     settings = {"primal_tol": 1e-9, **options}
     d_free, _, flag, info = daqp.solve(0.5 * (Hc + Hc.T), fc, np.ascontiguousarray(A), bu, bl, sense, **settings)
     flag = int(flag)
-    status = _DAQP_STATUS.get(flag, Status.NUMERICAL_ERROR)
+    status, message = daqp_outcome(flag)
     d = T @ np.asarray(d_free, dtype=np.float64) + t
     lam = np.asarray(info["lam"], dtype=np.float64)
     ng = tr.ng
@@ -316,8 +318,7 @@ def _solve_daqp(tr: Transcription, qp: _QP, options: Mapping[str, Any], y0: Floa
     rest = H @ d + qp.q + JG.T @ yG + yz
     yc = -lu.solve(rest[xi], trans="T")
     seconds = time.perf_counter() - start
-    return _QPOutcome(status, d, np.concatenate([yc, yG, yz]), int(info["iterations"]), seconds,
-                      f"DAQP exit flag {flag}")
+    return _QPOutcome(status, d, np.concatenate([yc, yG, yz]), int(info["iterations"]), seconds, message)
 
 
 def check_solver_options(solver: str, options: Mapping[str, Any], owner: str) -> None:
@@ -408,7 +409,14 @@ class _Data:
 def sqp(tr: Transcription, p: FloatArray, start: Iterate, *, mode: str, hessian: str, solver: str,
         max_iter: int, tol: float, regularization: float, solver_options: Mapping[str, Any]) -> SQPResult:
     """SQP from ``start``: full SQP with an l1-merit backtracking line search (``mode="sqp"``), or one full
-    step (``"rti"`` and ``"ltv"``)."""
+    step (``"rti"`` and ``"ltv"``).
+
+    Mode ``"sqp"`` is OPTIMAL only when the KKT residual is at most ``tol``. It is INACCURATE (with the
+    last accepted iterate, the one of least merit) when it stalls: the step falls below round-off of z, or
+    no step length decreases the merit by more than its round-off. A step whose merit change is within
+    that round-off of zero is accepted, since the merit cannot resolve it. In modes ``"rti"`` and ``"ltv"``
+    the status is that of the one QP (the method's definition); the KKT residual is reported alongside.
+    """
     mu = 0.0  # l1 merit penalty, raised as the steps need (mode 'sqp')
     z = np.clip(start.z, tr.lz, tr.uz)
     y = start.y.copy()
@@ -420,6 +428,12 @@ def sqp(tr: Transcription, p: FloatArray, start: Iterate, *, mode: str, hessian:
     qp_time = 0.0
     iterations = 0
     status, message = Status.ITERATION_LIMIT, f"SQP stopped after {max_iter} iterations"
+    best = (kkt, z, y, data.J, infeasibility)  # the iterate of least KKT residual, and when it was found
+    best_at = 0
+    steps: list[float] = []  # each accepted step's inf-norm relative to 1 + |z|
+    if mode == "sqp" and kkt <= tol:
+        status, message = Status.OPTIMAL, f"SQP converged in 0 iterations (KKT residual {kkt:.2e})"
+        return SQPResult(status, Iterate(z, y), data.J, kkt, infeasibility, 0, 0.0, message, history)
     for _ in range(max_iter if mode == "sqp" else 1):
         H = data.H
         if regularization:
@@ -429,7 +443,7 @@ def sqp(tr: Transcription, p: FloatArray, start: Iterate, *, mode: str, hessian:
         out = solve_qp(tr, qp, solver_options, y)
         qp_time += out.seconds
         iterations += 1
-        if out.status is not Status.OPTIMAL:
+        if out.status not in _STEP_STATUSES:
             status, message = out.status, f"QP of SQP iteration {iterations} failed: {out.message}"
             break
         d = out.d
@@ -441,27 +455,46 @@ def sqp(tr: Transcription, p: FloatArray, start: Iterate, *, mode: str, hessian:
                 mu = max(mu, (float(data.grad @ d) + 0.5 * float(d @ (H @ d))) / (0.5 * l1))
             phi0 = data.J + mu * l1
             slope = float(data.grad @ d) - mu * l1
+            # round-off of the merit: its terms are sums of many products, each good to a few ulps
+            noise = 64.0 * _EPS * (abs(data.J) + mu * l1 + 1.0)
             while True:
                 trial = np.clip(z + alpha * d, tr.lz, tr.uz)
                 J_t, c_t, G_t = tr.evaluate(trial, p)
                 l1_t, _ = _violation(tr, np.asarray(c_t).reshape(-1), np.asarray(G_t).reshape(-1), trial)
-                if float(J_t) + mu * l1_t <= phi0 + 1e-4 * alpha * min(slope, 0.0) or alpha < 1e-8:
+                if float(J_t) + mu * l1_t <= phi0 + 1e-4 * alpha * min(slope, 0.0) + noise or alpha < 1e-8:
                     break
                 alpha *= 0.5
             if alpha < 1e-8:
-                status, message = Status.NUMERICAL_ERROR, f"line search failed at SQP iteration {iterations}"
+                status, message = Status.INACCURATE, (
+                    f"SQP stalled: the line search found no decrease of the merit at iteration {iterations} "
+                    f"(KKT residual {kkt:.2e} > tol {tol:.1e})")
                 break
+        z_old = z
         z = np.clip(z + alpha * d, tr.lz, tr.uz)
         y = y + alpha * (out.y - y)
         data = _Data(tr, z, p, y)
         kkt, infeasibility = data.kkt(tr, z, y)
         history.append(kkt)
         if mode != "sqp":
-            status, message = Status.OPTIMAL, f"one QP step ({mode}); {out.message}"
+            status, message = out.status, f"one QP step ({mode}); {out.message}"
             break
-        step = alpha * float(np.abs(d).max(initial=0.0))
-        if kkt <= tol or (step <= tol * (1.0 + float(np.abs(z).max(initial=0.0))) and infeasibility <= tol):
+        if kkt <= tol:
             status, message = Status.OPTIMAL, f"SQP converged in {iterations} iterations (KKT residual {kkt:.2e})"
             break
+        step = float(np.abs(z - z_old).max(initial=0.0))
+        scale = 1.0 + float(np.abs(z).max(initial=0.0))
+        steps.append(step / scale)
+        if kkt < 0.5 * best[0]:
+            best, best_at = (kkt, z, y, data.J, infeasibility), iterations
+        if step <= 16.0 * _EPS * scale:
+            status, message = Status.INACCURATE, (
+                f"SQP stalled at iteration {iterations}: the step is below round-off of z "
+                f"(KKT residual {kkt:.2e} > tol {tol:.1e})")
+            break
+        if iterations - best_at >= _PATIENCE and max(steps[-_PATIENCE:]) <= np.sqrt(_EPS):
+            kkt, z, y, J, infeasibility = best
+            status, message = Status.INACCURATE, (
+                f"SQP stalled: {_PATIENCE} tiny steps without the KKT residual halving (best {kkt:.2e} > "
+                f"tol {tol:.1e}; derivatives by finite differences, or round-off, set such a floor)")
+            return SQPResult(status, Iterate(z, y), J, kkt, infeasibility, iterations, qp_time, message, history)
     return SQPResult(status, Iterate(z, y), data.J, kkt, infeasibility, iterations, qp_time, message, history)
-

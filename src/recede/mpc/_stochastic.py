@@ -425,7 +425,7 @@ class StochasticMPC(RobustController):
             ``u`` is the move to apply; ``X``, ``U`` (and ``Y = X C'``) are the predicted means of x and u.
         """
         owner = "StochasticMPC.solve"
-        self._check_call(owner, r, v, unknown)
+        self._check_call(owner, r, v, unknown, u_prev)
         xa = self._state(x, owner)
         res, theta, z0, age = self._step(xa)
         C, N, nu = self._setup.C, self.horizon, self.nu
@@ -454,7 +454,7 @@ class StochasticMPC(RobustController):
     def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
         """The move to apply at ``x``; raises InfeasibleError or SolverError unless the solve or the fallback worked."""
         owner = "StochasticMPC.__call__"
-        self._check_call(owner, r, v, unknown)
+        self._check_call(owner, r, v, unknown, u_prev)
         xa = self._state(x, owner)
         res, _, z0, age = self._step(xa)
         if res.status is Status.OPTIMAL:

@@ -11,11 +11,18 @@ LinearProgram  an LP with fixed constraints solved for many costs (warm-started 
 LPResult       what an LP solve returns (x, value, status)
 MIQP           a mixed-integer QP/LP with binary variables; MIQPSolver (DAQP's or our branch-and-bound,
                HiGHS for MILPs), solve_miqp, MIQPResult
+daqp_outcome, osqp_outcome, highs_outcome
+               a solver's own flag read as (Status, message), from one table per solver
+               (DAQP_FLAGS, OSQP_FLAGS); OSQP_DEFAULTS, the OSQP settings the backends use
+quiet_stdout   a context that discards what is printed on sys.stdout (OSQP prints there)
 """
 
 from ._lp import LinearProgram, LPResult, solve_lp
 from ._miqp import MIQP, MIQPResult, MIQPSolver, solve_miqp
 from ._backends import BACKENDS, DaqpBackend, OsqpBackend, QPBackend, make_backend
+from ._daqp import DAQP_FLAGS, DAQP_INF, daqp_outcome
+from ._highs import highs_outcome
+from ._osqp import OSQP_DEFAULTS, OSQP_FLAGS, osqp_outcome, quiet_stdout
 from ._parametric import ParametricQP, QPResult
 from ._status import Status
 
@@ -23,4 +30,6 @@ __all__ = [
     "ParametricQP", "QPResult", "Status", "QPBackend", "DaqpBackend", "OsqpBackend",
     "make_backend", "BACKENDS", "solve_lp", "LinearProgram", "LPResult",
     "MIQP", "MIQPResult", "MIQPSolver", "solve_miqp",
+    "DAQP_FLAGS", "DAQP_INF", "daqp_outcome", "OSQP_FLAGS", "OSQP_DEFAULTS", "osqp_outcome", "highs_outcome",
+    "quiet_stdout",
 ]

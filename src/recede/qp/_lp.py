@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 
 from .._validate import as_bounds, as_float, as_matrix, as_vector
 from ..errors import DimensionError, InvalidParameterError
+from ._highs import highs_outcome
 from ._status import Status
 
 FloatArray = NDArray[np.float64]
@@ -37,14 +38,6 @@ FloatArray = NDArray[np.float64]
 __all__ = ["LPResult", "LinearProgram", "solve_lp"]
 
 _MS = highspy.HighsModelStatus
-_STATUS = {
-    _MS.kOptimal: Status.OPTIMAL,
-    _MS.kInfeasible: Status.INFEASIBLE,
-    _MS.kUnbounded: Status.UNBOUNDED,
-    _MS.kTimeLimit: Status.ITERATION_LIMIT,
-    _MS.kIterationLimit: Status.ITERATION_LIMIT,
-    _MS.kInterrupt: Status.ITERATION_LIMIT,
-}
 
 
 @dataclass(frozen=True, slots=True)
@@ -318,7 +311,7 @@ class LinearProgram:
             feasible = self._solve(np.zeros(self._n)).status is Status.OPTIMAL
             h.changeColsCost(self._n, self._cols, cost)
             status = _MS.kUnbounded if feasible else _MS.kInfeasible
-        mapped = _STATUS.get(status, Status.NUMERICAL_ERROR)
+        mapped, _ = highs_outcome(status)
         if mapped is Status.OPTIMAL:  # pragma: no cover - handled above
             mapped = Status.NUMERICAL_ERROR
         value = {Status.INFEASIBLE: np.inf, Status.UNBOUNDED: -np.inf}.get(mapped, np.nan)

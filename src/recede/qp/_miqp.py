@@ -30,8 +30,9 @@ from numpy.typing import NDArray
 
 from .._validate import as_choice, as_int, as_matrix, as_vector, check_psd, describe
 from ..errors import DimensionError, InvalidParameterError
-from ._backends import _DAQP_INF, _DAQP_STATUS
-from ._lp import _STATUS as _HIGHS_STATUS
+from ._daqp import DAQP_INF as _DAQP_INF
+from ._daqp import daqp_outcome
+from ._highs import highs_outcome
 from ._lp import _quiet_construct, _rowwise
 from ._status import Status
 
@@ -41,9 +42,6 @@ __all__ = ["MIQP", "MIQPResult", "MIQPSolver", "solve_miqp", "MIQP_SOLVERS"]
 
 MIQP_SOLVERS = ("daqp", "bnb", "highs")
 _INT_TOL = 1e-6  # a relaxed binary within this of 0 or 1 counts as integral
-# DAQP 0.11 ends with exit flag 4 (not in its header's list) on singular Hessians, through its proximal
-# iterations; those answers agreed with enumeration on every test problem, so any positive flag is OPTIMAL
-_DAQP_MI_STATUS = {**_DAQP_STATUS, 3: Status.OPTIMAL, 4: Status.OPTIMAL}
 
 
 class MIQP:
@@ -163,7 +161,8 @@ def _rebuild(data: tuple[Any, ...], binary: tuple[int, ...]) -> MIQP:
 class MIQPResult(NamedTuple):
     """What a mixed-integer solve returns (QPResult's fields, plus the branch-and-bound node count).
 
-    ``z`` is the minimiser (binaries exactly 0.0 or 1.0) when ``status`` is OPTIMAL, NaN otherwise;
+    ``z`` is the minimiser (binaries exactly 0.0 or 1.0) when ``status`` is OPTIMAL, the best integer-
+    feasible point found when it is INACCURATE (unproven optimum, or DAQP's inexact flag), NaN otherwise;
     ``objective`` is ``1/2 z'Hz + f'z`` (``+inf`` when infeasible); ``iterations`` counts the QP/LP
     solver's iterations over all nodes where the solver reports them; ``nodes`` is the number of
     branch-and-bound nodes; ``solve_time`` is wall time in seconds.
@@ -336,9 +335,11 @@ class _Daqp:
 
     def __init__(self, p: MIQP, options: Mapping[str, Any] | None) -> None:
         self.p = p
+        self.options = options
         self.model, self.sense, _ = _daqp_model(p, options, True)
         self.bu = np.clip(p.ub, -_DAQP_INF, _DAQP_INF)
         self.bl = np.clip(p.lb, -_DAQP_INF, _DAQP_INF)
+        self.certifier: _BranchAndBound | None = None
 
     def solve(self, f: FloatArray, lower: FloatArray, upper: FloatArray, guess: FloatArray | None) -> MIQPResult:
         p = self.p
@@ -349,14 +350,29 @@ class _Daqp:
         self.model.update(f=f.copy(), bupper=bu, blower=bl, sense=self.sense.copy())
         z, fval, flag, info = self.model.solve()
         elapsed = time.perf_counter() - start
-        status = _DAQP_MI_STATUS.get(int(flag), Status.NUMERICAL_ERROR)
+        status, message = daqp_outcome(int(flag))
         nodes, iters = int(info.get("nodes", 0)), int(info.get("iterations", 0))
-        if status is not Status.OPTIMAL:
-            return _failed(p.n_variables, status, iters, elapsed, nodes, f"DAQP exit flag {int(flag)}")
+        if status is not Status.OPTIMAL and status is not Status.INACCURATE:
+            return _failed(p.n_variables, status, iters, elapsed, nodes, message)
         z = np.array(z, dtype=np.float64)
         z[p.binary] = np.round(z[p.binary])
-        return MIQPResult(z, _value(p, f, z), Status.OPTIMAL, iters, elapsed,
-                          nodes, f"DAQP exit flag {int(flag)}")
+        if status is Status.INACCURATE:
+            return self._certify(f, lower, upper, z, message, iters, nodes, elapsed)
+        return MIQPResult(z, _value(p, f, z), status, iters, elapsed, nodes, message)
+
+    def _certify(self, f: FloatArray, lower: FloatArray, upper: FloatArray, z: FloatArray, message: str,
+                 iters: int, nodes: int, elapsed: float) -> MIQPResult:
+        """DAQP's B&B regularises singular Hessians and then only bounds its suboptimality (exit flag 4):
+        prove or improve its answer by our branch-and-bound, with DAQP's binaries as the incumbent."""
+        if self.certifier is None:
+            self.certifier = _BranchAndBound(self.p, self.options)
+        res = self.certifier.solve(f, lower, upper, z[self.p.binary])
+        total = elapsed + res.solve_time
+        if res.status is Status.OPTIMAL:
+            return res._replace(iterations=iters + res.iterations, nodes=nodes + res.nodes, solve_time=total,
+                                message=f"{message}; proved optimal by branch-and-bound ({res.nodes} node(s))")
+        return MIQPResult(z, _value(self.p, f, z), Status.INACCURATE, iters + res.iterations, total,
+                          nodes + res.nodes, f"{message}; branch-and-bound could not prove it ({res.message})")
 
 
 def _value(p: MIQP, f: FloatArray, z: FloatArray) -> float:
@@ -393,7 +409,7 @@ class _BranchAndBound:
             data["sense"] = self.sense.copy()
         model.update(**data)
         z, fval, flag, info = model.solve()
-        status = _DAQP_MI_STATUS.get(int(flag), Status.NUMERICAL_ERROR)
+        status, _ = daqp_outcome(int(flag))
         iterations = int(info.get("iterations", 0))
         self.reset = status is not Status.OPTIMAL
         return status, np.asarray(z, dtype=np.float64), float(fval), iterations
@@ -458,8 +474,10 @@ class _BranchAndBound:
             status = failure or Status.INFEASIBLE
             return _failed(p.n_variables, status, iters, elapsed, nodes, f"branch-and-bound: {status.name.lower()} "
                            f"after {nodes} node(s)")
-        if failure is Status.ITERATION_LIMIT:
-            return MIQPResult(best_z, best, Status.ITERATION_LIMIT, iters, elapsed, nodes,
+        if failure is Status.ITERATION_LIMIT:  # an integer-feasible incumbent, optimality not proven
+            z = best_z.copy()
+            z[binary] = np.round(z[binary])
+            return MIQPResult(z, _value(p, f, z), Status.INACCURATE, iters, elapsed, nodes,
                               f"branch-and-bound: node limit {self.max_nodes} reached (z is the incumbent)")
         z = best_z.copy()
         z[binary] = np.round(z[binary])
@@ -514,13 +532,16 @@ class _Highs:
         info = h.getInfo()
         nodes = int(getattr(info, "mip_node_count", 0))
         iters = int(getattr(info, "simplex_iteration_count", 0))
-        if status == highspy.HighsModelStatus.kOptimal:
+        mapped, message = highs_outcome(status)
+        if mapped is Status.OPTIMAL:
             z = np.array(h.getSolution().col_value, dtype=np.float64)
             z[p.binary] = np.round(z[p.binary])
-            return MIQPResult(z, _value(p, f, z), Status.OPTIMAL, iters, elapsed, nodes, "HiGHS: optimal")
-        mapped = _HIGHS_STATUS.get(status, Status.NUMERICAL_ERROR)
-        if status == highspy.HighsModelStatus.kUnboundedOrInfeasible:
-            mapped = Status.INFEASIBLE
-        if mapped is Status.OPTIMAL:  # pragma: no cover - handled above
-            mapped = Status.NUMERICAL_ERROR
-        return _failed(n, mapped, iters, elapsed, nodes, f"HiGHS: {h.modelStatusToString(status)}")
+            return MIQPResult(z, _value(p, f, z), Status.OPTIMAL, iters, elapsed, nodes, message)
+        if status == highspy.HighsModelStatus.kUnboundedOrInfeasible:  # decide by the zero-cost problem
+            h.changeColsCost(n, self.cols, np.zeros(n))
+            h.run()
+            feasible = h.getModelStatus() == highspy.HighsModelStatus.kOptimal
+            h.changeColsCost(n, self.cols, np.array(f))
+            mapped = Status.UNBOUNDED if feasible else Status.INFEASIBLE
+            message += "; the zero-cost problem is " + ("feasible" if feasible else "infeasible")
+        return _failed(n, mapped, iters, elapsed, nodes, message)

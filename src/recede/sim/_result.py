@@ -38,6 +38,19 @@ def _csv_headers(names: Mapping[str, Sequence[str]], with_commanded: bool) -> li
     return headers + ["status", "solve_time"]
 
 
+def _freeze(value: Any) -> None:
+    """Make the arrays in ``value`` (an array, or a mapping or tuple of them, one level down) read-only."""
+    if isinstance(value, np.ndarray):
+        value.flags.writeable = False
+    elif isinstance(value, Mapping):
+        for item in value.values():
+            _freeze(item)
+    elif isinstance(value, tuple):
+        for item in value:
+            if isinstance(item, np.ndarray):
+                item.flags.writeable = False
+
+
 @dataclass(frozen=True, eq=False, repr=False)
 class SimulationResult:
     """A closed-loop trajectory of ``T`` steps produced by :func:`recede.simulate`.
@@ -110,6 +123,13 @@ class SimulationResult:
     u0: FloatArray
     actuator_limits: Bounds | None
     dt: float
+
+    def __setstate__(self, state: Any) -> None:
+        """Restore from pickle or copy: the frozen fields are set past the dataclass guard."""
+        slots = state[1] if isinstance(state, tuple) else state
+        for name, value in slots.items():
+            _freeze(value)  # unpickled and deep-copied arrays are new: read-only again, as documented
+            object.__setattr__(self, name, value)
 
     @property
     def steps(self) -> int:
