@@ -10,6 +10,7 @@ import recede as rc
 from recede.codegen import CompiledMPC
 from recede.errors import InfeasibleError, InvalidParameterError, SolverError, UnknownParameterError
 from recede.examples import afti16, dc_servo, double_integrator, tracking
+from support.tolerances import CODEGEN_PRIMAL_TOL, TIGHT_AGREEMENT, tight
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                                 reason="no C compiler found")
@@ -27,7 +28,7 @@ CASES = {
 def closed_loops(name, float_type):
     ex = CASES[name]()
     compiled = rc.compile(ex.controller, float_type=float_type)
-    py = rc.simulate(ex.plant, ex.controller.replace(), ex.x0, ex.steps, r=ex.r)
+    py = rc.simulate(ex.plant, tight(ex.controller), ex.x0, ex.steps, r=ex.r)  # DAQP asked for the C's 1e-10
     cc = rc.simulate(ex.plant, compiled, ex.x0, ex.steps, r=ex.r)
     return ex, py, cc
 
@@ -36,10 +37,10 @@ def closed_loops(name, float_type):
 def test_double_build_equals_python_along_the_closed_loop(name):
     ex, py, cc = closed_loops(name, "double")
     assert cc.status == py.status
-    np.testing.assert_allclose(cc.u, py.u, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(cc.x, py.x, rtol=0, atol=1e-8 * max(1.0, np.abs(py.x).max()))
-    np.testing.assert_allclose(cc.cost, py.cost, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(cc.slack, py.slack, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(cc.u, py.u, rtol=0, atol=TIGHT_AGREEMENT)
+    np.testing.assert_allclose(cc.x, py.x, rtol=0, atol=TIGHT_AGREEMENT * max(1.0, np.abs(py.x).max()))
+    np.testing.assert_allclose(cc.cost, py.cost, rtol=TIGHT_AGREEMENT, atol=TIGHT_AGREEMENT)
+    np.testing.assert_allclose(cc.slack, py.slack, rtol=0, atol=TIGHT_AGREEMENT)
     assert np.abs(py.u).max() > 0.1  # the loops do move
 
 
@@ -47,7 +48,7 @@ def test_soft_constraint_is_active_in_the_afti16_case():
     """The soft case exercises the slack: the attack limit is exceeded and paid for."""
     ex, py, cc = closed_loops("afti16_soft", "double")
     assert py.slack.max() > 1e-3
-    np.testing.assert_allclose(cc.slack, py.slack, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(cc.slack, py.slack, rtol=0, atol=TIGHT_AGREEMENT)
 
 
 @pytest.mark.parametrize("name", ["afti16_soft", "tracking_slew", "double_integrator"])
@@ -60,19 +61,19 @@ def test_float_build_agrees_to_1e4_relative(name):
 
 def test_solution_matches_python_solution():
     ex = afti16("attack_limit")
-    ctrl = ex.controller.replace()
+    ctrl = tight(ex.controller)
     compiled = rc.compile(ctrl, prefix="afti")
     x, u_prev = np.array([1.0, 0.8, -0.3, 2.0]), np.array([3.0, -2.0])
     ref = np.array([0.0, 10.0])
     a, b = ctrl.solve(x, r=ref, u_prev=u_prev), compiled.solve(x, r=ref, u_prev=u_prev)
     assert b.status is rc.Status.OPTIMAL and b.ok
-    np.testing.assert_allclose(b.U, a.U, atol=1e-8)
-    np.testing.assert_allclose(b.X, a.X, atol=1e-7)
-    np.testing.assert_allclose(b.Y, a.Y, atol=1e-7)
-    assert b.cost == pytest.approx(a.cost, rel=1e-9)
-    assert b.slack == pytest.approx(a.slack, abs=1e-8)
+    np.testing.assert_allclose(b.U, a.U, atol=TIGHT_AGREEMENT)
+    np.testing.assert_allclose(b.X, a.X, atol=10 * TIGHT_AGREEMENT)  # U rolled through AFTI-16's B (entries ~ 10)
+    np.testing.assert_allclose(b.Y, a.Y, atol=10 * TIGHT_AGREEMENT)
+    assert b.cost == pytest.approx(a.cost, rel=TIGHT_AGREEMENT)
+    assert b.slack == pytest.approx(a.slack, abs=TIGHT_AGREEMENT)
     assert b.active_set == a.active_set and len(a.active_set) > 0
-    np.testing.assert_allclose(compiled(x, r=ref, u_prev=u_prev), a.u, atol=1e-8)
+    np.testing.assert_allclose(compiled(x, r=ref, u_prev=u_prev), a.u, atol=TIGHT_AGREEMENT)
     assert b.iterations >= 1 and b.solve_time > 0
     # the drop-in attributes
     assert (compiled.nx, compiled.nu, compiled.ny, compiled.horizon) == (4, 2, 2, 10)
@@ -89,16 +90,16 @@ def test_warm_start_changes_iterations_not_the_answer():
     warm = compiled.solve(x, r=ref)
     compiled.reset()
     again = compiled.solve(x, r=ref)
-    np.testing.assert_allclose(warm.U, cold.U, atol=1e-10)
+    np.testing.assert_allclose(warm.U, cold.U, atol=CODEGEN_PRIMAL_TOL)  # one C solver, one active set
     assert warm.iterations < cold.iterations == again.iterations
 
 
 @pytest.mark.parametrize("float_type", ["double", "float"])
 def test_infeasible_state_returns_the_infeasible_status(float_type):
     ex = double_integrator("state_constraint")
-    ctrl = ex.controller.replace()
+    ctrl = tight(ex.controller)
     compiled = rc.compile(ctrl, float_type=float_type)
-    atol = 1e-10 if float_type == "double" else 1e-5
+    atol = TIGHT_AGREEMENT if float_type == "double" else 1e-5
     x_bad, x_good = np.array([0.0, -5.0]), np.array([3.0, 0.0])
     assert ctrl.solve(x_bad).status is rc.Status.INFEASIBLE
     for x, want in ((x_bad, rc.Status.INFEASIBLE), (x_good, rc.Status.OPTIMAL), (x_bad, rc.Status.INFEASIBLE),
@@ -117,12 +118,12 @@ def test_infeasible_state_returns_the_infeasible_status(float_type):
 
 def test_fallback_policy_matches_python():
     ex = double_integrator("state_constraint")
-    ctrl = ex.controller.replace(on_failure="fallback")
+    ctrl = tight(ex.controller).replace(on_failure="fallback")
     compiled = rc.compile(ctrl)
     for x in (np.array([3.0, 0.0]), np.array([0.0, -5.0]), np.array([0.0, -6.0])):
         a, b = ctrl.solve(x, u_prev=[0.5]) if ctrl.layout.u_prev is not None else ctrl.solve(x), compiled.solve(x)
         assert a.status is b.status and a.cause is b.cause
-        np.testing.assert_allclose(b.U, a.U, atol=1e-10)
+        np.testing.assert_allclose(b.U, a.U, atol=TIGHT_AGREEMENT)
     assert b.status is rc.Status.FALLBACK and b.cause is rc.Status.INFEASIBLE
 
 
@@ -145,7 +146,7 @@ def test_c_solver_equals_daqp_on_random_condensed_qps():
     rng = np.random.default_rng(8)
     compared = infeasible = active = 0
     for k in range(12):
-        ctrl = random_controller(rng, soft=k % 3 == 0)
+        ctrl = tight(random_controller(rng, soft=k % 3 == 0))
         compiled = rc.compile(ctrl, prefix=f"r{k}")
         for _ in range(18):
             x = rng.standard_normal(ctrl.nx) * rng.uniform(0.5, 4.0)
@@ -156,8 +157,8 @@ def test_c_solver_equals_daqp_on_random_condensed_qps():
             compared += 1
             if a.ok:
                 scale = 1.0 + np.abs(a.U).max()
-                np.testing.assert_allclose(b.U, a.U, rtol=0, atol=1e-8 * scale)
-                assert b.cost == pytest.approx(a.cost, rel=1e-8, abs=1e-8)
+                np.testing.assert_allclose(b.U, a.U, rtol=0, atol=TIGHT_AGREEMENT * scale)
+                assert b.cost == pytest.approx(a.cost, rel=TIGHT_AGREEMENT, abs=TIGHT_AGREEMENT)
                 active += len(a.active_set) > 0
             else:
                 infeasible += 1
@@ -186,7 +187,7 @@ def test_pickles_as_its_controller_and_builds_into_out_dir(tmp_path):
     assert clone.library != compiled.library
     x = np.array([4.0, -1.0])
     np.testing.assert_allclose(clone(x), compiled(x), atol=1e-12)
-    np.testing.assert_allclose(compiled(x), ex.controller.replace()(x), atol=1e-10)
+    np.testing.assert_allclose(compiled(x), tight(ex.controller)(x), atol=TIGHT_AGREEMENT)
 
 
 def test_iteration_cap_gives_the_iteration_limit_status():
@@ -219,8 +220,8 @@ def test_bad_input_raises_the_controllers_errors():
             np.zeros(2), r=[1.0])
     # a list or scalar works like an array
     np.testing.assert_allclose(compiled([0.1, 0.2, 0.3, 0.4], r=[0.0, 10.0], u_prev=[1.0, 2.0]),
-                               ex.controller.replace()(np.array([0.1, 0.2, 0.3, 0.4]), r=np.array([0.0, 10.0]),
-                                                       u_prev=np.array([1.0, 2.0])), atol=1e-8)
+                               tight(ex.controller)(np.array([0.1, 0.2, 0.3, 0.4]), r=np.array([0.0, 10.0]),
+                                                    u_prev=np.array([1.0, 2.0])), atol=TIGHT_AGREEMENT)
 
 
 def test_public_callables_document_every_parameter():

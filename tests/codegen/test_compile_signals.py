@@ -11,6 +11,7 @@ import pytest
 import recede as rc
 from recede.codegen import CFLAGS, find_compiler
 from recede.examples import dc_servo
+from support.tolerances import DAQP_PRIMAL_TOL, SAFETY, TIGHT_AGREEMENT, tight
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
                                 reason="no C compiler found")
@@ -41,19 +42,19 @@ def test_measured_disturbance_and_previews_along_closed_loops(with_disturbance, 
     t = np.arange(steps + 20)
     r = np.sin(0.2 * t)[:, None]
     v = 0.6 * np.cos(0.3 * t)[:, None]
-    a = rc.simulate(disturbed_plant(), mpc.replace(), np.zeros(2), steps, r=r, v=v, preview=preview)
+    a = rc.simulate(disturbed_plant(), tight(mpc), np.zeros(2), steps, r=r, v=v, preview=preview)
     compiled.reset()
     b = rc.simulate(disturbed_plant(), compiled, np.zeros(2), steps, r=r, v=v, preview=preview)
     assert a.status == b.status
     assert np.abs(a.u).max() > 0.5 and (preview or a.slack.max() > 0.1)  # held: the soft bound is paid for
-    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(b.cost, a.cost, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(b.slack, a.slack, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=TIGHT_AGREEMENT)
+    np.testing.assert_allclose(b.cost, a.cost, rtol=TIGHT_AGREEMENT, atol=TIGHT_AGREEMENT)
+    np.testing.assert_allclose(b.slack, a.slack, rtol=0, atol=TIGHT_AGREEMENT)
 
 
 def test_previews_of_any_length_with_input_delay():
     """Random states and previews of 1..13 rows (horizon 8; longer rows are ignored) with an input delay."""
-    mpc = disturbed_mpc(input_delay=1)
+    mpc = tight(disturbed_mpc(input_delay=1))
     compiled = rc.compile(mpc, prefix="delay")
     rng = np.random.default_rng(5)
     worst, infeasible = 0.0, 0
@@ -66,10 +67,10 @@ def test_previews_of_any_length_with_input_delay():
         assert a.status is b.status
         if a.ok:
             worst = max(worst, float(np.abs(a.U - b.U).max()))
-            assert b.cost == pytest.approx(a.cost, rel=1e-9, abs=1e-9)
+            assert b.cost == pytest.approx(a.cost, rel=TIGHT_AGREEMENT, abs=TIGHT_AGREEMENT)
         else:
             infeasible += 1
-    assert worst < 1e-8
+    assert worst < TIGHT_AGREEMENT
     header = compiled.files["header"].read_text()
     assert re.search(r"int delay_step\(const delay_float \*x, const delay_float \*r, const delay_float \*u_prev, "
                      r"const delay_float \*v, delay_float \*u\);", header)
@@ -79,14 +80,18 @@ def test_previews_of_any_length_with_input_delay():
 def test_dc_servo_sine_with_reference_preview():
     ex = dc_servo("sine")
     compiled = rc.compile(ex.controller, prefix="servo")
-    a = rc.simulate(ex.plant, ex.controller.replace(), ex.x0, 80, r=ex.r, preview=True)
+    a = rc.simulate(ex.plant, tight(ex.controller), ex.x0, 80, r=ex.r, preview=True)
     b = rc.simulate(ex.plant, compiled, ex.x0, 80, r=ex.r, preview=True)
     assert a.status == b.status
-    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-8 * max(1.0, np.abs(a.u).max()))
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=TIGHT_AGREEMENT * max(1.0, np.abs(a.u).max()))
     assert np.abs(a.u).max() > 100.0  # the voltage limit is reached
 
 
 # -- offset-free: the steady-state Kalman filter in C ---------------------------------------------------------
+
+# OffsetFreeMPC takes no solver_options: its Python reference runs DAQP at the default primal tolerance.
+OFFSET_FREE_TOL = SAFETY * DAQP_PRIMAL_TOL
+
 
 def tracking_model():
     return rc.LinearSystem.from_transfer_function([1.0], [1.0, 0.4, 1.0], 0.5)
@@ -110,12 +115,12 @@ def test_offset_free_closed_loop_with_unmeasured_step_disturbance(offset_free):
     compiled.reset()
     b = rc.simulate(plant, compiled, np.zeros(2), steps, r=[1.0], w=w)
     assert compiled.measures_outputs and a.status == b.status
-    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(b.cost, a.cost, rtol=1e-8, atol=1e-8)
-    np.testing.assert_allclose(compiled.estimate, python.estimate, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=OFFSET_FREE_TOL)
+    np.testing.assert_allclose(b.cost, a.cost, rtol=OFFSET_FREE_TOL, atol=OFFSET_FREE_TOL)
+    np.testing.assert_allclose(compiled.estimate, python.estimate, rtol=0, atol=OFFSET_FREE_TOL)
     assert abs(b.y[-1, 0] - 1.0) < 1e-6  # zero offset despite the disturbance and the gain mismatch
     assert np.abs(a.y[45:60, 0] - 1.0).max() > 1e-2  # the disturbance did move the output
-    assert np.abs(np.diff(a.u[:, 0])).max() == pytest.approx(0.3, abs=1e-9)  # the slew bound was active
+    assert np.abs(np.diff(a.u[:, 0])).max() == pytest.approx(0.3, abs=OFFSET_FREE_TOL)  # the slew bound was active
 
 
 def test_offset_free_without_u_prev_uses_its_own_last_move(offset_free):
@@ -123,8 +128,8 @@ def test_offset_free_without_u_prev_uses_its_own_last_move(offset_free):
     python = ctrl.replace()
     compiled.reset()
     for y in (0.0, 0.1, 0.35, 0.6, 0.8):  # u_prev omitted: the filter's time update uses the last move
-        np.testing.assert_allclose(compiled([y], r=[1.0]), python([y], r=[1.0]), rtol=0, atol=1e-10)
-    np.testing.assert_allclose(compiled.estimate, python.estimate, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(compiled([y], r=[1.0]), python([y], r=[1.0]), rtol=0, atol=OFFSET_FREE_TOL)
+    np.testing.assert_allclose(compiled.estimate, python.estimate, rtol=0, atol=OFFSET_FREE_TOL)
 
 
 def test_offset_free_measured_disturbance_subset_of_outputs_and_float():
@@ -143,7 +148,7 @@ def test_offset_free_measured_disturbance_subset_of_outputs_and_float():
     b = rc.simulate(model, compiled, np.zeros(2), steps, r=[1.0, 0.0], v=v, w=w)
     c = rc.simulate(model, single, np.zeros(2), steps, r=[1.0, 0.0], v=v, w=w)
     assert a.status == b.status == c.status
-    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=OFFSET_FREE_TOL)
     assert np.abs(c.u - a.u).max() <= 1e-4 * max(1.0, np.abs(a.u).max())
     header = compiled.files["header"].read_text()
     assert "#define OFV_NYM 1 " in header and "#define OFV_OBSERVER 1 " in header

@@ -12,6 +12,7 @@ import recede as rc
 from recede.codegen import CFLAGS, find_compiler
 from recede.errors import InvalidParameterError, UnknownParameterError
 from recede.examples import afti16, double_integrator, tracking
+from support.tolerances import TIGHT_AGREEMENT, tight
 
 CC = shutil.which("cc") or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler found")
@@ -207,7 +208,7 @@ int main(void)
 def driver_case():
     """AFTI-16 (soft) along its Python closed loop, plus an unreachable state for the infeasible path."""
     ex = afti16("attack_limit")
-    sim = rc.simulate(ex.plant, ex.controller.replace(), ex.x0, 25, r=ex.r)
+    sim = rc.simulate(ex.plant, tight(ex.controller), ex.x0, 25, r=ex.r)
     states = list(sim.x[:25])
     return ex, states, sim
 
@@ -238,7 +239,7 @@ def test_runs_clean_under_sanitizers_and_valgrind(tmp_path, tool):
     assert len(lines) == len(states)
     moves = np.array([[float(v) for v in line.split()[1:3]] for line in lines])
     assert all(line.split()[0] == "0" and line.endswith("optimal") for line in lines)
-    np.testing.assert_allclose(moves, sim.u[:25], rtol=0, atol=1e-8)
+    np.testing.assert_allclose(moves, sim.u[:25], rtol=0, atol=TIGHT_AGREEMENT)
 
 
 def test_tracking_example_stores_the_reference_block_as_row_increments(tmp_path):

@@ -10,6 +10,7 @@ import pytest
 import recede as rc
 from recede.errors import DimensionError, InfeasibleError, InvalidParameterError, UnknownParameterError
 from recede.examples import double_integrator
+from support.tolerances import MPQP_TOL, SAFETY, TIGHT_AGREEMENT, tight
 
 matplotlib.use("Agg")
 
@@ -24,6 +25,8 @@ def regulator(N, **constraints):
                         constraints=rc.Constraints(u=(-1, 1), **constraints))
 
 
+# An online reference is tight(mpc): its DAQP asked for the 1e-10 the mpQP's DAQP is asked for, so that the
+# explicit and the online moves can be held to TIGHT_AGREEMENT (DAQP's default 1e-6 would allow ~1e-6).
 def moves(ctrl, X, **kw):
     out = np.full((X.shape[0], ctrl.nu), np.nan)
     for i, x in enumerate(X):
@@ -39,9 +42,9 @@ def test_explicit_equals_online_qp(N):
     mpc = regulator(N)
     empc = rc.ExplicitMPC(mpc, region=BOX)
     X = np.random.default_rng(N).uniform(-10, 10, (10_000, 2))
-    online, explicit = moves(mpc, X), moves(empc, X)
+    online, explicit = moves(tight(mpc), X), moves(empc, X)
     assert not np.isnan(online).any()  # |u| <= 1 only: every state is feasible
-    np.testing.assert_allclose(explicit, online, atol=1e-8, rtol=0)
+    np.testing.assert_allclose(explicit, online, atol=TIGHT_AGREEMENT, rtol=0)
 
 
 def test_region_counts_of_the_notes_double_integrator():
@@ -56,13 +59,13 @@ def test_tracking_formulation_theta_is_x_and_r():
     empc = rc.ExplicitMPC(mpc, parameter_region=rc.Box(lo, -lo))
     P = np.random.default_rng(7).uniform(lo, -lo, (10_000, 4))
     X, R = P[:, :2], P[:, 2:].reshape(-1, 2, 1)
-    online, explicit = moves(mpc, X, r=R), moves(empc, X, r=R)
-    np.testing.assert_allclose(explicit, online, atol=1e-8, rtol=0)
+    online, explicit = moves(tight(mpc), X, r=R), moves(empc, X, r=R)
+    np.testing.assert_allclose(explicit, online, atol=TIGHT_AGREEMENT, rtol=0)
     # the laws act on the full theta; a held reference is a preview with equal rows
     theta = mpc.parameters(X[0], r=[1.5])
     k = empc.locate(X[0], r=[1.5])
-    np.testing.assert_allclose(empc.regions[k].gain @ theta + empc.regions[k].offset, mpc(X[0], r=[1.5]),
-                               atol=1e-8)
+    np.testing.assert_allclose(empc.regions[k].gain @ theta + empc.regions[k].offset, tight(mpc)(X[0], r=[1.5]),
+                               atol=TIGHT_AGREEMENT)
 
 
 def test_input_increment_formulation_theta_is_x_and_u_prev():
@@ -73,11 +76,11 @@ def test_input_increment_formulation_theta_is_x_and_u_prev():
     lo = np.r_[-5.0, -3.0, -2.0]  # |u_prev| > 1.5 cannot reach |u| <= 1 in one move
     empc = rc.ExplicitMPC(mpc, parameter_region=rc.Box(lo, -lo))
     P = np.random.default_rng(8).uniform(lo, -lo, (10_000, 3))
-    online = moves(mpc, P[:, :2], u_prev=P[:, 2:])
+    online = moves(tight(mpc), P[:, :2], u_prev=P[:, 2:])
     explicit = moves(empc, P[:, :2], u_prev=P[:, 2:])
     assert np.isnan(online).any() and not np.isnan(online).all()  # the du bound makes some states infeasible
     np.testing.assert_array_equal(np.isnan(explicit), np.isnan(online))
-    np.testing.assert_allclose(explicit, online, atol=1e-8)
+    np.testing.assert_allclose(explicit, online, atol=TIGHT_AGREEMENT)
 
 
 @pytest.fixture(scope="module")
@@ -106,11 +109,11 @@ def test_union_covers_the_feasible_set(constrained):
 def test_outside_the_union_the_qp_is_infeasible(constrained):
     mpc, empc = constrained
     X = np.random.default_rng(3).uniform(-10, 10, (10_000, 2))
-    online, explicit = moves(mpc, X), moves(empc, X)
+    online, explicit = moves(tight(mpc), X), moves(empc, X)
     outside = np.isnan(explicit[:, 0])
     assert 500 < outside.sum() < 9500
     np.testing.assert_array_equal(outside, np.isnan(online[:, 0]))
-    np.testing.assert_allclose(explicit[~outside], online[~outside], atol=1e-8)
+    np.testing.assert_allclose(explicit[~outside], online[~outside], atol=TIGHT_AGREEMENT)
 
 
 def test_tree_and_sequential_search_agree(constrained):
@@ -131,13 +134,13 @@ def test_tree_and_sequential_search_agree(constrained):
 def test_solve_returns_the_qps_solution(constrained):
     mpc, empc = constrained
     for x in ([3.0, 1.0], [-8.0, 2.5], [0.2, -0.4]):
-        ref, sol = mpc.solve(x), empc.solve(x)
+        ref, sol = tight(mpc).solve(x), empc.solve(x)
         assert sol.ok and isinstance(sol, rc.Solution)
         k = empc.locate(x)
         assert sol.message == f"explicit law, region {k}" and sol.active_set == empc.regions[k].active_set
         for name in ("U", "X", "Y"):
-            np.testing.assert_allclose(getattr(sol, name), getattr(ref, name), atol=1e-8)
-        np.testing.assert_allclose(sol.cost, ref.cost, atol=1e-8, rtol=1e-10)
+            np.testing.assert_allclose(getattr(sol, name), getattr(ref, name), atol=TIGHT_AGREEMENT)
+        np.testing.assert_allclose(sol.cost, ref.cost, atol=TIGHT_AGREEMENT, rtol=1e-10)
     x_bad = [9.0, -9.0]
     assert mpc.solve(x_bad).status is rc.Status.INFEASIBLE
     bad = empc.solve(x_bad)
@@ -150,9 +153,9 @@ def test_solve_returns_the_qps_solution(constrained):
 
 def test_closed_loop_matches_online(constrained):
     mpc, empc = constrained
-    a = rc.simulate(mpc.model, mpc, [9.0, 0.0], 25)
+    a = rc.simulate(mpc.model, tight(mpc), [9.0, 0.0], 25)
     b = rc.simulate(mpc.model, empc, [9.0, 0.0], 25)
-    np.testing.assert_allclose(b.x, a.x, atol=1e-8)
+    np.testing.assert_allclose(b.x, a.x, atol=TIGHT_AGREEMENT)
     ax = empc.plot(trajectory=b.x)
     assert len(ax.patches) == len(empc.regions)
     assert "regions" in repr(empc) and empc.nx == 2 and empc.horizon == 4
@@ -202,15 +205,16 @@ def test_merging_keeps_the_law_and_the_tiling():
     full = rc.ExplicitMPC(mpc, region=BOX)
     merged = rc.ExplicitMPC(mpc, region=BOX, merge=True)
     assert len(merged.regions) < len(full.regions)
-    np.testing.assert_allclose(sum(r.polytope.volume() for r in merged.regions), BOX.volume(), rtol=1e-9)
+    # the tiles' facets are the mpQP's, to its tol: their volumes add up to 10x that
+    np.testing.assert_allclose(sum(r.polytope.volume() for r in merged.regions), BOX.volume(), rtol=SAFETY * MPQP_TOL)
     for a, b in itertools.combinations(merged.regions, 2):
         both = a.polytope & b.polytope
         assert both.is_empty() or both.chebyshev_center()[1] <= 1e-7
     X = np.random.default_rng(5).uniform(-10, 10, (3000, 2))
-    np.testing.assert_allclose(moves(merged, X), moves(mpc, X), atol=1e-8)
+    np.testing.assert_allclose(moves(merged, X), moves(tight(mpc), X), atol=TIGHT_AGREEMENT)
     for x in X[:20]:
-        np.testing.assert_allclose(merged.solve(x).U, mpc.solve(x).U, atol=1e-8)
-        assert merged.solve(x).active_set == mpc.solve(x).active_set
+        np.testing.assert_allclose(merged.solve(x).U, tight(mpc).solve(x).U, atol=TIGHT_AGREEMENT)
+        assert merged.solve(x).active_set == tight(mpc).solve(x).active_set
     with pytest.raises(InvalidParameterError, match="merge"):
         rc.ExplicitMPC(mpc, region=BOX, merge="yes")
 
@@ -236,7 +240,7 @@ def test_evaluate_is_the_law_at_theta_and_checks_on_failure():
     empc = rc.ExplicitMPC(mpc, region=BOX)
     X = np.random.default_rng(11).uniform(-10, 10, (2000, 2))
     fast = np.array([empc.evaluate(mpc.parameters(x)) for x in X])
-    np.testing.assert_allclose(fast, moves(mpc, X), atol=1e-8)
+    np.testing.assert_allclose(fast, moves(tight(mpc), X), atol=TIGHT_AGREEMENT)
     np.testing.assert_array_equal(fast, moves(empc, X))
     with pytest.raises(InfeasibleError, match="outside every region"):
         empc.evaluate(np.array([10.5, 0.0]))  # outside the box the law was computed on
@@ -260,7 +264,7 @@ def test_replace_builds_a_new_law_and_keeps_the_original():
     assert seq.location == "sequential" and len(seq.regions) == 9
     X = np.random.default_rng(12).uniform(-10, 10, (300, 2))
     np.testing.assert_allclose(moves(seq, X), moves(empc, X), atol=1e-12)
-    np.testing.assert_allclose(moves(longer, X), moves(regulator(4), X), atol=1e-8)
+    np.testing.assert_allclose(moves(longer, X), moves(tight(regulator(4)), X), atol=TIGHT_AGREEMENT)
     with pytest.raises(UnknownParameterError):
         empc.replace(horizn=3)
     pe = rc.mpc.PartialEnumerationMPC(mpc, BOX, max_regions=5)
@@ -282,7 +286,7 @@ def test_three_state_partition_with_state_constraints():
     box = rc.Box(-5.0 * np.ones(3), 5.0 * np.ones(3))
     empc = rc.ExplicitMPC(mpc, region=box)
     X = np.random.default_rng(13).uniform(-5, 5, (10_000, 3))
-    online, explicit = moves(mpc, X), moves(empc, X)
+    online, explicit = moves(tight(mpc), X), moves(empc, X)
     assert 300 < np.isnan(online[:, 0]).sum() < 9700
     np.testing.assert_array_equal(np.isnan(explicit), np.isnan(online))
-    np.testing.assert_allclose(explicit, online, atol=1e-8, equal_nan=True)
+    np.testing.assert_allclose(explicit, online, atol=TIGHT_AGREEMENT, equal_nan=True)
