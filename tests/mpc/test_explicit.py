@@ -48,8 +48,11 @@ def test_explicit_equals_online_qp(N):
 
 
 def test_region_counts_of_the_notes_double_integrator():
-    # 47 regions at N = 5, the count the issue reports for PPOPT on this mpQP
-    assert [len(rc.ExplicitMPC(regulator(N), region=BOX).regions) for N in (2, 3, 4, 5)] == [9, 19, 33, 47]
+    # 47 regions at N = 5, the count the issue reports for PPOPT on this mpQP. A count is the partition's, not
+    # the round-off's, only if no region is near the tolerance in size: every Chebyshev radius is >= 0.026 here
+    laws = [rc.ExplicitMPC(regulator(N), region=BOX) for N in (2, 3, 4, 5)]
+    assert [len(law.regions) for law in laws] == [9, 19, 33, 47]
+    assert min(r.polytope.chebyshev_center()[1] for law in laws for r in law.regions) > 1e6 * MPQP_TOL
 
 
 def test_tracking_formulation_theta_is_x_and_r():

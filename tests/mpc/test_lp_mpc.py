@@ -15,8 +15,9 @@ import pytest
 import recede as rc
 from recede.errors import DimensionError, InfeasibleError, InvalidParameterError
 from recede.mpc import LPMPC
+from support.tolerances import HIGHS_FEAS_TOL, SAFETY
 
-TOL = 1e-6
+TOL = SAFETY * HIGHS_FEAS_TOL  # LPMPC solves with HiGHS at its default feasibility tolerance
 
 
 # -- independent reference --------------------------------------------------------------------------
@@ -262,7 +263,7 @@ def test_random_plants_match_cvxpy(seed):
     scale = max(1.0, abs(ref))
     assert abs(sol.cost - ref) <= TOL * scale
     # recede's plan is feasible and attains the cost under the test's own cost function
-    assert case.violation(sol.U, sol.slack) <= 1e-7 * scale
+    assert case.violation(sol.U, sol.slack) <= SAFETY * HIGHS_FEAS_TOL * scale
     assert abs(case.cost(sol.U, sol.slack) - ref) <= TOL * scale
     X, Y = case.rollout(sol.U)
     np.testing.assert_allclose(sol.X, X, atol=1e-8)
@@ -364,7 +365,8 @@ def test_lp_small_signal_input_less_smooth_than_qp(norm):
     plant = tracking_plant()
     cons = rc.Constraints(u=(-3.0, 3.0))
     total_variation = lambda u: float(np.abs(np.diff(u)).sum())  # noqa: E731
-    distinct = lambda u: np.unique(np.round(u, 6)).size  # noqa: E731
+    # values that differ by more than 10x HiGHS' tolerance (rounding to 6 decimals split a value at a .5e-6 edge)
+    distinct = lambda u: 1 + int(np.count_nonzero(np.diff(np.sort(u.ravel())) > SAFETY * HIGHS_FEAS_TOL))  # noqa: E731
     # input weight: the QP input settles, the LP input keeps hopping between vertices
     weights = rc.Weights(y=1.0, u=0.1)
     u_lp = closed_loop(LPMPC(plant, 15, norm=norm, weights=weights, constraints=cons), plant, 0.1)

@@ -8,6 +8,9 @@ import recede as rc
 from recede.errors import DimensionError, InvalidParameterError
 from recede.mpc._mpqp import solve_mpqp
 from recede.qp import ParametricQP, Status, make_backend
+from support.tolerances import TIGHT_AGREEMENT, TIGHT_PRIMAL_TOL, tight
+
+TIGHT_DAQP = {"primal_tol": TIGHT_PRIMAL_TOL}
 
 C2 = np.array([[1.0, 0.0]])
 BOX = rc.Box([-10.0, -10.0], [10.0, 10.0])
@@ -95,13 +98,13 @@ def test_laws_match_clarabel_and_value_function(notes3):
 
 def test_region_data_consistent(notes3):
     mpc, sol = notes3
-    backend = make_backend(mpc.qp, "daqp")
+    backend = make_backend(mpc.qp, "daqp", TIGHT_DAQP)  # asked for the mpQP's own 1e-10
     assert sol.regions and sol.qp_solves >= 1
     for reg in sol.regions:
         assert reg.radius > 0 and reg.polytope.contains(reg.center)
         res = backend.solve(np.asarray(reg.center))
         assert res.status is Status.OPTIMAL
-        np.testing.assert_allclose(reg.F @ reg.center + reg.g, res.z, atol=1e-8)
+        np.testing.assert_allclose(reg.F @ reg.center + reg.g, res.z, atol=TIGHT_AGREEMENT)
         # the active set is what the constraints say at the centre
         z = res.z
         G, W, S = mpc.qp.one_sided()
@@ -146,7 +149,7 @@ def test_constraint_active_on_lower_dimensional_set():
     qp = mpc.qp
     sol = solve_mpqp(with_rows(qp, [[1.0, 0.0]], [-np.inf], [[0, 0]], [1.0], [[1.0, 0.0]]), BOX)
     tighter = with_rows(qp, [[1.0, 0.0]], [-np.inf], [[0, 0]], [1.0], [[1.0, 0.0]])
-    backend = make_backend(tighter, "daqp")
+    backend = make_backend(tighter, "daqp", TIGHT_DAQP)
     rng = np.random.default_rng(2)
     for theta in rng.uniform(-10, 10, (2000, 2)):
         z, _ = law_at(sol, theta)
@@ -162,12 +165,12 @@ def test_equality_row_matches_control_horizon_one():
     mpc = regulator(2)
     qp = with_rows(mpc.qp, [[1.0, -1.0]], [0.0], [[0, 0]], [0.0], [[0, 0]], equality=[True])
     sol = solve_mpqp(qp, BOX)
-    blocked = regulator(2).replace(control_horizon=1)
+    blocked = tight(regulator(2).replace(control_horizon=1))
     assert all(qp.n_variables + 0 in reg.active_set for reg in sol.regions)  # the equality row: always active
     rng = np.random.default_rng(3)
     for theta in rng.uniform(-10, 10, (500, 2)):
         z, _ = law_at(sol, theta)
-        np.testing.assert_allclose(z[0], blocked(theta)[0], atol=1e-8)
+        np.testing.assert_allclose(z[0], blocked(theta)[0], atol=TIGHT_AGREEMENT)
 
 
 def test_progress_callback_and_bad_input():

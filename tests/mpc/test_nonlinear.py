@@ -11,6 +11,7 @@ import recede as rc
 from recede.errors import DimensionError, InfeasibleError, InvalidParameterError, RecedeWarning
 from recede.examples import quadcopter_system
 from recede.systems import NonlinearSystem
+from support.tolerances import DAQP_PRIMAL_TOL, SAFETY
 
 G = 9.81
 QUAD_WEIGHTS = rc.Weights(x=[0.0, 0.0, 10.0, 1.0, 1.0, 0.1], u=[0.1, 0.1])
@@ -165,8 +166,9 @@ def test_linear_model_matches_linear_mpc(mode, solver):
             expected = reference.solve(np.array(x), r=r, u_prev=u_prev)
             got = mpc.solve(np.array(x), r=r, u_prev=u_prev)
             assert got.ok and got.iterations == 1
-            np.testing.assert_allclose(got.U, expected.U, atol=2e-6)
-            assert got.cost == pytest.approx(expected.cost, rel=1e-6, abs=1e-9)
+            # the reference's DAQP runs at its default primal tolerance: 10x that
+            np.testing.assert_allclose(got.U, expected.U, atol=SAFETY * DAQP_PRIMAL_TOL)
+            assert got.cost == pytest.approx(expected.cost, rel=SAFETY * DAQP_PRIMAL_TOL, abs=1e-9)
 
 
 def test_rti_converges_on_the_quadcopter():

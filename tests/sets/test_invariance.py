@@ -28,6 +28,8 @@ from recede.sets._invariance import (
     pre_set,
 )
 from recede.sets._reachability import rakovic_parameters
+from support.set_checks import facet_margins
+from support.tolerances import SET_TOL
 
 A_DI = np.array([[1.0, 1.0], [0.0, 1.0]])
 B_DI = np.array([[1.0], [0.5]])
@@ -107,8 +109,10 @@ def test_mrpi_double_integrator_is_robust_invariant(di_mrpi):
     V = verts(O)
     assert inside(X, V).all()                      # inside X and |K x| <= 1
     assert np.abs(V @ K.T).max() <= 1 + 1e-7
-    # the notes' example: 14 facets here, symmetric about the origin
+    # the notes' example: 14 facets here, symmetric about the origin; each is irredundant by far more than the
+    # set tolerance (measured: >= 0.061), so the count is the set's, not the round-off's
     assert O.A.shape[0] == 14
+    assert facet_margins(O).min() > 1e6 * SET_TOL
     assert np.allclose(sorted(map(tuple, np.round(V, 8))), sorted(map(tuple, np.round(-V, 8))))
 
 
