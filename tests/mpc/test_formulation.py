@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import recede as rc
+from support.tolerances import DAQP_PRIMAL_TOL, SAFETY
 
 
 def plant(seed=0, nv=1):
@@ -42,10 +43,11 @@ def test_condensed_and_sparse_agree(delay):
         if not a.ok:
             continue
         solved += 1
-        np.testing.assert_allclose(a.U, b.U, atol=1e-7)
-        np.testing.assert_allclose(a.X, b.X, atol=1e-7)
-        np.testing.assert_allclose(a.Y, b.Y, atol=1e-7)
-        assert a.cost == pytest.approx(b.cost, rel=1e-8, abs=1e-8)
+        # two DAQP solves at its default primal tolerance: 10x that
+        np.testing.assert_allclose(a.U, b.U, atol=SAFETY * DAQP_PRIMAL_TOL)
+        np.testing.assert_allclose(a.X, b.X, atol=SAFETY * DAQP_PRIMAL_TOL)
+        np.testing.assert_allclose(a.Y, b.Y, atol=SAFETY * DAQP_PRIMAL_TOL)
+        assert a.cost == pytest.approx(b.cost, rel=SAFETY * DAQP_PRIMAL_TOL, abs=1e-8)
     assert solved >= 4
 
 

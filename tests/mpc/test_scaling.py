@@ -10,6 +10,7 @@ from numpy.testing import assert_allclose
 
 import recede as rc
 from recede.errors import InvalidParameterError, UnknownParameterError
+from support.tolerances import DAQP_PRIMAL_TOL, SAFETY
 
 try:
     from recede.mpc import ScaledMPC, scaled_mpc
@@ -20,6 +21,10 @@ except ImportError:  # until recede.mpc re-exports them
 Y_MAX = np.array([1e-4, 1e4])
 U_MAX = np.array([1e-2, 1e2])
 X_UNIT = np.array([1e-4, 1e4, 1e-4, 1e4])
+
+# scaled and unscaled designs are two QPs, each solved by DAQP at its default primal tolerance (the unscaled
+# one with a condensed Hessian of condition 2.8e9): they agree to 10x that tolerance, in units of the bounds
+DAQP_AGREEMENT = SAFETY * DAQP_PRIMAL_TOL
 
 
 def _ill_scaled_plant() -> rc.LinearSystem:
@@ -63,10 +68,10 @@ def test_condition_number_drops_and_moves_match_along_a_closed_loop() -> None:
     r = 0.5 * Y_MAX
     a = rc.simulate(plant, mpc, x0, 40, r=r)
     b = rc.simulate(plant, scaled, x0, 40, r=r)
-    assert np.any(np.isclose(np.abs(a.u), U_MAX, rtol=1e-9))  # the input bounds are active on the way
+    assert np.any(np.isclose(np.abs(a.u), U_MAX, rtol=DAQP_AGREEMENT))  # the input bounds are active on the way
     scale_u = np.abs(a.u).max(axis=0)
-    assert_allclose(b.u / scale_u, a.u / scale_u, rtol=0, atol=1e-6)
-    assert_allclose(b.cost, a.cost, rtol=1e-6)
+    assert_allclose(b.u / scale_u, a.u / scale_u, rtol=0, atol=DAQP_AGREEMENT)
+    assert_allclose(b.cost, a.cost, rtol=DAQP_AGREEMENT)
     # the loop settles (with a proportional input weight it keeps an offset from r: no integral action)
     assert np.all(np.abs(b.y[-1] - b.y[-2]) < 1e-3 * Y_MAX) and np.all(np.abs(b.y[-1] - r) < 0.5 * Y_MAX)
 
@@ -81,12 +86,14 @@ def test_solution_is_in_physical_units() -> None:
     assert b.ok
     for name in ("U", "X", "Y"):
         ref = getattr(a, name)
-        assert_allclose(getattr(b, name) / np.abs(ref).max(axis=0), ref / np.abs(ref).max(axis=0), atol=1e-8)
-    assert b.cost == pytest.approx(a.cost, rel=1e-8)
-    assert_allclose(scaled(x, r=0.2 * Y_MAX, u_prev=u_prev), a.u, rtol=1e-8)
+        assert_allclose(getattr(b, name) / np.abs(ref).max(axis=0), ref / np.abs(ref).max(axis=0),
+                        atol=DAQP_AGREEMENT)
+    assert b.cost == pytest.approx(a.cost, rel=DAQP_AGREEMENT)
+    assert_allclose(scaled(x, r=0.2 * Y_MAX, u_prev=u_prev) / U_MAX, a.u / U_MAX, atol=DAQP_AGREEMENT)
     # a preview reference is scaled row by row
     preview = np.outer(np.linspace(0.0, 0.3, 10), Y_MAX)
-    assert_allclose(scaled(x, r=preview, u_prev=u_prev), mpc(x, r=preview, u_prev=u_prev), rtol=1e-8)
+    assert_allclose(scaled(x, r=preview, u_prev=u_prev) / U_MAX, mpc(x, r=preview, u_prev=u_prev) / U_MAX,
+                    atol=DAQP_AGREEMENT)
 
 
 def test_output_and_state_factors_alone_leave_the_condensed_hessian() -> None:
@@ -110,7 +117,7 @@ def test_polytopes_terminal_lqr_and_input_delay() -> None:
         x = np.concatenate([4 * X_UNIT, np.tile(0.2 * U_MAX, delay)])
         a, b = mpc.solve(x, r=0.3 * Y_MAX), scaled.solve(x, r=0.3 * Y_MAX)
         assert a.ok and b.ok and a.active_set  # the polytope is active
-        assert_allclose(b.u / U_MAX, a.u / U_MAX, atol=1e-8)
+        assert_allclose(b.u / U_MAX, a.u / U_MAX, atol=DAQP_AGREEMENT)
         assert scaled.replace(horizon=4).horizon == 4 and scaled.replace().scaling.u.tolist() == U_MAX.tolist()
 
 

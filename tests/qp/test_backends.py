@@ -7,7 +7,13 @@ import scipy.sparse as sp
 
 from recede.qp import BACKENDS, ParametricQP, Status, make_backend
 from support.qp_cases import random_qp
+from support.tolerances import DAQP_PRIMAL_TOL, OSQP_EPS, SAFETY
 from recede.errors import InvalidParameterError
+
+
+# What each backend was asked for: DAQP's default primal tolerance (10x), OSQP's polished eps (100x: ADMM's eps
+# bounds residuals, not the distance to the optimum)
+BACKEND_TOL = {"daqp": SAFETY * DAQP_PRIMAL_TOL, "osqp": 100 * OSQP_EPS}
 
 
 def reference(qp: ParametricQP, theta):
@@ -43,7 +49,7 @@ def test_backend_matches_clarabel(solver, sparse, seed):
             assert res.status is Status.INFEASIBLE
             continue
         assert res.status is Status.OPTIMAL
-        np.testing.assert_allclose(res.z, z_ref, atol=1e-6)
+        np.testing.assert_allclose(res.z, z_ref, atol=BACKEND_TOL[solver])
         f = qp.vectors(theta)[0]
         H = qp.H.toarray() if sp.issparse(qp.H) else qp.H
         assert res.objective == pytest.approx(0.5 * res.z @ H @ res.z + f @ res.z, abs=1e-6)

@@ -8,7 +8,9 @@ from scipy.optimize import linprog
 
 from recede.errors import DimensionError, InvalidParameterError
 from recede.qp import LinearProgram, LPResult, Status, solve_lp
+from support.tolerances import HIGHS_FEAS_TOL, SAFETY
 
+LP_TOL = SAFETY * HIGHS_FEAS_TOL  # both routes are HiGHS at its default feasibility tolerance
 FAST = settings(derandomize=True, max_examples=50, deadline=None)
 
 
@@ -30,11 +32,11 @@ def test_matches_linprog_with_box_bounds(seed, p):
     ours = solve_lp(c, A, b, bounds=(-5.0, 5.0), **kw)
     ref = linprog(c, A_ub=A, b_ub=b, bounds=[(-5, 5)] * 3, method="highs", **kw)
     assert ref.status == 0 and ours.status is Status.OPTIMAL
-    np.testing.assert_allclose(ours.value, ref.fun, rtol=1e-7, atol=1e-7)
+    np.testing.assert_allclose(ours.value, ref.fun, rtol=LP_TOL, atol=LP_TOL)
     np.testing.assert_allclose(c @ ours.x, ours.value, atol=1e-8)
-    assert np.all(A @ ours.x <= b + 1e-7)
+    assert np.all(A @ ours.x <= b + LP_TOL)
     if p:
-        np.testing.assert_allclose(E @ ours.x, e, atol=1e-7)
+        np.testing.assert_allclose(E @ ours.x, e, atol=LP_TOL)
 
 
 @FAST
@@ -51,7 +53,7 @@ def test_free_variables_and_status_agree_with_linprog(seed):
         expected = {0: Status.OPTIMAL, 3: Status.UNBOUNDED}[ref.status]
     assert ours.status is expected
     if expected is Status.OPTIMAL:
-        np.testing.assert_allclose(ours.value, ref.fun, rtol=1e-7, atol=1e-7)
+        np.testing.assert_allclose(ours.value, ref.fun, rtol=LP_TOL, atol=LP_TOL)
     else:
         assert ours.value == -np.inf and np.isnan(ours.x).all()
 
@@ -89,7 +91,7 @@ def test_batch_reuses_the_model_and_matches_one_shot(seed):
     for c, v, s in zip(costs, values, statuses):
         ref = linprog(c, A_ub=A, b_ub=b, bounds=(-3, 3), method="highs")
         assert s is Status.OPTIMAL
-        np.testing.assert_allclose(v, ref.fun, rtol=1e-7, atol=1e-7)
+        np.testing.assert_allclose(v, ref.fun, rtol=LP_TOL, atol=LP_TOL)
     # change some right-hand sides, then the costs again
     b2 = b.copy()
     b2[:4] = -b[:4] * 0.1
@@ -98,7 +100,7 @@ def test_batch_reuses_the_model_and_matches_one_shot(seed):
     res = lp.solve(costs[0])
     ref = linprog(costs[0], A_ub=A, b_ub=b2, bounds=(-3, 3), method="highs")
     if ref.status == 0:
-        np.testing.assert_allclose(res.value, ref.fun, rtol=1e-7, atol=1e-7)
+        np.testing.assert_allclose(res.value, ref.fun, rtol=LP_TOL, atol=LP_TOL)
     else:
         assert res.status is Status.INFEASIBLE
 
@@ -164,16 +166,16 @@ def test_added_rows_match_linprog_on_all_rows(seed):
     for c, v, s, x in zip(costs, values, statuses, X):
         ref = linprog(c, A_ub=A, b_ub=b, A_eq=E, b_eq=e, bounds=(-4, 4), method="highs")
         assert ref.status == 0 and s is Status.OPTIMAL
-        np.testing.assert_allclose(v, ref.fun, rtol=1e-7, atol=1e-7)
+        np.testing.assert_allclose(v, ref.fun, rtol=LP_TOL, atol=LP_TOL)
         np.testing.assert_allclose(c @ x, v, atol=1e-9)
-        assert np.all(A @ x <= b + 1e-7)
+        assert np.all(A @ x <= b + LP_TOL)
     b2 = b.copy()
     b2[6] -= 0.5                                              # an added row, by its inequality index
     lp.set_b_ub([b2[6]], rows=[6])
     res = lp.solve(costs[0])
     ref = linprog(costs[0], A_ub=A, b_ub=b2, A_eq=E, b_eq=e, bounds=(-4, 4), method="highs")
     if ref.status == 0:
-        np.testing.assert_allclose(res.value, ref.fun, rtol=1e-7, atol=1e-7)
+        np.testing.assert_allclose(res.value, ref.fun, rtol=LP_TOL, atol=LP_TOL)
     else:
         assert res.status is Status.INFEASIBLE
 
