@@ -28,10 +28,19 @@ demo: $(RUNTIME_STAMP)
 	$(BIN)/recede run examples/afti16.toml --out $(OUT)/afti16
 	@echo "report: $(OUT)/afti16/report.html"
 
+# The numerically sensitive tests (marker `numerics`) once more on other numerical paths of this machine:
+# OpenBLAS's Sandybridge kernels (no FMA) on one thread, NumPy without its AVX2/FMA3 loops (docs/testing.md).
+ifeq ($(shell uname -m),x86_64)
+NUMERICS_ENV ?= NPY_DISABLE_CPU_FEATURES=X86_V3 OPENBLAS_CORETYPE=Sandybridge OPENBLAS_NUM_THREADS=1
+else
+NUMERICS_ENV ?= OPENBLAS_NUM_THREADS=1
+endif
+
 test: $(TEST_STAMP)
 	$(BIN)/lint-imports
 	$(BIN)/python -m mypy src/recede
 	$(BIN)/python -m pytest -q
+	env $(NUMERICS_ENV) $(BIN)/python -m pytest -q -m numerics
 
 $(BENCH_STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'

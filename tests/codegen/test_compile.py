@@ -12,8 +12,9 @@ from recede.errors import InfeasibleError, InvalidParameterError, SolverError, U
 from recede.examples import afti16, dc_servo, double_integrator, tracking
 from support.tolerances import CODEGEN_PRIMAL_TOL, TIGHT_AGREEMENT, tight
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
-                                reason="no C compiler found")
+pytestmark = [pytest.mark.numerics,
+              pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                                 reason="no C compiler found")]
 
 CASES = {
     "double_integrator": lambda: double_integrator(),

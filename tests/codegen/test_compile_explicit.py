@@ -14,8 +14,9 @@ from recede.codegen._tree import build_tree
 from recede.errors import InfeasibleError
 from recede.examples import double_integrator, tracking
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
-                                reason="no C compiler found")
+pytestmark = [pytest.mark.numerics,
+              pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                                 reason="no C compiler found")]
 
 C2 = np.array([[1.0, 0.0]])
 BOX = rc.Box([-10.0, -10.0], [10.0, 10.0])

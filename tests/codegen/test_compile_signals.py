@@ -13,8 +13,9 @@ from recede.codegen import CFLAGS, find_compiler
 from recede.examples import dc_servo
 from support.tolerances import DAQP_PRIMAL_TOL, SAFETY, TIGHT_AGREEMENT, tight
 
-pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
-                                reason="no C compiler found")
+pytestmark = [pytest.mark.numerics,
+              pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                                 reason="no C compiler found")]
 
 
 def disturbed_plant():

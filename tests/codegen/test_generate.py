@@ -14,6 +14,8 @@ from recede.errors import InvalidParameterError, UnknownParameterError
 from recede.examples import afti16, double_integrator, tracking
 from support.tolerances import TIGHT_AGREEMENT, tight
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 CC = shutil.which("cc") or shutil.which("gcc")
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler found")
 STRICT = ("-Wconversion", "-Wdouble-promotion", "-Wshadow", "-Wstrict-prototypes", "-Wmissing-prototypes",

@@ -9,6 +9,8 @@ from numpy.testing import assert_allclose
 from recede.control import dare, dlqr
 from recede.errors import DimensionError, InvalidParameterError, RecedeError, UnknownParameterError
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 def _riccati_recursion(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, steps: int = 5000) -> np.ndarray:
     """P_{k+1} = Q + A' P_k A - A' P_k B (R + B' P_k B)^{-1} B' P_k A from P_0 = Q (value iteration)."""

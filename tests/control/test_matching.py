@@ -15,6 +15,8 @@ from recede.errors import BackendNotInstalledError, DimensionError, InvalidParam
 from recede.mpc import LinearMPC, Weights, linear_law
 from recede.systems import LinearSystem
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 # (nx, nu) of the ten seeded random plants
 SIZES = [(2, 1), (3, 1), (3, 2), (4, 1), (4, 2), (5, 2), (5, 3), (6, 1), (6, 2), (6, 3)]
 

@@ -11,6 +11,8 @@ from recede.estimation import EstimatorState, KalmanFilter, LuenbergerObserver, 
 
 from support.estimation_cases import A, B, C, Q, R, plant
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 def reference_recursion(P0, steps, A=A, C=C, Q=Q, R=R):
     """Covariance recursion written out independently: Joseph update, then P+ = A P A' + Q."""

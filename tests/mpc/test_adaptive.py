@@ -11,6 +11,8 @@ from recede.errors import DimensionError, InfeasibleError, InvalidParameterError
 from recede.estimation import RLS, SetMembershipEstimator
 from recede.sets import disturbance_reachable_sets
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 A = np.array([[1.0, 1.0], [0.0, 1.0]])
 B = np.array([[0.5], [1.0]])
 PLANT = rc.LinearSystem(A, B, dt=1.0)

@@ -8,6 +8,8 @@ import recede as rc
 from recede.errors import InvalidParameterError
 from recede.mpc import closed_loop, linear_law
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 def tracking_mpc(**kw):
     plant = rc.LinearSystem.from_transfer_function([1.0], [1.0, 0.4, 1.0], 0.5)

@@ -23,6 +23,8 @@ import scipy.linalg
 
 import recede as rc
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 _spec = importlib.util.spec_from_file_location("_recede_reference_cvxpy", Path(__file__).with_name(
     "reference_cvxpy.py"))
 assert _spec is not None and _spec.loader is not None

@@ -9,6 +9,8 @@ import scipy.signal
 import recede as rc
 from recede.systems import DCDynamics, dc_split, monomials
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 DT = 0.2
 A = np.array([[1.0, DT], [0.0, 1.0]])
 B = np.array([[0.0], [DT]])

@@ -8,6 +8,8 @@ from support.robust_cases import case, disturbance_feedback_reference
 
 import recede as rc
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 @pytest.mark.parametrize("name", ["notes", "mayne"])
 def test_dual_form_equals_vertex_enumeration(name: str) -> None:

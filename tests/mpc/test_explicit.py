@@ -12,6 +12,8 @@ from recede.errors import DimensionError, InfeasibleError, InvalidParameterError
 from recede.examples import double_integrator
 from support.tolerances import MPQP_TOL, SAFETY, TIGHT_AGREEMENT, tight
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 matplotlib.use("Agg")
 
 C2 = np.array([[1.0, 0.0]])

@@ -6,6 +6,8 @@ import pytest
 import recede as rc
 from support.tolerances import DAQP_PRIMAL_TOL, SAFETY
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 def plant(seed=0, nv=1):
     rng = np.random.default_rng(seed)

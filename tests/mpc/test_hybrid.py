@@ -12,6 +12,8 @@ from recede.errors import InfeasibleError, InvalidParameterError, UnknownParamet
 from recede.mpc import HybridMPC, HybridSolution
 from recede.systems import PWASystem
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 def rotation(a):
     return 0.8 * np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])

@@ -9,6 +9,8 @@ from recede.errors import DimensionError, InvalidParameterError, RecedeError, Un
 from recede.estimation import KalmanFilter, LuenbergerObserver, SteadyStateKalmanFilter
 from recede.mpc import IntegralMPC, closed_loop, closed_loop_poles
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 STEPS = 200
 
 

@@ -6,6 +6,8 @@ import pytest
 import recede as rc
 from recede.errors import DimensionError, InfeasibleError, InvalidParameterError, RecedeError, UnknownParameterError
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 A2 = np.array([[1.0, 1.0], [0.0, 1.0]])
 B2 = np.array([[0.0], [1.0]])
 C2 = np.array([[1.0, 0.0]])

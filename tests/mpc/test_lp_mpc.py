@@ -17,6 +17,8 @@ from recede.errors import DimensionError, InfeasibleError, InvalidParameterError
 from recede.mpc import LPMPC
 from support.tolerances import HIGHS_FEAS_TOL, SAFETY
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 TOL = SAFETY * HIGHS_FEAS_TOL  # LPMPC solves with HiGHS at its default feasibility tolerance
 
 

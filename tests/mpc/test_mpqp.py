@@ -10,6 +10,8 @@ from recede.mpc._mpqp import solve_mpqp
 from recede.qp import ParametricQP, Status, make_backend
 from support.tolerances import TIGHT_AGREEMENT, TIGHT_PRIMAL_TOL, tight
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 TIGHT_DAQP = {"primal_tol": TIGHT_PRIMAL_TOL}
 
 C2 = np.array([[1.0, 0.0]])

@@ -13,6 +13,8 @@ from recede.examples import quadcopter_system
 from recede.systems import NonlinearSystem
 from support.tolerances import DAQP_PRIMAL_TOL, SAFETY
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 G = 9.81
 QUAD_WEIGHTS = rc.Weights(x=[0.0, 0.0, 10.0, 1.0, 1.0, 0.1], u=[0.1, 0.1])
 QUAD_LIMITS = np.array([np.inf, np.inf, 3.0, 30.0, 10.0, 1.0])

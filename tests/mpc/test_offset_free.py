@@ -8,6 +8,8 @@ import recede as rc
 from recede.errors import DimensionError, InvalidParameterError, RecedeError, UnknownParameterError
 from recede.estimation import DisturbanceModel, input_disturbance_model
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 STEPS = 200
 
 

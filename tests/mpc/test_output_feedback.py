@@ -8,6 +8,8 @@ import pytest
 import recede as rc
 from recede.errors import InvalidParameterError
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 def _design(**changes: object) -> rc.OutputFeedbackTubeMPC:
     plant = rc.LinearSystem([[1, 1], [0, 1]], [[1], [0.5]], C=[[1, 0]], dt=1.0)

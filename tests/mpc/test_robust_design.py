@@ -11,6 +11,8 @@ from support.robust_cases import case
 import recede as rc
 from recede.errors import DimensionError, InvalidParameterError
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 CONTROLLERS = [rc.TubeMPC, rc.RobustMPC, rc.ConstraintTighteningMPC, rc.DisturbanceFeedbackMPC]
 
 

@@ -17,6 +17,8 @@ try:
 except ImportError:  # until recede.mpc re-exports them
     from recede.mpc._scaling import ScaledMPC, scaled_mpc
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 # the physical ranges: y1 in +-1e-4 V and y2 in +-1e4 Pa (the notes' example), inputs in +-1e-2 and +-1e2
 Y_MAX = np.array([1e-4, 1e4])
 U_MAX = np.array([1e-2, 1e2])

@@ -7,6 +7,8 @@ from scipy.optimize import linprog
 import recede as rc
 from recede.errors import InvalidParameterError
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 A = np.array([[1.0, 1.0], [0.0, 1.0]])
 B = np.array([[0.5], [1.0]])
 

@@ -8,6 +8,8 @@ from support.robust_cases import case, stagewise_reference
 
 import recede as rc
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 def _box_tightened(S: rc.Polytope, M_list: list[np.ndarray], half: np.ndarray,
                    K: np.ndarray | None = None) -> rc.Polytope:

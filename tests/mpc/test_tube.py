@@ -11,6 +11,8 @@ from support.robust_cases import case, tube_reference
 import recede as rc
 from recede.errors import InfeasibleError, InvalidParameterError
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 @pytest.fixture(scope="module", params=["notes", "mayne", "four"])
 def tube(request: pytest.FixtureRequest) -> tuple[rc.TubeMPC, object]:

@@ -10,6 +10,8 @@ from support.qp_cases import random_qp
 from support.tolerances import DAQP_PRIMAL_TOL, OSQP_EPS, SAFETY
 from recede.errors import InvalidParameterError
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 # What each backend was asked for: DAQP's default primal tolerance (10x), OSQP's polished eps (100x: ADMM's eps
 # bounds residuals, not the distance to the optimum)

@@ -10,6 +10,8 @@ from recede.errors import DimensionError, InvalidParameterError
 from recede.qp import LinearProgram, LPResult, Status, solve_lp
 from support.tolerances import HIGHS_FEAS_TOL, SAFETY
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 LP_TOL = SAFETY * HIGHS_FEAS_TOL  # both routes are HiGHS at its default feasibility tolerance
 FAST = settings(derandomize=True, max_examples=50, deadline=None)
 

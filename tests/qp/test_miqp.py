@@ -10,6 +10,8 @@ import pytest
 from recede.errors import DimensionError, InvalidParameterError
 from recede.qp import MIQP, MIQPSolver, Status, solve_lp, solve_miqp
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 
 def random_problem(rng, quadratic=True, n=7, nb=4, m=6, rank=None):
     H = None

@@ -20,6 +20,8 @@ from recede.sets._polytope_ops import EmptySetError
 from recede.sets._reachability import normalize_rows, support_function
 from recede.sets._vertex_sets import Degenerate, Polygon, QhullSet, vertex_set
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 A2 = np.array([[0.5, 0.2], [-0.1, 0.6]])
 D2 = np.vstack([np.eye(2), -np.eye(2), np.random.default_rng(0).normal(size=(30, 2))])
 

@@ -31,6 +31,8 @@ from recede.sets._reachability import rakovic_parameters
 from support.set_checks import facet_margins
 from support.tolerances import SET_TOL
 
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
 A_DI = np.array([[1.0, 1.0], [0.0, 1.0]])
 B_DI = np.array([[1.0], [0.5]])
 ROOT = Path(__file__).resolve().parents[2]

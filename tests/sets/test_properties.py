@@ -13,6 +13,7 @@ import itertools
 import warnings
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
@@ -23,6 +24,8 @@ from recede.errors import RecedeWarning
 from recede.sets import Zonotope, hull, is_invariant, maximal_invariant_set, minimal_invariant_set
 from recede.sets._invariance import _mpi_by_lps
 from recede.sets._reachability import normalize_rows, rakovic_parameters, support_function
+
+pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
 
 LAWS = settings(derandomize=True, max_examples=30, deadline=None)
 SETS = settings(derandomize=True, max_examples=30, deadline=None)
