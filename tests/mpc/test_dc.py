@@ -8,8 +8,13 @@ import scipy.signal
 
 import recede as rc
 from recede.systems import DCDynamics, dc_split, monomials
+from support.tolerances import SAFETY
 
 pytestmark = pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
+
+# the DC tube's Clarabel is asked for tol_feas = 1e-9 and gaps of 1e-8 (recede.mpc._dc_tube): 10x those
+TUBE_FEAS = SAFETY * 1e-9
+COST_GAP = SAFETY * 1e-8
 
 DT = 0.2
 A = np.array([[1.0, DT], [0.0, 1.0]])
@@ -78,11 +83,11 @@ def test_nominal_closed_loop_feasible_monotone_and_inside_the_tube(model, tube):
     for t, res in enumerate(results):
         assert all(s is rc.Status.OPTIMAL for s in res.statuses)              # every convexified problem
         J = np.array(res.costs)
-        assert np.all(np.diff(J) <= 1e-9 * (1 + J[:-1]))                     # non-increasing in iterations
-        assert res.contains(1, states[t + 1], tol=1e-9)                       # the true state is in the tube
+        assert np.all(np.diff(J) <= COST_GAP * (1 + J[:-1]))                 # non-increasing in iterations
+        assert res.contains(1, states[t + 1], tol=TUBE_FEAS)                       # the true state is in the tube
         assert res.violation <= 1e-7
         X = res.solution.X                                                    # the nominal plan lies in the tube
-        assert all(res.contains(k, X[k], tol=1e-9) for k in range(ctrl.horizon + 1))
+        assert all(res.contains(k, X[k], tol=TUBE_FEAS) for k in range(ctrl.horizon + 1))
     J_final = np.array([res.costs[-1] for res in results])
     assert np.all(np.diff(J_final) <= 1e-7 * (1 + J_final[:-1]))              # non-increasing in time
     assert np.abs(states[-1]).max() < np.abs(states[0]).max()
@@ -97,7 +102,7 @@ def test_tube_over_approximates_the_reachable_set(model):
         V = res.vertices[k]
         for lam in rng.dirichlet(np.ones(V.shape[0]), 30):    # random points of the cross-section
             x = lam @ V
-            assert res.contains(k + 1, true_step(x, ctrl.K @ x + U[k]), tol=1e-9)
+            assert res.contains(k + 1, true_step(x, ctrl.K @ x + U[k]), tol=TUBE_FEAS)
 
 
 def test_converged_cost_matches_ipopt_on_the_nominal_nlp(model):
@@ -136,7 +141,7 @@ def test_robust_monte_carlo_has_no_violations_and_the_state_stays_in_the_tube(mo
         x0 = rng.uniform([-0.4, -0.2], [0.4, 0.2])
         results, states = closed_loop(c, x0, 6, rng, w_max=0.003)
         for t, res in enumerate(results):
-            assert res.contains(1, states[t + 1], tol=1e-9)
+            assert res.contains(1, states[t + 1], tol=TUBE_FEAS)
             u = res.solution.u
             assert np.all(np.abs(u) <= 1 + 1e-9)
         assert np.all(states >= lo) and np.all(states <= hi)

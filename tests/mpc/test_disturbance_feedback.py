@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from support.robust_cases import case, disturbance_feedback_reference
+from support.tolerances import HIGHS_FEAS_TOL, SAFETY
 
 import recede as rc
 
@@ -51,7 +52,7 @@ def test_feasible_sets_nest_as_theory_says() -> None:
     # DF backs its robust rows off by 1e-7 (relative) against OSQP's tolerance: compare to 1e-6
     assert F_tube.is_subset(F_df, tol=1e-6)
     assert F_ct.is_subset(F_df, tol=1e-6)
-    assert F_df <= F_nom
+    assert F_df.is_subset(F_nom, tol=SAFETY * HIGHS_FEAS_TOL)  # shared facets: support LPs at HiGHS' tolerance
     assert F_df.volume() > F_ct.volume() + 1e-3  # DF is strictly larger (so the checks above can fail)
 
 
