@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 import recede as rc
-from recede.mpc._mpqp import solve_mpqp
+from recede.mpc.explicit._mpqp import solve_mpqp
 
 C2 = np.array([[1.0, 0.0]])
 

@@ -7,8 +7,8 @@ import highspy
 
 import recede as rc
 from recede.codegen._generate import _TOLERANCES
-from recede.mpc._mpqp import solve_mpqp
-from recede.qp._backends import OSQP_DEFAULTS
+from recede.mpc.explicit._mpqp import solve_mpqp
+from recede.qp import OSQP_DEFAULTS
 from support import tolerances as tol
 
 

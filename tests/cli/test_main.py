@@ -48,7 +48,7 @@ def test_each_bundled_spec_runs(name, tmp_path):
 
 
 # the offset-free specs: largest final |y - r| of the two routes. AFTI-16's residual is the phugoid's slow
-# tail (|z| = 0.99952 in the loop); tests/mpc/test_offset_free.py and test_integral.py show that the exact
+# tail (|z| = 0.99952 in the loop); tests/mpc/linear/test_offset_free.py and test_integral.py show that the exact
 # steady state of its loop has zero offset.
 OFFSET_FREE = {"tracking_offset_free": 1e-6, "afti16_offset_free": 1e-3}
 ROBUST = {"tube_mayne"}

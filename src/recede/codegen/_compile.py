@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from .._validate import as_choice, as_vector, checked_keywords, describe
 from ..errors import BackendNotInstalledError, DimensionError, InvalidParameterError, SolverError
 from ..mpc import ExplicitMPC, LinearMPC, OffsetFreeMPC, Solution, Status
-from ..mpc._controller import _Predictor, reject_keywords
+from ..mpc._predictive import _Predictor, reject_keywords
 from ._generate import _STATUS, CodeData, _check_controller, check_prefix, write_any
 
 FloatArray = NDArray[np.float64]

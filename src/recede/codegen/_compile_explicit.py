@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..mpc import ExplicitMPC, Solution, Status
-from ..mpc._controller import _Predictor, reject_keywords
+from ..mpc._predictive import _Predictor, reject_keywords
 from ..qp import QPBackend, make_backend
 from ._generate import _STATUS
 from ._generate_explicit import ExplicitData

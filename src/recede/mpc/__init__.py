@@ -43,32 +43,18 @@ Status       the outcome enum (re-exported from recede.qp)
 """
 
 from ..qp import Status
-from ._adaptive import AdaptiveTighteningMPC
-from ._analysis import (FrequencyResponse, LinearLaw, closed_loop, closed_loop_poles, complementary_sensitivity,
-                        frequency_response, linear_controller, linear_law, sensitivity)
 from ._constraints import Constraints
-from ._dc import DCTubeMPC, DCTubeResult
-from ._distributions import Empirical, Gaussian
-from ._disturbance_feedback import DisturbanceFeedbackMPC
-from ._explicit import ExplicitMPC
-from ._hybrid import HybridMPC, HybridSolution
-from ._integral import IntegralMPC
-from ._linear import LinearMPC
-from ._lp_mpc import LPMPC
-from ._nonlinear import NonlinearMPC, NonlinearSolution
-from ._offset_free import OffsetFreeMPC
-from ._output_feedback import OutputFeedbackTubeMPC
-from ._partial import PartialEnumerationMPC
-from ._review import CHECKS, Finding, review
-from ._robust_design import Check, RobustCertificate
-from ._scaling import ScaledMPC, scaled_mpc
-from ._scenario import ScenarioMPC, scenario_count
 from ._solution import Solution
-from ._stochastic import StochasticMPC
-from ._tightening import ConstraintTighteningMPC, RobustMPC
-from ._tube import TubeMPC
-from ._uncertainty_cancellation import AdaptiveRobustMPC
 from ._weights import Weights
+from .analysis import (CHECKS, Finding, FrequencyResponse, LinearLaw, closed_loop, closed_loop_poles,
+                       complementary_sensitivity, frequency_response, linear_controller, linear_law, review,
+                       sensitivity)
+from .explicit import ExplicitMPC, PartialEnumerationMPC
+from .linear import LPMPC, IntegralMPC, LinearMPC, OffsetFreeMPC, ScaledMPC, scaled_mpc
+from .nonlinear import DCTubeMPC, DCTubeResult, HybridMPC, HybridSolution, NonlinearMPC, NonlinearSolution
+from .robust import (AdaptiveRobustMPC, AdaptiveTighteningMPC, Check, ConstraintTighteningMPC,
+                     DisturbanceFeedbackMPC, OutputFeedbackTubeMPC, RobustCertificate, RobustMPC, TubeMPC)
+from .stochastic import Empirical, Gaussian, ScenarioMPC, StochasticMPC, scenario_count
 
 __all__ = [
     "LinearMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC", "ExplicitMPC", "PartialEnumerationMPC",

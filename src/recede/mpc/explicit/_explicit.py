@@ -1,0 +1,681 @@
+"""ExplicitMPC: a LinearMPC's exact piecewise-affine law, computed offline by multiparametric QP.
+
+The law is over the QP's parameter vector ``theta = (x, r, u_prev, v)`` restricted to the blocks the
+controller uses (``mpc.layout``). Online, ``solve`` locates theta in the partition (a binary search
+tree over region facets, or a sequential search) and evaluates ``z = F theta + g`` there.
+"""
+
+from __future__ import annotations
+
+import itertools
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import ConvexHull
+
+from ..._validate import as_choice, checked_keywords, describe
+from ...errors import DimensionError, InfeasibleError, InvalidParameterError
+from ...qp import Status
+from ...sets import Polytope
+from .._predictive import _Predictor, reject_keywords
+from ..linear._linear import LinearMPC
+from ._mpqp import CriticalRegion, _vertices, solve_mpqp
+from .._solution import Solution
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["ExplicitMPC", "Region", "parameter_bound"]
+
+_OWNER = "ExplicitMPC"
+
+
+@dataclass(frozen=True, eq=False)
+class Region:
+    """One region of an explicit law: ``u = gain @ theta + offset`` for theta in ``polytope``.
+
+    Attributes
+    ----------
+    polytope : Polytope
+        The critical region in theta-space (``mpc.layout`` says which entry is which).
+    gain : ndarray (nu, n_theta)
+    offset : ndarray (nu,)
+        The first move's affine law on the region.
+    active_set : tuple of int
+        The QP's active constraints (``Solution.active_set``'s numbering).
+    """
+
+    __slots__ = ("polytope", "gain", "offset", "active_set")
+    polytope: Polytope
+    gain: FloatArray
+    offset: FloatArray
+    active_set: tuple[int, ...]
+
+    def __reduce__(self) -> tuple[Any, ...]:  # frozen with written-out slots: rebuild through __init__
+        return type(self), (self.polytope, self.gain, self.offset, self.active_set)
+
+    def __repr__(self) -> str:
+        return f"Region(halfspaces={self.polytope.n_constraints}, active_set={self.active_set})"
+
+
+class _Tree:
+    """A binary search tree over region facets; leaves hold the regions to check exactly."""
+
+    __slots__ = ("normal", "offset", "left", "right", "leaf", "depth")
+
+    def __init__(self, regions: list[Polytope], tol: float, centers: list[FloatArray | None] | None = None) -> None:
+        self.normal: list[FloatArray] = []
+        self.offset: list[float] = []
+        self.left: list[int] = []
+        self.right: list[int] = []
+        self.leaf: list[tuple[int, ...]] = []
+        self.depth = 0
+        n = regions[0].dim if regions else 0
+        # candidate hyperplanes: every region facet, sign-normalised and deduplicated
+        planes: dict[tuple[float, ...], tuple[FloatArray, float]] = {}
+        for P in regions:
+            for j in range(P.b.shape[0]):
+                s = float(np.linalg.norm(P.A[j]))
+                a, b = P.A[j] / s, float(P.b[j]) / s
+                k = int(np.flatnonzero(np.abs(a) > 1e-9)[0])
+                if a[k] < 0:
+                    a, b = -a, -b
+                key: tuple[float, ...] = tuple(float(v) for v in np.round(np.append(a, b), 9))
+                planes.setdefault(key, (a, b))
+        H = np.array([p[0] for p in planes.values()]).reshape(-1, n)
+        h = np.array([p[1] for p in planes.values()])
+        # range of each candidate's value over each region: vertices when cheap, support LPs otherwise
+        lo = np.empty((len(regions), H.shape[0]))
+        hi = np.empty_like(lo)
+        for i, P in enumerate(regions):
+            if n <= 6:
+                center = centers[i] if centers is not None else None
+                V = _vertices(P.A, P.b, center) if center is not None else None
+                V = P.vertices() if V is None else V
+                vals = V @ H.T
+                lo[i], hi[i] = vals.min(axis=0), vals.max(axis=0)
+            else:
+                hi[i] = P.support(H)
+                lo[i] = -P.support(-H)
+        lo -= h
+        hi -= h
+        self._build(list(range(len(regions))), lo, hi, H, h, tol, 0)
+
+    def _build(self, members: list[int], lo: FloatArray, hi: FloatArray, H: FloatArray, h: FloatArray,
+               tol: float, depth: int) -> int:
+        node = len(self.leaf)
+        self.normal.append(np.zeros(H.shape[1]))
+        self.offset.append(0.0)
+        self.left.append(-1)
+        self.right.append(-1)
+        self.leaf.append(tuple(members))
+        self.depth = max(self.depth, depth)
+        if len(members) <= 1 or depth >= 60:
+            return node
+        m = np.array(members)
+        on_left = lo[m] < -tol  # part of the region has a' theta < b
+        on_right = hi[m] > tol
+        n_left, n_right = on_left.sum(axis=0), on_right.sum(axis=0)
+        score = np.maximum(n_left, n_right) * (len(members) + 1) + n_left + n_right
+        best = int(np.argmin(score))
+        if max(n_left[best], n_right[best]) >= len(members):
+            return node  # no hyperplane separates anything: check the members one by one
+        self.normal[node], self.offset[node] = H[best], float(h[best])
+        self.leaf[node] = ()
+        left = self._build([int(i) for i in m[on_left[:, best]]], lo, hi, H, h, tol, depth + 1)
+        self.left[node] = left
+        right = self._build([int(i) for i in m[on_right[:, best]]], lo, hi, H, h, tol, depth + 1)
+        self.right[node] = right
+        return node
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.leaf)
+
+
+def _linear(coefficients: Any, constant: float | None = None) -> str:
+    """Python source of ``sum_j c_j t_j (+ constant)``; zero coefficients kept so that NaN propagates."""
+    terms = " + ".join(f"{float(c)!r}*t{j}" for j, c in enumerate(coefficients))
+    return terms if constant is None else f"{terms} + {float(constant)!r}"
+
+
+def _compile_point(tree: _Tree, regions: tuple[Region, ...], n: int, tol: float) -> Callable[..., Any]:
+    """The tree as one generated Python function ``point(t0, .., t{n-1}) -> (k, u)``, ``(-1, None)`` outside.
+
+    Every node is an ``if`` on its hyperplane; every leaf checks its regions' rows (``<= b + tol``) and
+    returns the region index and its first move as a tuple. Plain float arithmetic, so a call costs
+    about a microsecond; NaN or infinite entries fail every row and give ``(-1, None)``.
+    """
+    lines = [f"def point({', '.join(f't{j}' for j in range(n))}):"]
+
+    def emit(node: int, depth: int) -> None:
+        pad = "    " * (depth + 1)
+        if tree.left[node] >= 0:
+            lines.append(f"{pad}if {_linear(tree.normal[node])} <= {float(tree.offset[node])!r}:")
+            emit(tree.left[node], depth + 1)
+            lines.append(f"{pad}else:")
+            emit(tree.right[node], depth + 1)
+            return
+        for k in tree.leaf[node]:
+            reg = regions[k]
+            rows = " and ".join(f"{_linear(a)} <= {float(b) + tol!r}" for a, b in zip(reg.polytope.A, reg.polytope.b))
+            law = ", ".join(_linear(g, o) for g, o in zip(reg.gain, reg.offset))
+            lines.append(f"{pad}if {rows}:")
+            lines.append(f"{pad}    return {k}, ({law},)")
+        lines.append(f"{pad}return -1, None")
+
+    if regions:
+        emit(0, 0)
+    else:
+        lines.append("    return -1, None")
+    namespace: dict[str, Any] = {}
+    exec(compile("\n".join(lines), "<explicit-mpc point location>", "exec"), namespace)  # noqa: S102 (our floats only)
+    point: Callable[..., Any] = namespace["point"]
+    return point
+
+
+class ExplicitMPC:
+    """The explicit (piecewise-affine) form of a condensed LinearMPC, exact on a bounded parameter region.
+
+    Parameters
+    ----------
+    mpc : LinearMPC
+        A condensed LinearMPC (positive definite Hessian).
+    region : Polytope, optional
+        Bounded set of states x (dimension ``mpc.nx``) over which to compute the law.
+    parameter_region : Polytope, optional
+        Bounded set over the whole theta (dimension ``mpc.layout.size``), intersected with ``region``.
+        Required when theta holds more than the state (references, ``u_prev``, measured disturbances):
+        those blocks have no natural bound.
+    merge : bool, default False
+        Merge regions with the same first-move law whose union is convex (greedy, pairwise; theta of at
+        most 6 entries). A merged region's ``active_set`` is that of its first constituent; ``solve``
+        still reports the plan and active set of the unmerged critical region holding theta.
+    location : {"tree", "sequential"}, default "tree"
+        Point location online: a binary search tree over region facets (compiled once into a Python
+        function of plain float comparisons), or a search of the regions in turn (one matrix product).
+    progress : bool or callable, optional
+        ``True`` prints a one-line progress count to stderr while the partition is built; a callable is
+        called as ``progress(regions_found, regions_queued)``.
+
+    Notes
+    -----
+    ``empc.regions`` holds :class:`Region` objects, ``u = gain @ theta + offset`` with theta from
+    ``mpc.parameters(x, r=, u_prev=, v=)``. ``solve`` returns a :class:`Solution` whose ``message``
+    names the region (``"explicit law, region k"``) and whose ``active_set`` is the region's; ``locate``
+    gives the region index alone (-1 outside the partition); ``evaluate(theta)`` is the lean path from a
+    ready parameter vector to the move. Outside every region (the QP is infeasible there, or theta lies
+    outside the given region) ``solve`` returns status INFEASIBLE and ``empc(...)`` raises
+    InfeasibleError. Points within ``1e-8 (1 + max |theta| over the bound)`` of a region count as inside.
+    The controller keeps no state between calls. ``replace(**changes)`` takes this class's arguments and
+    the LinearMPC's (``horizon=``, ``weights=``, ...; those go to ``mpc.replace``) and builds a new law.
+    """
+
+    __slots__ = ("_args", "mpc", "regions", "bound", "build_time", "location", "_critical", "_members", "_stack",
+                 "_tree", "_tol", "_point", "_x_only")
+    _loop_state: tuple[str, ...] = ()  # no per-loop state (read by monte_carlo)
+    _args: dict[str, Any]
+    mpc: LinearMPC
+    regions: tuple[Region, ...]
+    bound: Polytope
+    build_time: float
+    location: str
+    _critical: tuple[CriticalRegion, ...]
+    _members: tuple[tuple[int, ...], ...]
+    _stack: tuple[FloatArray, FloatArray, NDArray[np.intp]]
+    _tree: _Tree
+    _tol: float
+    _point: Callable[..., Any]
+    _x_only: bool
+
+    @checked_keywords
+    def __init__(self, mpc: LinearMPC, region: Polytope | None = None, *, parameter_region: Polytope | None = None,
+                 merge: bool = False, location: str = "tree",
+                 progress: bool | Callable[[int, int], None] | None = None) -> None:
+        args = dict(mpc=mpc, region=region, parameter_region=parameter_region, merge=merge, location=location,
+                    progress=progress)
+        if not isinstance(mpc, LinearMPC):
+            raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got {describe(mpc)}.")
+        if mpc.formulation != "condensed":
+            raise InvalidParameterError(f"The 'mpc' of {_OWNER} must use formulation='condensed'; got "
+                                        f"{mpc.formulation!r}. Use mpc.replace(formulation='condensed').")
+        location = as_choice(location, "location", owner=_OWNER, choices=("tree", "sequential"))
+        if not isinstance(merge, (bool, np.bool_)):
+            raise InvalidParameterError(f"The 'merge' parameter of {_OWNER} must be a bool; got {describe(merge)}.")
+        bound = parameter_bound(mpc, region, parameter_region)
+        if merge and bound.dim > 6:
+            raise InvalidParameterError(f"merge=True of {_OWNER} needs theta of at most 6 entries (vertex hulls); "
+                                        f"theta has {bound.dim}.")
+        start = time.perf_counter()
+        sol = solve_mpqp(mpc.qp, bound, progress=_progress_printer() if progress is True else progress or None)
+        if progress is True:
+            print(file=sys.stderr)
+        first = mpc._u_index[0]
+        regions = []
+        for cr in sol.regions:
+            gain, offset = cr.F[first].copy(), cr.g[first].copy()
+            gain.flags.writeable = offset.flags.writeable = False
+            regions.append(Region(cr.polytope, gain, offset, cr.active_set))
+        members: list[tuple[int, ...]] = [(k,) for k in range(len(regions))]
+        if merge:
+            regions, members = _merge(regions)
+        A = np.vstack([r.polytope.A for r in regions]) if regions else np.zeros((0, bound.dim))
+        b = np.concatenate([r.polytope.b for r in regions]) if regions else np.zeros(0)
+        starts = np.cumsum([0] + [r.polytope.b.shape[0] for r in regions])[:-1].astype(np.intp)
+        centers: list[FloatArray | None] = ([cr.center for cr in sol.regions] if not merge
+                                            else [None] * len(regions))
+        tree = _Tree([r.polytope for r in regions], 1e-9, centers)
+        extent = sol.bound.support(np.vstack([np.eye(bound.dim), -np.eye(bound.dim)]))
+        tol = 1e-8 * (1.0 + float(np.max(np.abs(extent))))
+        fields = dict(_args=args, mpc=mpc, regions=tuple(regions), bound=sol.bound, location=location,
+                      _critical=sol.regions, _members=tuple(members), _stack=(A, b, starts), _tree=tree, _tol=tol,
+                      _x_only=bool(mpc.layout.size == mpc.nx))
+        for name, value in fields.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "_point", _compile_point(tree, self.regions, bound.dim, tol))
+        object.__setattr__(self, "build_time", time.perf_counter() - start)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"{_OWNER} is immutable; use empc.replace(...) for a changed design.")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle the computed partition (unpickling does not rebuild it; the compiled locator is regenerated)."""
+        return _restore, (tuple(getattr(self, name) for name in self.__slots__ if name != "_point"),)
+
+    def replace(self, **changes: Any) -> ExplicitMPC:
+        """A new ExplicitMPC with some arguments changed; the LinearMPC's own arguments go to ``mpc.replace``.
+
+        Parameters
+        ----------
+        **changes
+            ``mpc``, ``region``, ``parameter_region``, ``merge``, ``location``, ``progress``, or any
+            argument of :class:`LinearMPC` (``horizon=7``, ``weights=...``); the law is computed anew.
+
+        Returns
+        -------
+        ExplicitMPC
+        """
+        own = {k: v for k, v in changes.items() if k in self._args}
+        design = {k: v for k, v in changes.items() if k not in self._args}
+        args = {**self._args, **own}
+        if design:  # an unknown name raises UnknownParameterError in LinearMPC.__init__
+            mpc = args["mpc"]
+            if not isinstance(mpc, LinearMPC):
+                raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got "
+                                            f"{describe(mpc)}.")
+            args["mpc"] = mpc.replace(**design)
+        return ExplicitMPC(**args)
+
+    # -- views used by simulate and friends ---------------------------------------------------------
+    @property
+    def nx(self) -> int:
+        """Length of the state ``solve`` expects."""
+        return self.mpc.nx
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs."""
+        return self.mpc.nu
+
+    @property
+    def ny(self) -> int:
+        """Number of outputs."""
+        return self.mpc.ny
+
+    @property
+    def nv(self) -> int:
+        """Number of measured disturbances."""
+        return self.mpc.nv
+
+    @property
+    def horizon(self) -> int:
+        """Prediction horizon N."""
+        return self.mpc.horizon
+
+    @property
+    def dt(self) -> float:
+        """Sample time in seconds."""
+        return self.mpc.dt
+
+    @property
+    def layout(self) -> Any:
+        """Where each block sits in theta (``mpc.layout``)."""
+        return self.mpc.layout
+
+    @property
+    def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
+        """The MPC's resolved bounds."""
+        return self.mpc.bounds
+
+    @property
+    def u_ref(self) -> FloatArray:
+        """Target of the input weight."""
+        return self.mpc.u_ref
+
+    @property
+    def tree_depth(self) -> int:
+        """Depth of the point-location tree."""
+        return self._tree.depth
+
+    # -- point location ------------------------------------------------------------------------------
+    def _locate(self, theta: FloatArray, method: str) -> int:
+        if method == "sequential":
+            A, b, starts = self._stack
+            if not starts.size:
+                return -1
+            worst = np.maximum.reduceat(A @ theta - b, starts)
+            hit = np.flatnonzero(worst <= self._tol)
+            return int(hit[0]) if hit.size else -1
+        k: int = self._point(*theta.tolist())[0]
+        return k
+
+    def _member(self, k: int, theta: FloatArray) -> int:
+        """The critical region (index into the unmerged partition) of region ``k`` that holds theta."""
+        members = self._members[k]
+        if len(members) == 1:
+            return members[0]
+        worst = [float(np.max(self._critical[j].polytope.A @ theta - self._critical[j].polytope.b))
+                 for j in members]
+        return members[int(np.argmin(worst))]
+
+    def locate(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, method: str | None = None) -> int:
+        """Index into ``regions`` of the region holding this call's theta, or -1 outside the partition.
+
+        Parameters
+        ----------
+        x, r, u_prev, v : array_like
+            As in :meth:`LinearMPC.solve`.
+        method : {"tree", "sequential"}, optional
+            Point-location method (default: the ``location`` given at construction).
+
+        Returns
+        -------
+        int
+        """
+        how = self.location if method is None else as_choice(method, "method", owner=f"{_OWNER}.locate",
+                                                             choices=("tree", "sequential"))
+        return self._locate(self.mpc._theta(x, r, u_prev, v), how)
+
+    def evaluate(self, theta: Any) -> FloatArray:
+        """The move at a ready parameter vector: the lean per-step path (about a microsecond of lookup).
+
+        Parameters
+        ----------
+        theta : ndarray (n_theta,) of float
+            ``mpc.parameters(x, r=, u_prev=, v=)``, or theta assembled by the caller in ``mpc.layout``'s
+            order. Only the length is checked (and NaN, on the failure path).
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+            ``gain @ theta + offset`` of the region holding theta (found by the compiled tree, whatever
+            ``location`` says).
+
+        Raises
+        ------
+        InfeasibleError
+            Outside every region.
+        DimensionError, InvalidParameterError
+            theta of the wrong length, or not finite.
+        """
+        try:
+            k, u = self._point(*theta.tolist())
+        except (TypeError, AttributeError):  # wrong length, or not an ndarray
+            arr = np.asarray(theta, dtype=np.float64)
+            if arr.shape != (self.bound.dim,):
+                raise DimensionError(f"theta of {_OWNER}.evaluate must have shape ({self.bound.dim},) "
+                                     f"(mpc.layout: {self.layout}); got {arr.shape}.") from None
+            k, u = self._point(*arr.tolist())
+        if k < 0:
+            self._outside(np.asarray(theta, dtype=np.float64), "evaluate")
+        return np.array(u)
+
+    def _outside(self, theta: FloatArray, where: str) -> None:
+        """Raise for a theta outside every region: InvalidParameterError if not finite, else InfeasibleError."""
+        if not np.all(np.isfinite(theta)):
+            raise InvalidParameterError(f"theta of {_OWNER}.{where} must be finite; got {describe(theta)}.")
+        raise InfeasibleError(f"theta = {np.array2string(theta, precision=4)} lies outside every region of the "
+                              "explicit law (the QP is infeasible there, or theta is outside the region the law "
+                              "was computed on).")
+
+    # -- per-step path ------------------------------------------------------------------------------
+    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
+        """Evaluate the explicit law at ``x``; never raises for infeasibility (see ``status``).
+
+        Parameters
+        ----------
+        x, r, u_prev, v : array_like
+            As in :meth:`LinearMPC.solve`.
+
+        Returns
+        -------
+        Solution
+            OPTIMAL with the plan, predictions and cost of the region's law (``message`` names the
+            region), or INFEASIBLE (NaN move) outside the partition.
+        """
+        if unknown:
+            reject_keywords(f"{_OWNER}.solve", unknown)
+        start = time.perf_counter()
+        mpc = self.mpc
+        theta = mpc._theta(x, r, u_prev, v)
+        k = self._locate(theta, self.location)
+        if k < 0:
+            elapsed = time.perf_counter() - start
+            N, nu = mpc.horizon, mpc.nu
+            nan_plan = np.full((N, nu), np.nan)
+            nan_plan.flags.writeable = False
+            return Solution(np.full(nu, np.nan), nan_plan, float("nan"), Status.INFEASIBLE, 0, elapsed, (),
+                            float("nan"), "outside every region of the explicit law (the QP is infeasible "
+                            "here, or theta lies outside the region the law was computed on)", None,
+                            _Predictor(mpc, None, theta))
+        cr = self._critical[self._member(k, theta)]
+        z = cr.F @ theta + cr.g
+        elapsed = time.perf_counter() - start
+        U = z[mpc._u_index]
+        U.flags.writeable = False
+        qp = mpc.qp
+        cost = float(0.5 * z @ (qp.H @ z) + (qp.f0 + theta @ qp.F) @ z + 0.5 * theta @ qp.Y @ theta
+                     + qp.y0 @ theta + qp.c0)
+        slack = float(z[-1]) if mpc._resolved.soft else 0.0
+        return Solution(U[0].copy(), U, cost, Status.OPTIMAL, 0, elapsed, cr.active_set, slack,
+                        f"explicit law, region {k}", None, _Predictor(mpc, z, theta))
+
+    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
+        """The move at ``x``: ``gain @ theta + offset`` of the region holding theta.
+
+        Parameters
+        ----------
+        x, r, u_prev, v : array_like
+            As in :meth:`LinearMPC.solve`.
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+
+        Raises
+        ------
+        InfeasibleError
+            Outside every region.
+        """
+        if unknown:
+            reject_keywords(f"{_OWNER}.__call__", unknown)
+        if self._x_only and r is None and u_prev is None and v is None and self.location == "tree":
+            xa = np.asarray(x, dtype=np.float64)  # theta = x: no assembly; bad input falls through to _theta
+            if xa.shape == (self.bound.dim,):
+                k, u = self._point(*xa.tolist())
+                if k >= 0:
+                    return np.array(u)
+        theta = self.mpc._theta(x, r, u_prev, v)
+        k = self._locate(theta, self.location)
+        if k < 0:
+            self.solve(x, r=r, u_prev=u_prev, v=v).raise_for_status()
+        reg = self.regions[k]
+        move: FloatArray = reg.gain @ theta + reg.offset
+        return move
+
+    # -- figures ------------------------------------------------------------------------------------
+    def plot(self, ax: Any = None, *, trajectory: Any = None, fixed: Any = None, alpha: float = 0.8) -> Any:
+        """Draw a 2-D partition, regions coloured by active set (same colour, same active set).
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Where to draw; default a new ``matplotlib.figure.Figure``.
+        trajectory : array_like (T, 2), optional
+            States drawn on top (a closed loop, say ``simulate(...).x``).
+        fixed : array_like, optional
+            For theta of more than 2 entries: the values of theta[2:], so that the slice through them is
+            drawn (regions are intersected with that affine subspace).
+        alpha : float, default 0.8
+            Fill opacity.
+
+        Returns
+        -------
+        matplotlib Axes
+        """
+        n = self.bound.dim
+        if ax is None:
+            from matplotlib.figure import Figure
+
+            ax = Figure().add_subplot()
+        rest = np.zeros(0) if n == 2 else np.asarray(fixed, dtype=np.float64) if fixed is not None else None
+        if rest is None or rest.shape != (n - 2,):
+            raise DimensionError(f"{_OWNER}.plot needs fixed= with the {n - 2} values of theta[2:] for a theta of "
+                                 f"{n} entries; got {None if fixed is None else np.shape(fixed)}.")
+        from matplotlib import colormaps
+
+        cmap = colormaps["tab20"]
+        colours: dict[tuple[tuple[int, int], ...], Any] = {}
+        for cr in self._critical:
+            P = cr.polytope
+            cut = Polytope(P.A[:, :2], P.b - P.A[:, 2:] @ rest) if n > 2 else P
+            if cut.is_empty():
+                continue
+            _, radius = cut.chebyshev_center()
+            if radius <= 1e-9:
+                continue
+            colour = colours.setdefault(cr.sides, cmap(len(colours) % 20))
+            cut.plot(ax, facecolor=colour, edgecolor="k", linewidth=0.4, alpha=alpha)
+        if trajectory is not None:
+            T = np.asarray(trajectory, dtype=np.float64)
+            ax.plot(T[:, 0], T[:, 1], "k.-", linewidth=1.2, markersize=4)
+        names = list(self.mpc.model.names["x"]) if self.mpc.nx == self.mpc.model.nx else []
+        labels = (names + [f"theta[{i}]" for i in range(len(names), 2)])[:2]
+        ax.set_xlabel(labels[0])
+        ax.set_ylabel(labels[1])
+        ax.set_title(f"explicit MPC: {len(self.regions)} regions, {len(colours)} active sets")
+        ax.autoscale_view()
+        return ax
+
+    def __repr__(self) -> str:
+        return (f"ExplicitMPC(nx={self.nx}, nu={self.nu}, n_theta={self.bound.dim}, horizon={self.horizon}, "
+                f"regions={len(self.regions)}, tree_depth={self._tree.depth}, location={self.location!r}, "
+                f"build_time={self.build_time:.3g} s)")
+
+
+def _restore(values: tuple[Any, ...]) -> ExplicitMPC:
+    obj = ExplicitMPC.__new__(ExplicitMPC)
+    for name, value in zip([n for n in ExplicitMPC.__slots__ if n != "_point"], values):
+        object.__setattr__(obj, name, value)
+    object.__setattr__(obj, "_point", _compile_point(obj._tree, obj.regions, obj.bound.dim, obj._tol))
+    return obj
+
+
+def _progress_printer() -> Callable[[int, int], None]:
+    def show(found: int, queued: int) -> None:
+        print(f"\rexplicit MPC: {found} regions found, {queued} to explore", end="", file=sys.stderr, flush=True)
+
+    return show
+
+
+def _merge(regions: list[Region]) -> tuple[list[Region], list[tuple[int, ...]]]:
+    """Greedy pairwise merging of neighbouring regions with the same law whose union is convex.
+
+    Two regions are tried when they share a facet hyperplane (opposite normals); the union of two
+    non-overlapping convex sets is convex exactly when the volume of their hull is the sum of theirs.
+    """
+    groups: list[list[int]] = []
+    for k, r in enumerate(regions):
+        scale = 1e-9 * (1.0 + float(np.abs(r.gain).max()) + float(np.abs(r.offset).max()))
+        for group in groups:
+            q = regions[group[0]]
+            if np.allclose(q.gain, r.gain, rtol=0, atol=scale) and np.allclose(q.offset, r.offset, rtol=0, atol=scale):
+                group.append(k)
+                break
+        else:
+            groups.append([k])
+    out: list[Region] = []
+    out_members: list[tuple[int, ...]] = []
+    for group in groups:
+        pieces: list[tuple[Region, tuple[int, ...], FloatArray, float]] = []
+        for k in group:
+            V = regions[k].polytope.vertices()
+            pieces.append((regions[k], (k,), V, float(ConvexHull(V).volume)))
+        merged = True
+        while merged and len(pieces) > 1:
+            merged = False
+            for i, j in itertools.combinations(range(len(pieces)), 2):
+                ri, mi, Vi, vi = pieces[i]
+                rj, mj, Vj, vj = pieces[j]
+                if not _neighbours(ri.polytope, rj.polytope):
+                    continue
+                joint = ConvexHull(np.vstack([Vi, Vj]))
+                volume = float(joint.volume)
+                if volume > (vi + vj) * (1.0 + 1e-9) + 1e-12:
+                    continue
+                hull = Polytope.from_vertices(joint.points[joint.vertices])
+                pieces[i] = (Region(hull, ri.gain, ri.offset, ri.active_set), mi + mj, hull.vertices(), volume)
+                del pieces[j]
+                merged = True
+                break
+        out.extend(p[0] for p in pieces)
+        out_members.extend(p[1] for p in pieces)
+    order = np.argsort([min(m) for m in out_members], kind="stable")  # keep the build order
+    return [out[i] for i in order], [out_members[i] for i in order]
+
+
+def _neighbours(P: Polytope, Q: Polytope) -> bool:
+    """True when some facet hyperplane of P is one of Q with the opposite normal."""
+    nP = np.c_[P.A, P.b] / np.linalg.norm(P.A, axis=1)[:, None]
+    nQ = np.c_[Q.A, Q.b] / np.linalg.norm(Q.A, axis=1)[:, None]
+    return bool(np.any(np.abs(nP[:, None, :] + nQ[None, :, :]).max(axis=2) <= 1e-7))
+
+
+def parameter_bound(mpc: LinearMPC, region: Any, parameter_region: Any, owner: str = _OWNER) -> Polytope:
+    """The bounded theta-polytope to partition: ``region`` lifted to theta, intersected with ``parameter_region``."""
+    n_th, n_x = int(mpc.layout.size), int(mpc.nx)
+    rows_A: list[FloatArray] = []
+    rows_b: list[FloatArray] = []
+    if region is not None:
+        if not isinstance(region, Polytope):
+            raise InvalidParameterError(f"The 'region' parameter of {owner} must be a Polytope (or Box) over the "
+                                        f"state; got {describe(region)}.")
+        if region.dim != n_x:
+            raise DimensionError(f"region of {owner} has dimension {region.dim} but the controller has nx={n_x} "
+                                 "states.")
+        rows_A.append(np.hstack([region.A, np.zeros((region.A.shape[0], n_th - n_x))]))
+        rows_b.append(region.b)
+    if parameter_region is not None:
+        if not isinstance(parameter_region, Polytope):
+            raise InvalidParameterError(f"The 'parameter_region' parameter of {owner} must be a Polytope over "
+                                        f"theta; got {describe(parameter_region)}.")
+        if parameter_region.dim != n_th:
+            raise DimensionError(f"parameter_region of {owner} has dimension {parameter_region.dim} but theta "
+                                 f"has {n_th} entries (mpc.layout: {mpc.layout}).")
+        rows_A.append(parameter_region.A)
+        rows_b.append(parameter_region.b)
+    elif n_th > n_x:
+        raise InvalidParameterError(
+            f"theta of this controller has {n_th} entries ({mpc.layout}), not only the {n_x} states: pass "
+            f"parameter_region= (a bounded Polytope over theta) to {owner} to bound the reference, previous "
+            "input or disturbance entries.")
+    if not rows_A:
+        raise InvalidParameterError(f"{owner} needs region= (a bounded Polytope over the state); got none.")
+    bound = Polytope(np.vstack(rows_A), np.concatenate(rows_b))
+    if not bound.is_bounded():
+        raise InvalidParameterError(f"The parameter region of {owner} must be bounded; got {bound!r}.")
+    return bound

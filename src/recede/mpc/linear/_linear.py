@@ -1,0 +1,252 @@
+"""LinearMPC: DESIGN.md's linear MPC problem, compiled once into a ParametricQP."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..._validate import as_choice, checked_keywords
+from ...errors import RecedeWarning
+from ...qp import BACKENDS, ParametricQP, QPBackend, Status, make_backend
+from ...systems import LinearSystem
+from .._constraints import Constraints
+from .._predictive import PredictiveController, _Predictor, reject_keywords, resolve_design
+from .._formulation import transcribe
+from .._solution import Solution
+from .._weights import Weights
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["LinearMPC"]
+
+_OWNER = "LinearMPC"
+
+
+class LinearMPC(PredictiveController):
+    """Linear MPC for ``x+ = A x + B u + Bv v``, ``y = C x + Dv v`` (DESIGN.md's problem, exactly).
+
+    Parameters
+    ----------
+    model : LinearSystem
+        Prediction model (``D`` must be zero).
+    horizon : int
+        Prediction horizon N >= 1.
+    control_horizon : int, optional
+        Number of free moves Nu (1 <= Nu <= N; default N); ``u_k = u_{Nu-1}`` for k >= Nu.
+    weights : Weights, optional
+        Cost weights; omitted terms are absent.
+    constraints : Constraints, optional
+        Bounds, polytopes, soft outputs and a terminal set.
+    formulation : {"auto", "condensed", "sparse"}, default "auto"
+        Condensed (states eliminated, dense) or sparse (states kept, dynamics as equalities). ``"auto"``
+        condenses unless that loses the problem to round-off: when the condensed Hessian's condition number
+        exceeds 1e9 although an input or input-increment weight makes the problem strictly convex, and the
+        predictions grow by more than 1e2 over the horizon (``rho(A)^N``: an unstable plant over a long
+        horizon), it keeps the states. The attribute ``formulation`` holds the form chosen.
+    solver : {"daqp", "osqp"}
+        QP backend; both accept either formulation.
+    on_failure : {"raise", "fallback"}
+        What ``ctrl(x)`` does when a solve fails: raise, or apply the next move of the last optimal
+        plan (``solve`` then reports status FALLBACK and the failure in ``cause``).
+    input_delay : int
+        Input delay d >= 0 of the plant, compensated by prediction (the notes' method #2): ``solve``
+        takes the state of ``model.with_input_delay(d)`` (x, then the queued inputs, oldest first) and
+        plans from the predicted ``x(t+d)``; references and previews then start at ``t+d``.
+    u_ref, x_ref : array_like, optional
+        Targets of the input weight and of the terminal weight (default zeros).
+    solver_options : mapping, optional
+        Settings passed to the backend (DAQP ``settings`` keys or OSQP ``setup`` keywords).
+
+    Notes
+    -----
+    ``solve(x, r=, u_prev=, v=)``: ``r`` is (ny,) or an (Nr, ny) preview (row k-1 for y_k, last row
+    held); ``u_prev`` is u(t-1) (zeros if omitted); ``v`` is (nv,) or an (Nv, nv) preview (row k is
+    v(t+k), last row held; zeros if omitted). The controller keeps solver state (warm start, the last
+    plan); use one controller per closed loop, and ``replace()`` for a fresh copy.
+    """
+
+    __slots__ = ("formulation", "solver", "qp", "_backend")
+    formulation: str
+    solver: str
+    qp: ParametricQP
+    _backend: QPBackend
+
+    @checked_keywords
+    def __init__(
+        self,
+        model: LinearSystem,
+        horizon: int,
+        *,
+        control_horizon: int | None = None,
+        weights: Weights | None = None,
+        constraints: Constraints | None = None,
+        formulation: str = "auto",
+        solver: str = "daqp",
+        on_failure: str = "raise",
+        input_delay: int = 0,
+        u_ref: Any = None,
+        x_ref: Any = None,
+        solver_options: Mapping[str, Any] | None = None,
+    ) -> None:
+        args = dict(model=model, horizon=horizon, control_horizon=control_horizon, weights=weights,
+                    constraints=constraints, formulation=formulation, solver=solver, on_failure=on_failure,
+                    input_delay=input_delay, u_ref=u_ref, x_ref=x_ref, solver_options=solver_options)
+        formulation = as_choice(formulation, "formulation", owner=_OWNER, choices=("auto", "condensed", "sparse"))
+        as_choice(solver, "solver", owner=_OWNER, choices=BACKENDS)
+        design = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, on_failure,
+                                input_delay, u_ref, x_ref)
+        problem = design.problem
+        qp, layout, expr = transcribe(problem, "sparse" if formulation == "sparse" else "condensed")
+        if formulation != "sparse":
+            lost = _condensing_lost(qp, problem)
+            if formulation == "auto" and lost is not None:
+                formulation = "sparse"
+                qp, layout, expr = transcribe(problem, "sparse")
+            else:
+                formulation = "condensed"
+                _check_hessian(qp, lost)
+        backend = make_backend(qp, solver, solver_options, owner=_OWNER)
+        self._settle(args, design, layout, expr, formulation=formulation, solver=solver, qp=qp,
+                     _backend=backend)
+
+    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
+        """Solve the MPC problem at state ``x``; never raises for infeasibility (see ``status``).
+
+        Parameters
+        ----------
+        x : array_like, shape (nx,)
+            Measured state (with ``input_delay``, the state of ``model.with_input_delay(d)``).
+        r : array_like, optional
+            Output reference, (ny,) held over the horizon or an (Nr, ny) preview (row k-1 for y_k,
+            last row held); zeros if omitted. Only with an output weight.
+        u_prev : array_like, optional
+            Previous applied input u(t-1), shape (nu,); zeros if omitted.
+        v : array_like, optional
+            Measured disturbance, (nv,) held or an (Nv, nv) preview (row k is v(t+k)); zeros if omitted.
+
+        Returns
+        -------
+        Solution
+            The move, the plan and predictions, cost, status and solver statistics.
+        """
+        if unknown:
+            reject_keywords("LinearMPC.solve", unknown)
+        theta = self._theta(x, r, u_prev, v)
+        res = self._backend.solve(theta)
+        # an INACCURATE solve keeps its point (finite, uncertified) unless the fallback policy takes over
+        if res.status is Status.OPTIMAL or (res.status is Status.INACCURATE and self.on_failure == "raise"):
+            qp, z = self.qp, res.z
+            U = z[self._u_index]
+            U.flags.writeable = False  # shared by the Solution and the stored plan
+            if res.status is Status.OPTIMAL:
+                memory = self._memory
+                memory.plan, memory.age = U, 0
+            # theta-only terms: 1/2 theta' Y theta + y0' theta + c0
+            cost = res.objective + float(0.5 * qp.Y.dot(theta).dot(theta) + qp.y0.dot(theta)) + qp.c0
+            slack = float(z[-1]) if self._resolved.soft else 0.0
+            return Solution(U[0].copy(), U, cost, res.status, res.iterations, res.solve_time,
+                            res.active, slack, res.message, None, _Predictor(self, z, theta))
+        return self._failed(theta, u_prev, res.status, res.iterations, res.solve_time, res.message)
+
+    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
+        """The move to apply at ``x``: ``solve(x, r=r, u_prev=u_prev, v=v).u``, checked.
+
+        Parameters
+        ----------
+        x, r, u_prev, v : array_like
+            As in :meth:`solve`.
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+            The first planned move (or the fallback move with ``on_failure="fallback"``).
+
+        Raises
+        ------
+        InfeasibleError, SolverError
+            When the solve is neither OPTIMAL nor a FALLBACK.
+        """
+        # solve() without what only a Solution needs (cost, slack, prediction, active set)
+        if unknown:
+            reject_keywords("LinearMPC.__call__", unknown)
+        theta = self._theta(x, r, u_prev, v)
+        res = self._backend.solve(theta, False)
+        if res.status is Status.OPTIMAL:
+            U = res.z[self._u_index]
+            memory = self._memory
+            memory.plan, memory.age = U, 0
+            u: FloatArray = U[0].copy()
+            return u
+        sol = self._failed(theta, u_prev, res.status, res.iterations, res.solve_time, res.message)
+        if sol.status is Status.FALLBACK:
+            return sol.u
+        sol.raise_for_status()
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def __repr__(self) -> str:
+        qp = self.qp
+        return (f"LinearMPC(nx={self.model.nx}, nu={self.nu}, ny={self.ny}, nv={self.nv}, horizon={self.horizon}, "
+                f"control_horizon={self.control_horizon}, input_delay={self.input_delay}, "
+                f"formulation={self.formulation!r}, solver={self.solver!r}, on_failure={self.on_failure!r}; "
+                f"QP: {qp.n_variables} variables, {qp.n_constraints} rows, {qp.n_parameters} parameters)")
+
+
+# the largest condition number of a condensed Hessian that double precision still solves to ~1e-6
+_CONDENSED_MAX_CONDITION = 1e9
+# ... and the growth rho(A)^N over the horizon beyond which that ill-conditioning is condensing's doing
+_CONDENSED_MAX_GROWTH = 1e2
+
+
+def _condensing_lost(qp: ParametricQP, problem: Any) -> str | None:
+    """Why the condensed QP is numerically unsound although the problem is strictly convex, or None.
+
+    The problem is strictly convex in the free moves when Ru or Rdu is positive definite (the slack has its
+    own weight); its condensed Hessian then has a positive smallest eigenvalue in exact arithmetic. When the
+    computed one is not, or the condition number is beyond ``_CONDENSED_MAX_CONDITION``, and the predictions
+    grow (``rho(A)^N``, which no change of units alters, beyond ``_CONDENSED_MAX_GROWTH``), that growth has
+    swamped the input weights in round-off. Without it the cause is the variables' scaling (``scaled_mpc``).
+    """
+    if qp.n_variables == 0:
+        return None
+    definite = [W for W in (problem.Ru, problem.Rdu) if np.any(W)]
+    if not any(np.linalg.eigvalsh(W).min() > 1e-12 * np.abs(W).max() for W in definite):
+        return None  # singular by design (no definite input weight): condensing is not the cause
+    eig = np.linalg.eigvalsh(qp.H)
+    top, low = float(eig.max()), float(eig.min())
+    if low > 0.0 and top / low <= _CONDENSED_MAX_CONDITION:
+        return None
+    radius = float(np.abs(np.linalg.eigvals(problem.A)).max())
+    if max(radius, 1.0) ** problem.horizon < _CONDENSED_MAX_GROWTH:
+        return None  # ill-conditioned without growth (badly scaled variables): keeping states does not help
+    condition = "numerically singular" if low <= 0.0 else f"ill-conditioned (condition number {top / low:.1e})"
+    return (f"the condensed QP Hessian is {condition} (eigenvalues {low:.2e}..{top:.2e}) although the input "
+            f"weights make the problem strictly convex: the predictions grow as A^k (spectral radius "
+            f"{radius:.3g}) over the horizon of {problem.horizon}")
+
+
+def _check_hessian(qp: ParametricQP, lost: str | None) -> None:
+    """Warn when the condensed Hessian is singular or badly conditioned, saying why."""
+    if qp.n_variables == 0:
+        return
+    if lost is not None:
+        warnings.warn(f"LinearMPC: {lost}. Use formulation='sparse' (or the default 'auto'), which keeps the "
+                      "states and solves this problem accurately.", RecedeWarning, stacklevel=4)
+        return
+    eig = np.linalg.eigvalsh(qp.H)
+    top = float(eig.max())
+    if top <= 0.0:
+        warnings.warn("The QP Hessian of LinearMPC is zero: no cost term depends on the inputs, so any "
+                      "feasible plan is optimal. Add weights.", RecedeWarning, stacklevel=4)
+    elif eig.min() <= 1e-12 * top:
+        warnings.warn(
+            f"The QP Hessian of LinearMPC is singular (eigenvalues {eig.min():.2e}..{top:.2e}); add an input "
+            "or input-increment weight (Weights(u=...) or Weights(du=...)) for a unique solution.",
+            RecedeWarning, stacklevel=4,
+        )
+    elif top / eig.min() > 1e10:
+        warnings.warn(f"The QP Hessian of LinearMPC is ill-conditioned (condition number {top / eig.min():.2e}); "
+                      "consider scaling the model's variables.", RecedeWarning, stacklevel=4)

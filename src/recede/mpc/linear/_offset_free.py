@@ -1,0 +1,402 @@
+"""OffsetFreeMPC: the notes' output-integrator scheme (disturbance model + Kalman filter + LinearMPC)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..._validate import as_vector, checked_keywords, describe
+from ...errors import InvalidParameterError
+from ...estimation import (DisturbanceModel, EstimatorState, SteadyStateKalmanFilter, augment,
+                          output_disturbance_model)
+from ...sets import Polytope
+from ...systems import LinearSystem
+from .._constraints import Constraints
+from .._predictive import rebuild_controller, reject_keywords, resolve_design
+from ._linear import LinearMPC
+from .._solution import Solution
+from .._weights import Weights
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["OffsetFreeMPC"]
+
+_OWNER = "OffsetFreeMPC"
+_STATE_NOISE = 1e-2  # default process-noise variance of each plant state
+_DISTURBANCE_NOISE = 1.0  # default process-noise variance of each disturbance (and noise-model) state
+
+
+class _Estimate:
+    """Mutable per-loop state: the filtered augmented estimate and what the next time update needs."""
+
+    __slots__ = ("filtered", "u_last", "v_last")
+
+    def __init__(self) -> None:
+        self.filtered: EstimatorState | None = None  # x(t|t) of the augmented model after the last call
+        self.u_last: FloatArray | None = None  # the move computed at the last call (if u_prev is not given)
+        self.v_last: FloatArray | None = None  # v(t) of the last call, for the time update
+
+
+class OffsetFreeMPC:
+    """Offset-free output-feedback MPC: output integrators, a steady-state Kalman filter and LinearMPC.
+
+    The notes' scheme ("Output Integrators", "Integrators and steady-state offsets"): the plant
+    model is augmented with integrating disturbances, ``x+ = A x + B u + Bv v + Bd d``, ``d+ = d``,
+    ``y = C x + Dv v + Dd d``; a steady-state Kalman filter on the augmented model estimates
+    ``[x; d]`` from the measured outputs, and a :class:`LinearMPC` on the augmented model plans
+    from the filtered estimate. The observer drives ``y_m - (C x_hat + Dd d_hat)`` to zero, the
+    MPC drives ``C x_hat + Dd d_hat`` to ``r``, so in a steady state ``y = r`` despite constant
+    disturbances and model mismatch (when the steady state is reachable within the constraints).
+
+    Parameters
+    ----------
+    model : LinearSystem
+        Plant model (``D`` must be zero).
+    horizon : int
+        Prediction horizon N >= 1.
+    disturbance : DisturbanceModel, optional
+        The disturbance model; ``output_disturbance_model(model, measured)`` when omitted (one
+        integrator per measured output, input integrators where an output one is undetectable).
+    noise : (Q, R), optional
+        Covariances for the Kalman filter: ``Q`` (nx + nxd + nxm square) of the augmented state,
+        ``R`` of the measured outputs. Default ``Q = blockdiag(1e-2 I_nx, I_{nxd+nxm})``,
+        ``R = I``: the disturbance is assumed to move much more than the plant states, which gives
+        a fast disturbance estimate (integral action) and a filter that trusts the model.
+    measured : sequence of int, optional
+        Indices of the measured outputs; all outputs when omitted.
+    control_horizon : int, optional
+        Number of free moves Nu (default N).
+    weights : Weights, optional
+        Weights given for the plant: ``y``, ``u``, ``du`` act unchanged (the augmented ``C``
+        includes the disturbance, so ``y`` is the disturbed output); ``x`` and a terminal matrix
+        are padded with zeros for the disturbance states. ``terminal="lqr"`` uses the plant's DARE
+        (``P_dare - Qx - C' Qy C`` for ``(A, B)``), padded with zeros: the augmented model is not
+        stabilisable (the integrators are uncontrollable), so its own DARE has no solution.
+    constraints : Constraints, optional
+        Constraints given for the plant: ``x`` bounds are padded with infinite bounds, ``x``
+        polytopes and a terminal Polytope with zero columns for the disturbance states.
+        ``terminal_set="mpi"`` is rejected (the plant's invariant set ignores the disturbance).
+    on_failure : {"raise", "fallback"}
+        Failure policy of the inner LinearMPC.
+    u_ref : array_like, optional
+        Target of the input weight (default zeros).
+
+    Attributes
+    ----------
+    disturbance : DisturbanceModel
+        The disturbance model in use.
+    augmented : LinearSystem
+        ``augment(model, disturbance)``, the prediction and observer-design model.
+    observer : SteadyStateKalmanFilter
+        The filter on the augmented model.
+    mpc : LinearMPC
+        The inner controller on the augmented model.
+    measures_outputs : bool
+        Always True: ``solve`` takes measured outputs, not states (``simulate`` reads this).
+
+    Raises
+    ------
+    InvalidParameterError
+        A bad argument, an undetectable augmented model, ``terminal_set="mpi"``, or a noise
+        pair that is not ``(Q, R)``.
+    DimensionError
+        The disturbance model or the covariances do not fit the model.
+    UnknownParameterError
+        An unknown keyword argument.
+
+    Notes
+    -----
+    Each ``solve(y, r=, u_prev=, v=)``: unless it is the first call, time-update the estimate with
+    ``u_prev`` (the input applied at t-1; the controller's own last move if omitted) and the
+    previous ``v``; measurement-update with ``y``; solve the inner LinearMPC at the filtered
+    augmented state. The first call measurement-updates the prior ``[x; d] = 0``. The estimate
+    lives in the controller; use one controller per loop and ``replace()`` for a fresh one.
+    """
+
+    __slots__ = ("_args", "model", "disturbance", "augmented", "observer", "mpc", "measured", "_estimate")
+    _args: dict[str, Any]
+    model: LinearSystem
+    disturbance: DisturbanceModel
+    augmented: LinearSystem
+    observer: SteadyStateKalmanFilter
+    mpc: LinearMPC
+    measured: tuple[int, ...]
+    _estimate: _Estimate
+
+    measures_outputs = True
+
+    @checked_keywords
+    def __init__(
+        self,
+        model: LinearSystem,
+        horizon: int,
+        *,
+        disturbance: DisturbanceModel | None = None,
+        noise: Any = None,
+        measured: Any = None,
+        control_horizon: int | None = None,
+        weights: Weights | None = None,
+        constraints: Constraints | None = None,
+        on_failure: str = "raise",
+        u_ref: Any = None,
+    ) -> None:
+        args = dict(model=model, horizon=horizon, disturbance=disturbance, noise=noise, measured=measured,
+                    control_horizon=control_horizon, weights=weights, constraints=constraints,
+                    on_failure=on_failure, u_ref=u_ref)
+        if isinstance(constraints, Constraints) and isinstance(constraints.terminal_set, str):
+            raise InvalidParameterError(
+                f"terminal_set='mpi' is not supported by {_OWNER}: the plant's invariant set ignores the "
+                "disturbance states. Pass a Polytope for the plant states (it is padded) or omit it.")
+        # check every design argument at the plant's sizes (and get Qx, P and the resolved sets)
+        plant = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, on_failure, 0,
+                               u_ref, None)
+        if disturbance is None:
+            disturbance = output_disturbance_model(model, measured)
+        elif not isinstance(disturbance, DisturbanceModel):
+            raise InvalidParameterError(
+                f"The 'disturbance' parameter of {_OWNER} must be a DisturbanceModel; got {describe(disturbance)}.")
+        aug = augment(model, disturbance, measured=measured)
+        Q, R = _noise(noise, model.nx, aug.nx)
+        observer = SteadyStateKalmanFilter(aug, Q, R, measured=measured)
+        inner = LinearMPC(aug, horizon, control_horizon=control_horizon,
+                          weights=_padded_weights(plant.weights, plant.problem.Qx, plant.problem.P, aug.nx),
+                          constraints=_padded_constraints(plant.constraints, plant.problem.constraints, model.nx,
+                                                          aug.nx),
+                          on_failure=on_failure, u_ref=u_ref)
+        put = object.__setattr__
+        for name, value in (("_args", args), ("model", model), ("disturbance", disturbance), ("augmented", aug),
+                            ("observer", observer), ("mpc", inner), ("measured", observer.measured),
+                            ("_estimate", _Estimate())):
+            put(self, name, value)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"{_OWNER} is immutable; use ctrl.replace(...) for a changed design.")
+
+    # -- sizes and views -------------------------------------------------------------------------
+    @property
+    def nx(self) -> int:
+        """Number of plant states (the estimate has ``augmented.nx``)."""
+        return int(self.model.nx)
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs."""
+        return self.mpc.nu
+
+    @property
+    def ny(self) -> int:
+        """Number of outputs."""
+        return self.mpc.ny
+
+    @property
+    def nv(self) -> int:
+        """Number of measured disturbances."""
+        return self.mpc.nv
+
+    @property
+    def dt(self) -> float:
+        """Sample time in seconds."""
+        return self.mpc.dt
+
+    @property
+    def horizon(self) -> int:
+        """Prediction horizon N."""
+        return self.mpc.horizon
+
+    @property
+    def control_horizon(self) -> int:
+        """Number of free moves Nu."""
+        return self.mpc.control_horizon
+
+    @property
+    def on_failure(self) -> str:
+        """Failure policy of the inner LinearMPC."""
+        return self.mpc.on_failure
+
+    @property
+    def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
+        """Resolved bounds at the plant's sizes (``mpc.bounds["x"]`` has the augmented size, infinite on the
+        disturbances); ``simulate`` checks the plant's trajectory against these."""
+        out = self.mpc.bounds
+        lo, hi = out["x"]
+        out["x"] = (lo[: self.nx], hi[: self.nx])
+        return out
+
+    @property
+    def Qy(self) -> FloatArray:
+        """Output weight of the inner MPC."""
+        return self.mpc.Qy
+
+    @property
+    def Qx(self) -> FloatArray:
+        """State weight of the plant states (``mpc.Qx`` is padded with zeros for the disturbances)."""
+        return self.mpc.Qx[: self.nx, : self.nx]
+
+    @property
+    def Ru(self) -> FloatArray:
+        """Input weight."""
+        return self.mpc.Ru
+
+    @property
+    def Rdu(self) -> FloatArray:
+        """Input-increment weight."""
+        return self.mpc.Rdu
+
+    @property
+    def u_ref(self) -> FloatArray:
+        """Target of the input weight."""
+        return self.mpc.u_ref
+
+    @property
+    def estimate(self) -> FloatArray | None:
+        """The current filtered augmented state ``[x; x_d; x_m](t|t)``; None before the first call."""
+        filtered = self._estimate.filtered
+        return None if filtered is None else filtered.x.copy()
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the constructor arguments: unpickling rebuilds a fresh controller (no estimate)."""
+        return rebuild_controller, (type(self), self._args)
+
+    def replace(self, **changes: Any) -> OffsetFreeMPC:
+        """A new controller with some constructor arguments changed (fresh estimate and solver state).
+
+        Parameters
+        ----------
+        **changes
+            Constructor arguments to change.
+
+        Returns
+        -------
+        OffsetFreeMPC
+        """
+        return OffsetFreeMPC(**{**self._args, **changes})
+
+    # -- per-step path ---------------------------------------------------------------------------
+    def solve(self, y: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
+        """Update the estimate with the measurement ``y`` and solve the MPC problem at it.
+
+        Parameters
+        ----------
+        y : array_like, shape (ny,) or (len(measured),)
+            The measured outputs at time t (all outputs, unmeasured entries ignored, or only the
+            measured ones in the order of ``measured``).
+        r : array_like, optional
+            Output reference, (ny,) held or an (Nr, ny) preview; zeros if omitted.
+        u_prev : array_like, optional
+            The input applied at t-1, shape (nu,): used for the time update (from the second call on)
+            and for the input-increment terms. Defaults to the controller's own last move (zeros at the
+            first call).
+        v : array_like, optional
+            Measured disturbance, (nv,) held or an (Nv, nv) preview; zeros if omitted.
+
+        Returns
+        -------
+        Solution
+            The inner LinearMPC's solution; its ``X`` holds augmented states.
+        """
+        if unknown:
+            reject_keywords(f"{_OWNER}.solve", unknown)
+        memory = self._estimate
+        nu, nv = self.nu, self.nv
+        u_applied = None
+        if u_prev is not None:
+            u_applied = as_vector(u_prev, "u_prev", owner=f"{_OWNER}.solve", size=nu, label="nu", broadcast=nu == 1)
+        v_now = None
+        if nv:
+            v_now = np.zeros(nv) if v is None else np.atleast_2d(np.asarray(v, dtype=np.float64))[0]
+        if memory.filtered is None:
+            prior = self.observer.initial_state()
+        else:
+            u_used = u_applied if u_applied is not None else memory.u_last
+            prior = self.observer.predict(memory.filtered, np.zeros(nu) if u_used is None else u_used,
+                                          v=memory.v_last)
+        filtered = self.observer.update(prior, y, v=v_now)
+        solution = self.mpc.solve(filtered.x, r=r, u_prev=u_applied, v=v)
+        memory.filtered = filtered
+        memory.u_last = solution.u.copy() if solution.usable else u_applied
+        memory.v_last = v_now
+        return solution
+
+    def __call__(self, y: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
+        """The move to apply after measuring ``y``: ``solve(y, ...).u``, checked.
+
+        Parameters
+        ----------
+        y, r, u_prev, v : array_like
+            As in :meth:`solve`.
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+            The first planned move (or the fallback move with ``on_failure="fallback"``).
+
+        Raises
+        ------
+        InfeasibleError, SolverError
+            When the solve is neither OPTIMAL nor a FALLBACK.
+        """
+        if unknown:
+            reject_keywords(f"{_OWNER}.__call__", unknown)
+        solution = self.solve(y, r=r, u_prev=u_prev, v=v)
+        if not solution.usable:
+            solution.raise_for_status()
+        return solution.u
+
+    def __repr__(self) -> str:
+        d = self.disturbance
+        return (f"OffsetFreeMPC(nx={self.nx}, nxd={d.nxd}, nxm={d.nxm}, nu={self.nu}, ny={self.ny}, nv={self.nv}, "
+                f"measured={self.measured}, horizon={self.horizon}, control_horizon={self.control_horizon}, "
+                f"on_failure={self.on_failure!r})")
+
+
+def _noise(noise: Any, nx: int, n_aug: int) -> tuple[Any, Any]:
+    """The (Q, R) pair: given, or the documented defaults (sizes are checked by the filter)."""
+    if noise is None:
+        Q = np.diag(np.concatenate([np.full(nx, _STATE_NOISE), np.full(n_aug - nx, _DISTURBANCE_NOISE)]))
+        return Q, 1.0
+    if isinstance(noise, (str, bytes)) or not isinstance(noise, (tuple, list)) or len(noise) != 2:
+        raise InvalidParameterError(
+            f"The 'noise' parameter of {_OWNER} must be a pair (Q, R) of covariances (Q for the nx_aug={n_aug} "
+            f"augmented states, R for the measured outputs); got {describe(noise)}.")
+    return noise[0], noise[1]
+
+
+def _pad(M: FloatArray, n: int) -> FloatArray:
+    out = np.zeros((n, n))
+    out[: M.shape[0], : M.shape[1]] = M
+    return out
+
+
+def _padded_weights(weights: Weights, Qx: FloatArray, P: FloatArray, n: int) -> Weights:
+    return Weights(y=weights.y, u=weights.u, du=weights.du,
+                   x=None if weights.x is None else _pad(Qx, n),
+                   terminal=None if weights.terminal is None else _pad(P, n))
+
+
+def _padded_polytope(poly: Polytope, n: int) -> Polytope:
+    G = np.zeros((poly.A.shape[0], n))
+    G[:, : poly.A.shape[1]] = poly.A
+    return Polytope(G, np.asarray(poly.b, dtype=np.float64))
+
+
+def _padded_constraints(given: Constraints, resolved: Any, nx: int, n: int) -> Constraints:
+    """The plant's constraints with the disturbance states free (infinite bounds, zero columns)."""
+    if "x" in resolved.polytopes:
+        x: Any = _padded_polytope(resolved.polytopes["x"], n)
+    elif given.x is not None:
+        lo, hi = resolved.bounds["x"]
+        x = (np.concatenate([lo, np.full(n - nx, -np.inf)]), np.concatenate([hi, np.full(n - nx, np.inf)]))
+    else:
+        x = None
+    soft: dict[str, Any] = {}
+    for key, spec in given.soft.items():
+        v_min, v_max = spec.v_min, spec.v_max
+        if key == "x":  # vectors of the plant's size: the (unbounded) disturbance sides stay hard
+            v_min, v_max = (value if np.size(value) == 1 else np.concatenate([np.ravel(value), np.zeros(n - nx)])
+                            for value in (v_min, v_max))
+        soft[key] = {"rho": spec.rho, "v_min": v_min, "v_max": v_max}
+    terminal = resolved.terminal_set
+    return Constraints(u=given.u, du=given.du, y=given.y, x=x, soft=soft or None,
+                       terminal_set=None if terminal is None else _padded_polytope(terminal, n))

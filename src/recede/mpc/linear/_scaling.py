@@ -1,0 +1,270 @@
+"""The same LinearMPC solved in scaled units: better-conditioned QP, identical moves.
+
+``scaled_mpc(mpc, x=, u=, y=)`` rebuilds ``mpc`` on ``recede.systems.scale(model, ...)`` with every
+weight, bound, polytope, soft-constraint vector, target and terminal set carried over, so that the
+scaled problem is the original one in new coordinates: ``U = Su U_s`` and the cost is unchanged.
+The returned controller takes and returns physical units. In the condensed QP only the input
+factors change the Hessian (``H_s = Su H Su``, Su block-diagonal over the horizon); state and output
+factors change the constraint rows and the linear term.
+
+``"auto"`` factors follow the notes (``y / y_max``): the largest finite bound magnitude of each
+variable, 1 where a variable has no finite bound.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..._validate import checked_keywords, describe
+from ...errors import InvalidParameterError
+from ...sets import Polytope
+from ...systems import Scaling, scale
+from ...systems._scaling import scale_factors
+from .._constraints import Constraints
+from .._predictive import reject_keywords
+from ._linear import LinearMPC
+from .._solution import Solution
+from .._weights import Weights
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["ScaledMPC", "scaled_mpc"]
+
+_OWNER = "scaled_mpc"
+
+
+def _auto(bounds: tuple[FloatArray, FloatArray], polytope: Polytope | None) -> FloatArray:
+    """Largest finite magnitude per entry, of the bounds or of the polytope's bounding box; 1 if none."""
+    lo, hi = bounds
+    if polytope is not None:  # the bounding box, one LP per side (offline)
+        eye = np.eye(polytope.dim)
+        hi = np.asarray(polytope.support(eye), dtype=np.float64)
+        lo = -np.asarray(polytope.support(-eye), dtype=np.float64)
+    mag = np.maximum(np.where(np.isfinite(lo), np.abs(lo), 0.0), np.where(np.isfinite(hi), np.abs(hi), 0.0))
+    return np.where(mag > 0.0, mag, 1.0)
+
+
+def _factors(value: Any, name: str, res: Any, size: int) -> FloatArray:
+    if isinstance(value, str):
+        if value != "auto":
+            raise InvalidParameterError(f"The '{name}' parameter of {_OWNER} must be 'auto', None or positive "
+                                        f"factors; got {value!r}.")
+        return _auto(res.bounds[name], res.polytopes.get(name))
+    return scale_factors(value, name, size, f"n{name}", _OWNER)
+
+
+def _scaled_bounds(bounds: tuple[FloatArray, FloatArray], s: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+    lo, hi = bounds
+    if not (np.isfinite(lo).any() or np.isfinite(hi).any()):
+        return None
+    return lo / s, hi / s
+
+
+def _congruence(W: FloatArray, s: FloatArray) -> FloatArray:
+    out: FloatArray = W * s[:, None] * s[None, :]
+    return 0.5 * (out + out.T)
+
+
+class _ScaledPredictor:
+    """A Solution's lazy X and Y, mapped back to physical units."""
+
+    __slots__ = ("inner", "factors")
+
+    def __init__(self, inner: Any, factors: dict[str, FloatArray]) -> None:
+        self.inner, self.factors = inner, factors
+
+    def __call__(self, what: str) -> FloatArray:
+        out: FloatArray = self.inner(what) * self.factors[what]
+        out.flags.writeable = False
+        return out
+
+
+class ScaledMPC:
+    """A LinearMPC solved in scaled units behind a physical-units interface.
+
+    Parameters
+    ----------
+    mpc : LinearMPC
+        The controller in physical units (condensed or sparse, any solver).
+    x : "auto", None or array_like, shape (nx,)
+        State factors (``x = Sx x_s``); "auto" takes each state's largest finite bound magnitude (of
+        the bounds, or of a polytope's bounding box; 1 if none), None means ones.
+    u : "auto", None or array_like, shape (nu,)
+        Input factors; "auto" takes the input bounds (``u_max``).
+    y : "auto", None or array_like, shape (ny,)
+        Output factors; "auto" takes the output bounds (the notes' ``y / y_max``).
+
+    Notes
+    -----
+    ``solve`` and ``__call__`` take ``x``, ``r``, ``u_prev``, ``v`` and return moves, plans and
+    predictions in physical units, like ``mpc``; ``controller`` is the scaled LinearMPC, ``qp`` its
+    QP and ``scaling`` the :class:`recede.systems.Scaling`. With ``input_delay`` d the queued
+    inputs in the state are scaled by the input factors. Measured disturbances are not scaled.
+    """
+
+    __slots__ = ("source", "controller", "scaling", "_theta_x", "_su", "_sy", "_predict_factors")
+    source: LinearMPC
+    controller: LinearMPC
+    scaling: Scaling
+    _theta_x: FloatArray
+    _su: FloatArray
+    _sy: FloatArray
+    _predict_factors: dict[str, FloatArray]
+
+    @checked_keywords
+    def __init__(self, mpc: LinearMPC, *, x: Any = "auto", u: Any = "auto", y: Any = "auto") -> None:
+        if not isinstance(mpc, LinearMPC):
+            raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got {describe(mpc)}.")
+        model, res = mpc.model, mpc._resolved
+        sx = _factors(x, "x", res, model.nx)
+        su = _factors(u, "u", res, model.nu)
+        sy = _factors(y, "y", res, model.ny)
+        scaling = scale(model, x=sx, u=su, y=sy)
+        factors = {"u": su, "du": su, "y": sy, "x": sx}
+        fields: dict[str, Any] = {}
+        for name, s in factors.items():
+            if name in res.polytopes:
+                poly = res.polytopes[name]
+                fields[name] = Polytope(poly.A * s[None, :], poly.b)
+            else:
+                fields[name] = _scaled_bounds(res.bounds[name], s)
+        soft = {key: {"rho": res.rho, "v_min": vmin / factors[key], "v_max": vmax / factors[key]}
+                for key, (vmin, vmax) in res.soft.items()}
+        terminal = res.terminal_set
+        constraints = Constraints(**fields, soft=soft or None,
+                                  terminal_set=None if terminal is None else Polytope(terminal.A * sx[None, :],
+                                                                                      terminal.b))
+        given = mpc.weights
+        weights = Weights(
+            y=None if given.y is None else _congruence(mpc.Qy, sy),
+            x=None if given.x is None else _congruence(mpc.Qx, sx),
+            u=None if given.u is None else _congruence(mpc.Ru, su),
+            du=None if given.du is None else _congruence(mpc.Rdu, su),
+            terminal=given.terminal if given.terminal is None or isinstance(given.terminal, str)
+            else _congruence(mpc.P, sx),
+        )
+        args = dict(mpc._args)
+        args.update(model=scaling.system, weights=weights, constraints=constraints,
+                    u_ref=mpc.u_ref / su, x_ref=mpc.x_ref / sx)
+        controller = LinearMPC(**args)
+        put = object.__setattr__
+        put(self, "source", mpc)
+        put(self, "controller", controller)
+        put(self, "scaling", scaling)
+        put(self, "_theta_x", np.concatenate([sx, np.tile(su, mpc.input_delay)]))
+        put(self, "_su", su)
+        put(self, "_sy", sy)
+        put(self, "_predict_factors", {"X": sx, "Y": sy})
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError("ScaledMPC is immutable; use ctrl.replace(...) for a changed design.")
+
+    # -- what simulate and reports read: the physical-units design --------------------------------
+    model = property(lambda self: self.source.model, doc="The prediction model in physical units.")
+    horizon = property(lambda self: self.source.horizon, doc="Prediction horizon N.")
+    control_horizon = property(lambda self: self.source.control_horizon, doc="Control horizon Nu.")
+    nx = property(lambda self: self.source.nx, doc="Length of the state solve expects.")
+    nu = property(lambda self: self.source.nu, doc="Number of inputs.")
+    ny = property(lambda self: self.source.ny, doc="Number of outputs.")
+    nv = property(lambda self: self.source.nv, doc="Number of measured disturbances.")
+    dt = property(lambda self: self.source.dt, doc="Sample time in seconds.")
+    bounds = property(lambda self: self.source.bounds, doc="Resolved bounds in physical units.")
+    Qy = property(lambda self: self.source.Qy, doc="Output weight in physical units.")
+    Qx = property(lambda self: self.source.Qx, doc="State weight in physical units.")
+    Ru = property(lambda self: self.source.Ru, doc="Input weight in physical units.")
+    Rdu = property(lambda self: self.source.Rdu, doc="Input-increment weight in physical units.")
+    P = property(lambda self: self.source.P, doc="Terminal weight in physical units.")
+    u_ref = property(lambda self: self.source.u_ref, doc="Input target in physical units.")
+    qp = property(lambda self: self.controller.qp, doc="The scaled controller's QP (what the solver sees).")
+
+    def replace(self, **changes: Any) -> ScaledMPC:
+        """A new scaled controller: ``mpc.replace(**changes)`` with the same scale factors."""
+        s = self.scaling
+        return ScaledMPC(self.source.replace(**changes), x=s.x, u=s.u, y=s.y)
+
+    def _scaled_args(self, x: Any, r: Any, u_prev: Any) -> tuple[Any, Any, Any]:
+        xs = np.asarray(x, dtype=np.float64)
+        if xs.shape == self._theta_x.shape:
+            xs = xs / self._theta_x
+        rs = None if r is None else np.asarray(r, dtype=np.float64)
+        if rs is not None and rs.ndim >= 1 and rs.shape[-1] == self._sy.shape[0]:
+            rs = rs / self._sy
+        elif rs is not None and rs.ndim == 0 and self._sy.shape[0] == 1:
+            rs = rs / self._sy[0]
+        ups = None if u_prev is None else np.asarray(u_prev, dtype=np.float64)
+        if ups is not None and ups.shape == self._su.shape:
+            ups = ups / self._su
+        return xs, rs, ups  # shapes that do not fit are passed on, for the inner controller to reject
+
+    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
+        """Solve at the physical state ``x``; the Solution is in physical units.
+
+        Parameters
+        ----------
+        x, r, u_prev, v : array_like
+            As in :meth:`recede.LinearMPC.solve`, in physical units.
+
+        Returns
+        -------
+        Solution
+            Move, plan, predictions (physical units), the same cost, status and statistics.
+        """
+        if unknown:
+            reject_keywords("ScaledMPC.solve", unknown)
+        xs, rs, ups = self._scaled_args(x, r, u_prev)
+        inner = self.controller.solve(xs, r=rs, u_prev=ups, v=v)
+        U = inner.U * self._su
+        U.flags.writeable = False
+        return Solution(inner.u * self._su, U, inner.cost, inner.status, inner.iterations, inner.solve_time,
+                        inner.active_set, inner.slack, inner.message, inner.cause,
+                        _ScaledPredictor(inner._predict, self._predict_factors))
+
+    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
+        """The move to apply at the physical state ``x``, checked (raises as LinearMPC does).
+
+        Parameters
+        ----------
+        x, r, u_prev, v : array_like
+            As in :meth:`solve`.
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+            The move in physical units.
+        """
+        if unknown:
+            reject_keywords("ScaledMPC.__call__", unknown)
+        xs, rs, ups = self._scaled_args(x, r, u_prev)
+        u: FloatArray = self.controller(xs, r=rs, u_prev=ups, v=v) * self._su
+        return u
+
+    def __repr__(self) -> str:
+        return f"ScaledMPC({self.source!r}, {self.scaling!r})"
+
+
+@checked_keywords
+def scaled_mpc(mpc: LinearMPC, *, x: Any = "auto", u: Any = "auto", y: Any = "auto") -> ScaledMPC:
+    """``mpc`` solved in scaled units, behind the same physical-units interface.
+
+    Parameters
+    ----------
+    mpc : LinearMPC
+        The controller in physical units.
+    x : "auto", None or array_like, shape (nx,)
+        State factors (``x = Sx x_s``); "auto": each state's largest finite bound magnitude (1 if
+        none); None: ones.
+    u : "auto", None or array_like, shape (nu,)
+        Input factors; "auto": the input bounds.
+    y : "auto", None or array_like, shape (ny,)
+        Output factors; "auto": the output bounds (``y / y_max``).
+
+    Returns
+    -------
+    ScaledMPC
+        The same optimal moves as ``mpc`` (the problems are equal up to the change of variables),
+        from a QP whose condensed Hessian is ``Su H Su``.
+    """
+    return ScaledMPC(mpc, x=x, u=u, y=y)
