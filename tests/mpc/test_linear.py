@@ -292,3 +292,51 @@ def test_bounds_view_is_resolved_and_independent():
     assert b["y"][0][0] == -np.inf and b["y"][1][0] == 2.0 and b["x"][0].shape == (2,)
     b["u"][0][0] = 9.0
     assert mpc.bounds["u"][0][0] == -0.5
+
+
+@pytest.mark.parametrize("delay", [2, 3])
+def test_input_delay_default_u_prev_is_the_newest_queued_input(delay):
+    """The queue in the state is oldest first; the default u_prev of the du terms is u(t-1), its last entry."""
+    plant = double_integrator()
+    weights = rc.Weights(y=1.0, u=0.05, du=2.0)
+    mpc = rc.LinearMPC(plant, 8, weights=weights, constraints=rc.Constraints(u=(-0.5, 0.5)), input_delay=delay)
+    queue = np.linspace(-0.2, 0.15, delay)  # u(t-d), ..., u(t-1): all different
+    x = np.concatenate([[0.3, -0.1], queue])
+    newest, oldest = queue[-1:], queue[:1]
+    np.testing.assert_allclose(mpc(x), mpc(x, u_prev=newest), atol=1e-9)
+    assert np.all(np.abs(mpc(x)) < 0.5 - 1e-3)  # unsaturated, so the du term shapes the move
+    assert abs(mpc(x)[0] - mpc(x, u_prev=oldest)[0]) > 1e-3
+    # and in closed loop: the compensated loop equals the delay-free loop fed its own last input
+    base = rc.LinearMPC(plant, 8, weights=weights, constraints=rc.Constraints(u=(-0.5, 0.5)))
+    delayed = plant.with_input_delay(delay)
+    x_del = x.copy()
+    x_free = x[:2].copy()
+    for j in range(delay):  # the delay-free loop starts at x(t+d), after the queued inputs act
+        x_free = plant.step(x_free, queue[j:j + 1])
+    u_last = newest
+    for _ in range(15):
+        u_free, u_del = base(x_free, u_prev=u_last), mpc(x_del)
+        np.testing.assert_allclose(u_del, u_free, atol=1e-8)
+        x_free, x_del, u_last = plant.step(x_free, u_free), delayed.step(x_del, u_del), u_free
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_active_set_is_tight_when_some_rows_hold_no_input(solver):
+    """y_1 = x1 + x2 does not depend on u_0 (C B = 0): its rows are conditions on theta alone."""
+    from support.qp_cases import assert_active_set_is_tight
+    mpc = rc.LinearMPC(double_integrator(), 6, weights=rc.Weights(y=1.0, u=0.1),
+                       constraints=rc.Constraints(u=(-0.5, 0.5), y=(-1.0, 1.0)), solver=solver)
+    A = mpc.qp.A.toarray() if hasattr(mpc.qp.A, "toarray") else np.asarray(mpc.qp.A)
+    theta_only = np.flatnonzero(~np.any(A != 0.0, axis=1))
+    assert theta_only.size  # the problem has theta-only rows
+    nz = mpc.qp.n_variables
+    after = 0
+    for x in ([0.0, 0.0], [0.5, 0.2], [-0.5, 0.0]):
+        sol = mpc.solve(np.array(x), r=[2.0])  # a reference beyond the bound: the output rows are active
+        assert sol.ok
+        theta = mpc.parameters(np.array(x), r=[2.0])
+        z = np.asarray(sol.U)[:mpc.control_horizon].ravel()
+        assert z.size == nz
+        assert_active_set_is_tight(mpc.qp, theta, z, sol.active_set, 1e-6)
+        after += sum(i - nz > theta_only.min() for i in sol.active_set)
+    assert after > 0  # rows numbered after a theta-only row are among the active ones

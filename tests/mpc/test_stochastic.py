@@ -197,3 +197,60 @@ def test_bad_arguments_raise():
         smpc(disturbance=rc.Empirical(np.zeros((5, 2))), method="gaussian")
     with pytest.raises(DimensionError):
         smpc(disturbance=rc.Gaussian([0.0], [[1.0]]))
+
+
+# -- the sampled tightening is exactly the k-th order statistic ----------------------------------------------
+def _least_k(M, risk, conf):
+    """The least k with P[Bin(M, 1 - risk) <= k - 1] >= conf, summed term by term (math.comb, no SciPy)."""
+    p = 1.0 - risk
+    total = 0.0
+    for k in range(1, M + 1):
+        total += math.comb(M, k - 1) * p ** (k - 1) * risk ** (M - k + 1)
+        if total >= conf:
+            return k, total - math.comb(M, k - 1) * p ** (k - 1) * risk ** (M - k + 1)
+    raise AssertionError("no order statistic reaches the confidence")
+
+
+class _Recording:
+    """A law that records every draw, so that the test rebuilds the error trajectories itself."""
+
+    def __init__(self, law):
+        self.law, self.draws = law, []
+
+    def sample(self, rng, n):
+        w = self.law.sample(rng, n)
+        self.draws.append(w.copy())
+        return w
+
+
+@pytest.mark.parametrize("samples, risks, conf", [(44, [0.1, 0.1, 0.1, 0.1, 0.1, 0.1], 0.99),
+                                                  (200, [0.1, 0.2, 0.05, 0.3, 0.1, 0.15], 0.9)])
+def test_sampled_tightening_is_the_kth_order_statistic(samples, risks, conf):
+    from recede.mpc._stochastic import sampled_tightening
+    ctrl = smpc()
+    A_K = PLANT.A + PLANT.B @ ctrl.K
+    H = np.vstack([ctrl.constraint_sets["x"].A, ctrl.constraint_sets["u"].A @ ctrl.K])
+    assert H.shape[0] == len(risks)
+    ages = 6
+    law = _Recording(NOISE)
+    table = sampled_tightening(A_K, law, H, np.array(risks), ages, samples, conf, np.random.default_rng(3))
+    assert table.shape == (ages + 1, H.shape[0])
+    e = np.zeros((samples, 2))  # e_0 = 0, e_{t+1} = A_K e_t + w_t, from the recorded draws
+    values = []
+    for t in range(ages + 1):
+        values.append(e @ H.T)
+        e = e @ A_K.T + law.draws[t]
+    for i, risk in enumerate(risks):
+        k, below = _least_k(samples, risk, conf)
+        assert below < conf  # the (k-1)-th would break the confidence bound
+        if samples == 44:
+            assert k == 44  # 1 - 0.9^44 = 0.9903: only the maximum covers the 0.9-quantile at 0.99
+        for t in range(1, ages):
+            col = values[t][:, i]
+            tol = 1e-12 * (1.0 + np.abs(col).max())
+            q = table[t, i]
+            assert np.sum(col < q - tol) == k - 1, (t, i, k)  # exactly k - 1 draws lie below it
+            assert np.sum(col <= q + tol) >= k
+        # the last row holds the largest order statistic over every age
+        assert table[ages, i] == pytest.approx(max(np.sort(values[t][:, i])[k - 1] for t in range(ages + 1)),
+                                               rel=1e-12, abs=1e-15)

@@ -6,6 +6,7 @@ import pickle
 
 import numpy as np
 import pytest
+from scipy.optimize import linprog
 from support.robust_cases import case, tube_reference
 
 import recede as rc
@@ -134,3 +135,54 @@ def test_rejects_reference_and_measured_disturbance() -> None:
     ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())
     with pytest.raises(InvalidParameterError, match="r and v"):
         ctrl.solve(c.x0, r=[1.0])
+
+
+SKEWED_W = rc.Box([-0.01, -0.02], [0.03, 0.1])  # not symmetric: h_W(d) != h_W(-d), so the sign of K E matters
+
+
+def _support_by_lp(E: rc.Polytope, d: np.ndarray) -> float:
+    """max d' e over {E.A e <= E.b}, by HiGHS through SciPy (not recede's own support function)."""
+    res = linprog(-d, A_ub=E.A, b_ub=E.b, bounds=[(None, None)] * d.size, method="highs")
+    assert res.status == 0, res.message
+    return float(-res.fun)
+
+
+@pytest.mark.parametrize("name", ["notes", "mayne"])
+def test_tightened_sets_row_by_row_under_a_skewed_disturbance(name: str) -> None:
+    c = case(name)
+    ctrl = rc.TubeMPC(c.plant, SKEWED_W, c.horizon, **c.kwargs())
+    E, K = ctrl.error_set, ctrl.K
+    assert isinstance(E, rc.Polytope)
+    # U = {|u| <= 1}: rows f = +1, -1; U - K E has rows f u <= 1 - max_{e in E} f K e
+    Ubar = ctrl.tightened_input_set
+    for f in (np.array([1.0]), np.array([-1.0])):
+        want = 1.0 - _support_by_lp(E, K.T @ f)
+        assert float(Ubar.support(f)) == pytest.approx(want, abs=1e-7)
+    h_plus, h_minus = _support_by_lp(E, K[0]), _support_by_lp(E, -K[0])
+    assert abs(h_plus - h_minus) > 0.05  # the skew is large enough that a sign slip shows
+    # X - E, row by row
+    Xbar = ctrl.tightened_state_set
+    P = c.X if isinstance(c.X, rc.Polytope) else c.X.to_polytope()
+    for a, b in zip(P.A, P.b):
+        assert float(Xbar.support(a)) == pytest.approx(b - _support_by_lp(E, a), abs=1e-7)
+    assert ctrl.certificate().ok
+
+
+def test_skewed_disturbance_keeps_the_constraints_at_its_vertices() -> None:
+    c = case("mayne")  # reaches |u| = 1 from x0 = (-5, -2)
+    ctrl = rc.TubeMPC(c.plant, SKEWED_W, c.horizon, **c.kwargs())
+    A, B = c.plant.A, c.plant.B
+    V = SKEWED_W.vertices()
+    largest = 0.0
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        x = c.x0.copy()
+        for t in range(30):
+            sol = ctrl.solve(x)
+            assert sol.ok, (seed, t)
+            assert ctrl.error_set.contains(x - sol.X[0], tol=1e-7)
+            assert abs(sol.u[0]) <= 1 + 1e-7, (seed, t, sol.u)
+            largest = max(largest, abs(float(sol.u[0])))
+            x = A @ x + B @ sol.u + V[rng.integers(len(V))]
+            assert x[1] <= 2 + 1e-7, (seed, t, x)
+    assert largest > 0.99  # the input constraint is reached, so the tightening is what keeps it

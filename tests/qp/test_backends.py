@@ -6,7 +6,7 @@ import pytest
 import scipy.sparse as sp
 
 from recede.qp import BACKENDS, ParametricQP, Status, make_backend
-from support.qp_cases import random_qp
+from support.qp_cases import assert_active_set_is_tight, random_qp
 from recede.errors import InvalidParameterError
 
 
@@ -73,3 +73,42 @@ def test_unknown_solver_and_option():
         make_backend(qp, "gurobi")
     with pytest.raises(InvalidParameterError, match="unknown key"):
         make_backend(qp, "daqp", {"not_a_setting": 1})
+
+
+def _with_theta_only_rows(qp: ParametricQP, at: tuple[int, ...]) -> ParametricQP:
+    """``qp`` with rows that hold no decision variable (conditions on theta alone) inserted before rows ``at``."""
+    A = qp.A.toarray() if sp.issparse(qp.A) else np.asarray(qp.A)
+    rows = [np.asarray(v) for v in (A, qp.wl, qp.Sl, qp.wu, qp.Su, qp.equality)]
+    for j in sorted(at, reverse=True):
+        extra = (np.zeros(qp.n_variables), -50.0, 0.1 * np.ones(qp.n_parameters), 50.0,
+                 0.1 * np.ones(qp.n_parameters), False)
+        rows = [np.insert(r, j, e, axis=0) for r, e in zip(rows, extra)]
+    A2, wl, Sl, wu, Su, eq = rows
+    return ParametricQP(H=qp.H, F=qp.F, f0=qp.f0, A=sp.csc_matrix(A2) if sp.issparse(qp.A) else A2, wl=wl,
+                        Sl=Sl, wu=wu, Su=Su, lb=qp.lb, ub=qp.ub, equality=eq.astype(bool), Y=qp.Y, y0=qp.y0,
+                        c0=qp.c0)
+
+
+@pytest.mark.parametrize("solver", sorted(BACKENDS))
+@pytest.mark.parametrize("seed", range(6))
+def test_active_set_names_tight_constraints_with_theta_only_rows(solver, seed):
+    base = random_qp(seed)
+    qp = _with_theta_only_rows(base, (0, 3, base.n_constraints))
+    assert qp.n_constraints == base.n_constraints + 3
+    backend, plain = make_backend(qp, solver), make_backend(base, solver)
+    rng = np.random.default_rng(200 + seed)
+    nz = qp.n_variables
+    moved = {j: j + sum(j >= a for a in (0, 3)) for j in range(base.n_constraints)}  # base row -> row in qp
+    checked = 0
+    for _ in range(4):
+        theta = rng.normal(size=qp.n_parameters)
+        res, ref = backend.solve(theta), plain.solve(theta)
+        assert res.status is ref.status
+        if res.status is not Status.OPTIMAL:
+            continue
+        assert_active_set_is_tight(qp, theta, res.z, res.active, 1e-6)
+        if solver == "daqp":  # the same working set as without the extra rows, in the new numbering
+            want = sorted(i if i < nz else nz + moved[i - nz] for i in ref.active)
+            assert sorted(res.active) == want
+        checked += len(res.active)
+    assert checked > 0

@@ -27,3 +27,19 @@ def random_qp(seed: int, sparse: bool = False) -> ParametricQP:
         A=sp.csc_matrix(A) if sparse else A, wl=wl, Sl=S.copy(), wu=wu, Su=S, lb=lb, ub=ub, equality=eq,
         Y=np.eye(nth), y0=np.zeros(nth), c0=1.5,
     )
+
+
+def assert_active_set_is_tight(qp: ParametricQP, theta: np.ndarray, z: np.ndarray, active, tol: float) -> None:
+    """Every index names a bound (i < nz) or a row (nz + j) that is at one of its limits."""
+    A = qp.A.toarray() if sp.issparse(qp.A) else np.asarray(qp.A)
+    _, lo, hi = qp.vectors(theta)
+    nz = qp.n_variables
+    for i in active:
+        if i < nz:
+            value, limits = z[i], (qp.lb[i], qp.ub[i])
+        else:
+            j = i - nz
+            assert np.any(A[j] != 0.0), f"index {i} names row {j}, which holds no decision variable"
+            value, limits = A[j] @ z, (lo[j], hi[j])
+        gap = min(abs(value - b) for b in limits if np.isfinite(b))
+        assert gap <= tol * (1.0 + abs(value)), f"index {i}: value {value} is {gap:g} from its limits {limits}"
