@@ -12,6 +12,7 @@ Problem (plant ``x+ = A x + B u + Bv v``, ``y = C x + Dv v``)::
     s.t. u_min <= u_k <= u_max, du_min <= du_k <= du_max, Gu u_k <= gu          k = 0..N-1
          y_min - eps*Vmin <= y_k <= y_max + eps*Vmax                             k = 1..N
          x_min <= x_k <= x_max, Gx x_k <= gx                                     k = 1..N
+           (with ``soft_x``: x_min - eps*Wmin <= x_k <= x_max + eps*Wmax, Gx x_k <= gx + eps, the same eps)
          A_f x_N <= b_f
          u_k = u_{Nu-1} for k >= Nu,  du_k = u_k - u_{k-1},  u_{-1} = u_prev,  eps >= 0 (eps = 0 if not soft)
 
@@ -138,6 +139,9 @@ class _Data:
     rho: float | None
     v_min: np.ndarray
     v_max: np.ndarray
+    w_min: np.ndarray   # relaxation of the x bounds (zeros: hard)
+    w_max: np.ndarray
+    gx_soft: float      # relaxation of the Gx rows (1.0 soft, 0.0 hard)
     Af: Any  # ndarray or None
     bf: Any  # ndarray or None
     u_ref: np.ndarray
@@ -167,6 +171,8 @@ class ReferenceMPC:
     bounds : mapping with optional keys "u", "du", "y", "x" -> (lo, hi) pair or scalar/vector c for (-c, c).
     polytopes : mapping with optional keys "x", "u" -> (G, g) pair or object with ``A``, ``b``.
     soft : None (hard), rho (float) with Vmin = Vmax = 1, or {"rho": rho, "v_min": [...], "v_max": [...]}.
+    soft_x : None (the state constraints hard), or like ``soft`` for the state bounds (Wmin, Wmax) and the
+        polytope rows ``Gx x <= gx + eps`` (unit relaxation). One slack: with both, their rho must agree.
     terminal_set : None, (A_f, b_f) pair or object with ``A``, ``b``.
     u_ref, x_ref : references of the Ru and terminal terms (default 0).
     """
@@ -188,6 +194,7 @@ class ReferenceMPC:
         terminal_set: Any = None,
         u_ref: Any = None,
         x_ref: Any = None,
+        soft_x: Any = None,
     ) -> None:
         A = np.atleast_2d(np.asarray(model.A, dtype=float))
         B = np.atleast_2d(np.asarray(model.B, dtype=float))
@@ -227,12 +234,24 @@ class ReferenceMPC:
             v_max = np.broadcast_to(np.asarray(soft.get("v_max", 1.0), dtype=float), (ny,)).copy()
         else:
             rho, v_min, v_max = float(soft), np.ones(ny), np.ones(ny)
+        w_min, w_max, gx_soft = np.zeros(nx), np.zeros(nx), 0.0
+        if soft_x is not None:
+            spec = soft_x if isinstance(soft_x, dict) else {"rho": soft_x}
+            if rho is not None and float(spec["rho"]) != rho:
+                raise ValueError("soft and soft_x share one slack: their rho must agree")
+            if rho is None:  # only the state constraints are soft: the outputs stay hard
+                v_min, v_max = np.zeros(ny), np.zeros(ny)
+            rho = float(spec["rho"])
+            w_min = np.broadcast_to(np.asarray(spec.get("v_min", 1.0), dtype=float), (nx,)).copy()
+            w_max = np.broadcast_to(np.asarray(spec.get("v_max", 1.0), dtype=float), (nx,)).copy()
+            gx_soft = 1.0
         self.data = _Data(
             A=A, B=B, C=C, Bv=Bv, Dv=Dv, N=N, Nu=Nu,
             Qy=_mat(Qy, ny, ny), Qx=_mat(Qx, nx, nx), Ru=_mat(Ru, nu, nu), Rdu=_mat(Rdu, nu, nu),
             P=_mat(P, nx, nx),
             u_lo=u_lo, u_hi=u_hi, du_lo=du_lo, du_hi=du_hi, y_lo=y_lo, y_hi=y_hi, x_lo=x_lo, x_hi=x_hi,
-            Gx=Gx, gx=gx, Gu=Gu, gu=gu, rho=rho, v_min=v_min, v_max=v_max, Af=Af, bf=bf,
+            Gx=Gx, gx=gx, Gu=Gu, gu=gu, rho=rho, v_min=v_min, v_max=v_max, w_min=w_min, w_max=w_max,
+            gx_soft=gx_soft, Af=Af, bf=bf,
             u_ref=np.zeros(nu) if u_ref is None else np.broadcast_to(np.asarray(u_ref, float), (nu,)).copy(),
             x_ref=np.zeros(nx) if x_ref is None else np.broadcast_to(np.asarray(x_ref, float), (nx,)).copy(),
         )
@@ -316,12 +335,20 @@ class ReferenceMPC:
                 else:
                     cons.append(yk[i_hi] <= d.y_hi[i_hi] + eps * d.v_max[i_hi])
             i_lo, i_hi = finite(d.x_lo), finite(d.x_hi)
-            if i_lo.size:
-                cons.append(X[k][i_lo] >= d.x_lo[i_lo])
-            if i_hi.size:
-                cons.append(X[k][i_hi] <= d.x_hi[i_hi])
-            if d.Gx is not None:
-                cons.append(d.Gx @ X[k] <= d.gx)
+            if d.gx_soft and eps is not None:
+                if i_lo.size:
+                    cons.append(X[k][i_lo] >= d.x_lo[i_lo] - eps * d.w_min[i_lo])
+                if i_hi.size:
+                    cons.append(X[k][i_hi] <= d.x_hi[i_hi] + eps * d.w_max[i_hi])
+                if d.Gx is not None:
+                    cons.append(d.Gx @ X[k] <= d.gx + eps)
+            else:
+                if i_lo.size:
+                    cons.append(X[k][i_lo] >= d.x_lo[i_lo])
+                if i_hi.size:
+                    cons.append(X[k][i_hi] <= d.x_hi[i_hi])
+                if d.Gx is not None:
+                    cons.append(d.Gx @ X[k] <= d.gx)
         if d.Af is not None:
             cons.append(d.Af @ X[N] <= d.bf)
         self.problem = cp.Problem(cp.Minimize(cp.sum(terms) if len(terms) > 1 else terms[0]), cons)
@@ -401,11 +428,11 @@ def _count_active(d: _Data, X: np.ndarray, U: np.ndarray, Y: np.ndarray, eps: fl
     DU = np.diff(np.vstack([u_prev, U]), axis=0)
     n += near(U, d.u_lo) + near(U, d.u_hi) + near(DU, d.du_lo) + near(DU, d.du_hi)
     n += near(Y, d.y_lo - eps * d.v_min) + near(Y, d.y_hi + eps * d.v_max)
-    n += near(X[1:], d.x_lo) + near(X[1:], d.x_hi)
+    n += near(X[1:], d.x_lo - eps * d.w_min) + near(X[1:], d.x_hi + eps * d.w_max)
     if d.Gu is not None:
         n += near(U @ d.Gu.T, d.gu)
     if d.Gx is not None:
-        n += near(X[1:] @ d.Gx.T, d.gx)
+        n += near(X[1:] @ d.Gx.T, d.gx + eps * d.gx_soft)
     if d.Af is not None:
         n += near(X[-1] @ d.Af.T, d.bf)
     if eps > tol:
@@ -427,6 +454,7 @@ def reference_solve(
     polytopes: dict[str, Any] | None = None,
     soft: Any = None,
     terminal_set: Any = None,
+    soft_x: Any = None,
     x: Any,
     r: Any = None,
     u_prev: Any = None,
@@ -441,5 +469,6 @@ def reference_solve(
     Returns a ``ReferenceSolution``; ``(u0, U, cost, status)`` are its first four fields.
     """
     ref = ReferenceMPC(model, horizon, control_horizon, Qy=Qy, Qx=Qx, Ru=Ru, Rdu=Rdu, P=P, bounds=bounds,
-                       polytopes=polytopes, soft=soft, terminal_set=terminal_set, u_ref=u_ref, x_ref=x_ref)
+                       polytopes=polytopes, soft=soft, terminal_set=terminal_set, u_ref=u_ref, x_ref=x_ref,
+                       soft_x=soft_x)
     return ref.solve(x, r, u_prev, v, solver=solver, **solver_opts)

@@ -35,6 +35,8 @@ reference_solve = ref_mod.reference_solve
 COMBOS = [(f, s) for f in ("condensed", "sparse") for s in ("daqp", "osqp")]
 COMBO_IDS = [f"{f}-{s}" for f, s in COMBOS]
 N_CASES = 28
+# cases N_CASES.. soften the state constraints too (bounds and polytope rows, one slack with the outputs)
+SOFT_X_CASES = range(N_CASES, N_CASES + 8)
 TOL = 1e-6
 
 
@@ -76,6 +78,7 @@ class Case:
     x0: np.ndarray = field(default_factory=lambda: np.zeros(0))
     ref: Any = None                    # ReferenceSolution at x0 (raw matrices)
     problem: Any = None                # the ReferenceMPC (compiled cvxpy problem) behind ``ref``
+    soft_x: Any = None                 # None (state constraints hard) or like ``soft``, for x bounds and polytopes
 
     @property
     def nv(self) -> int:
@@ -98,7 +101,8 @@ class Case:
     def reference(self, **override: Any) -> Any:
         kw: dict[str, Any] = dict(Qy=self.Qy, Qx=self.Qx, Ru=self.Ru, Rdu=self.Rdu, P=self.P_raw(),
                                   bounds=self.bounds, polytopes=self.polytopes, soft=self.soft,
-                                  terminal_set=self.terminal_set, u_ref=self.u_ref, x_ref=self.x_ref)
+                                  terminal_set=self.terminal_set, u_ref=self.u_ref, x_ref=self.x_ref,
+                                  soft_x=self.soft_x)
         kw.update(override)
         return ReferenceMPC(self.model_ns(), self.N, self.Nu, **kw)
 
@@ -125,9 +129,12 @@ class Case:
         ts = None
         if self.terminal_set is not None:
             ts = rc.Polytope(*self.terminal_set) if self.kinds["terminal_set"] == "poly" else self.terminal_set
+        soft = {} if self.soft is None else {"y": self.soft}
+        if self.soft_x is not None:
+            soft["x"] = self.soft_x
         constraints = rc.Constraints(u=self.constraint_arg("u"), du=self.constraint_arg("du"),
                                      y=self.constraint_arg("y"), x=self.constraint_arg("x"),
-                                     soft=None if self.soft is None else {"y": self.soft}, terminal_set=ts)
+                                     soft=soft or None, terminal_set=ts)
         kw: dict[str, Any] = {}
         if self.u_ref is not None:
             kw["u_ref"] = self.u_ref
@@ -253,6 +260,11 @@ def _generate(i: int) -> Case:
         kinds["Rdu"] = "vec"
     if kinds["y"] == "none" and kinds["soft"] != "none":
         kinds["y"] = "pair"
+    if i >= N_CASES:  # the soft-state cases: mostly polytopes, whose rows take the slack with unit weight
+        j = i - N_CASES
+        kinds["x"] = ("poly", "poly", "box", "poly", "pair_inf", "poly", "poly", "box")[j % 8]
+        kinds["soft_x"] = ("rho", "dict")[j % 2]
+        kinds["soft"] = ("none", "none", "rho", "dict")[j % 4] if kinds["soft_x"] == "rho" or j % 4 == 3 else "none"
     Qy = _weight(rng, ny, kinds["Qy"], 0.5, 3.0)
     Qx = _weight(rng, nx, kinds["Qx"], 0.05, 0.5)
     Ru = _weight(rng, nu, kinds["Ru"], 0.05, 0.5)
@@ -269,8 +281,8 @@ def _generate(i: int) -> Case:
         bounds["du"] = _bounds(rng, nu, kinds["du"], 0.15, 0.6)
     if kinds["y"] != "none":
         bounds["y"] = _bounds(rng, ny, kinds["y"], 0.8, 2.5)
-    if kinds["x"] == "poly":
-        polytopes["x"] = _polytope(rng, nx, nx + 2, 1.5, 4.0)
+    if kinds["x"] == "poly":  # the soft-state cases take a smaller polytope, so that it binds
+        polytopes["x"] = _polytope(rng, nx, nx + 2, *((1.5, 4.0) if i < N_CASES else (0.6, 1.5)))
     elif kinds["x"] != "none":
         bounds["x"] = _bounds(rng, nx, kinds["x"], 1.5, 4.0)
     soft: Any = None
@@ -282,6 +294,12 @@ def _generate(i: int) -> Case:
     terminal_set = None
     if kinds["terminal_set"] != "none":
         terminal_set = _polytope(rng, nx, 2 * nx, 0.8, 2.0)
+    soft_x: Any = None
+    if kinds.get("soft_x") == "rho":
+        soft_x = 1e3
+    elif kinds.get("soft_x") == "dict":
+        soft_x = {"rho": 1e3, "v_min": rng.uniform(0.5, 2.0, size=nx).tolist(),
+                  "v_max": rng.uniform(0.5, 2.0, size=nx).tolist()}
 
     u_ref = rng.uniform(-0.2, 0.2, size=nu) if kinds["uxref"] in ("both", "u") else None
     x_ref = rng.uniform(-0.3, 0.3, size=nx) if kinds["uxref"] in ("both", "x") else None
@@ -301,7 +319,7 @@ def _generate(i: int) -> Case:
         if "u" in polytopes:
             u_prev *= 0.0
     case = Case(i, A, B, C, Bv, Dv, N, Nu, Qy, Qx, Ru, Rdu, terminal, kinds, bounds, polytopes, soft,
-                terminal_set, u_ref, x_ref, r, u_prev, v, resolved=(i % 2 == 1))
+                terminal_set, u_ref, x_ref, r, u_prev, v, resolved=(i % 2 == 1), soft_x=soft_x)
     _choose_x0(case, rng)
     return case
 
@@ -315,7 +333,7 @@ def _choose_x0(case: Case, rng: np.random.Generator) -> None:
         raise RuntimeError(f"case {case.index} infeasible at x0 = 0; change the seed")
     d = rng.normal(size=nx)
     d *= np.sqrt(nx) / np.linalg.norm(d)
-    cap = 3.0
+    cap = 3.0 if case.soft_x is None else 8.0  # softened states: far enough out that the hard problem fails
 
     def feasible(problem: Any, s: float) -> bool:
         with warnings.catch_warnings():   # near the boundary Clarabel may say "inaccurate": count as infeasible
@@ -333,9 +351,9 @@ def _choose_x0(case: Case, rng: np.random.Generator) -> None:
 
     s_max = largest_feasible(ref)
     s = s_max if s_max == cap else 0.8 * s_max
-    if case.soft is not None:
+    if case.soft is not None or case.soft_x is not None:
         # a moderate violation: a little beyond where the hard output bounds stop being satisfiable
-        hard = case.reference(soft=None)
+        hard = case.reference(soft=None, soft_x=None)
         s_hard = largest_feasible(hard) if feasible(hard, 0.0) else 0.0
         s = min(s, 1.15 * s_hard) if s_hard > 0 else 0.5 * s
     case.x0 = s * d
@@ -514,8 +532,31 @@ def test_linear_mpc_matches_reference(i: int, combo: tuple[str, str]) -> None:
     assert close(sol.u, ref.u0), info
     assert abs(sol.cost - ref.cost) <= TOL * max(1.0, abs(ref.cost)), info
     assert close(sol.U, ref.U, 1e-5), info
-    if case.soft is not None:
+    if case.soft is not None or case.soft_x is not None:
         assert abs(sol.slack - ref.eps) <= 1e-5 * max(1.0, ref.eps), info
+
+
+@pytest.mark.parametrize("combo", COMBOS, ids=COMBO_IDS)
+@pytest.mark.parametrize("i", SOFT_X_CASES, ids=[f"case{i:02d}" for i in SOFT_X_CASES])
+def test_soft_state_constraints_match_reference(i: int, combo: tuple[str, str]) -> None:
+    """Softened state bounds and state polytopes (the polytope rows relaxed by eps) against the reference."""
+    test_linear_mpc_matches_reference(i, combo)
+
+
+def test_soft_state_cases_use_the_slack_on_polytope_rows() -> None:
+    """The soft-state battery is not vacuous: the slack is in use and relaxed polytope rows are active."""
+    cases = [get_case(i) for i in SOFT_X_CASES]
+    assert sum(c.kinds["x"] == "poly" for c in cases) >= 4
+    on_poly = 0
+    for c in cases:
+        if c.kinds["x"] != "poly" or c.ref.eps <= 1e-6:
+            continue
+        G, g = c.polytopes["x"]
+        rows = c.ref.X[1:] @ G.T
+        # a row of Gx x <= gx + eps is at its relaxed limit, beyond the hard one
+        if np.any(np.abs(rows - (g + c.ref.eps)) <= 1e-6 * max(1.0, float(np.abs(g).max()))):
+            on_poly += 1
+    assert on_poly >= 2, f"only {on_poly} soft-state cases have a relaxed polytope row active"
 
 
 @pytest.mark.parametrize("i", range(N_CASES), ids=[f"case{i:02d}" for i in range(N_CASES)])

@@ -84,3 +84,41 @@ def test_rows_without_inputs_are_checked():
                                formulation=formulation, solver=solver)
             assert mpc.solve([0.0, 3.0]).status is rc.Status.INFEASIBLE, (formulation, solver)
             assert mpc.solve([0.0, 0.5]).ok
+
+
+def _box_as_polytope(lo, hi):
+    n = len(lo)
+    return rc.Polytope(np.vstack([np.eye(n), -np.eye(n)]), np.concatenate([hi, -np.asarray(lo)]))
+
+
+@pytest.mark.parametrize("field", ["y", "x"])
+@pytest.mark.parametrize("formulation, solver", [("condensed", "daqp"), ("sparse", "osqp"), ("sparse", "daqp")])
+def test_soft_polytope_equals_the_same_soft_bounds(field, formulation, solver):
+    """A box written as a Polytope and softened is the softened bounds: same move, plan, cost and slack."""
+    lo, hi = ({"y": (np.array([-0.4, -0.5]), np.array([0.3, 0.6])),
+               "x": (np.array([-0.5, -0.6, -0.4]), np.array([0.5, 0.4, 0.6]))})[field]
+
+    def mpc(value):
+        cons = rc.Constraints(u=(-1, 1), **{field: value}, soft={field: 50.0})
+        return rc.LinearMPC(plant(), 6, control_horizon=4, formulation=formulation, solver=solver,
+                            weights=rc.Weights(y=[1.0, 2.0], x=0.1, u=0.05, terminal="lqr"), constraints=cons)
+
+    bounds, poly = mpc((lo, hi)), mpc(_box_as_polytope(lo, hi))
+    hard = rc.LinearMPC(plant(), 6, control_horizon=4, formulation=formulation, solver=solver,
+                        weights=rc.Weights(y=[1.0, 2.0], x=0.1, u=0.05, terminal="lqr"),
+                        constraints=rc.Constraints(u=(-1, 1), **{field: _box_as_polytope(lo, hi)}))
+    rng = np.random.default_rng(7)
+    used = 0
+    for _ in range(8):
+        x = rng.normal(size=3) * 1.5
+        kw = dict(r=rng.normal(size=2) * 0.3, v=rng.normal(size=1) * 0.3)
+        a, b = bounds.solve(x, **kw), poly.solve(x, **kw)
+        assert a.ok and b.ok  # soft: always feasible
+        np.testing.assert_allclose(b.U, a.U, atol=1e-6)
+        assert b.cost == pytest.approx(a.cost, rel=1e-7, abs=1e-8)
+        assert b.slack == pytest.approx(a.slack, rel=1e-6, abs=1e-7)
+        if a.slack > 1e-3:
+            used += 1
+            # the polytope rows really are relaxed: the hard polytope cannot reach this plan
+            assert not hard.solve(x, **kw).ok or hard.solve(x, **kw).cost > a.cost + 1e-6
+    assert used >= 2  # the slack is in use at several states
