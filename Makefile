@@ -1,4 +1,5 @@
 # Two entry points: `make demo` (AFTI-16 closed loop + report) and `make test` (the whole suite).
+# `make mutation` (hours; never part of `make test` or CI) runs the mutation tests of docs/testing.md.
 # Both create .venv when missing and reinstall only when pyproject.toml changes.
 PYTHON ?= python3
 VENV := .venv
@@ -7,9 +8,10 @@ HASH := $(shell sha1sum pyproject.toml | cut -c1-12)
 RUNTIME_STAMP := $(VENV)/.runtime-$(HASH)
 TEST_STAMP := $(VENV)/.test-$(HASH)
 BENCH_STAMP := $(VENV)/.bench-$(HASH)
+MUTATION_STAMP := $(VENV)/.mutation-$(HASH)
 OUT ?= out
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench mutation clean
 
 $(BIN)/python:
 	$(PYTHON) -c 'import sys; assert sys.version_info >= (3, 11), "recede needs Python >= 3.11"'
@@ -39,6 +41,15 @@ $(BENCH_STAMP): $(BIN)/python pyproject.toml
 
 bench: $(BENCH_STAMP)
 	$(BIN)/recede bench --json $(OUT)/bench.json
+
+$(MUTATION_STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e '.[test]' 'mutmut>=3.8.1,<4'
+	touch $(RUNTIME_STAMP) $(TEST_STAMP) $@
+
+# Mutation testing with mutmut over the groups of mutation.toml (results in $(OUT)/mutation/<group>).
+# GROUPS="formulation tube" runs some groups only; FRESH=1 discards earlier results instead of resuming.
+mutation: $(MUTATION_STAMP)
+	$(BIN)/python tests/mutation/run.py $(GROUPS) --out $(OUT)/mutation $(if $(FRESH),--fresh)
 
 clean:
 	rm -rf $(VENV) $(OUT) build src/*.egg-info

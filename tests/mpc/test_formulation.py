@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 import recede as rc
 
@@ -122,3 +123,60 @@ def test_soft_polytope_equals_the_same_soft_bounds(field, formulation, solver):
             # the polytope rows really are relaxed: the hard polytope cannot reach this plan
             assert not hard.solve(x, **kw).ok or hard.solve(x, **kw).cost > a.cost + 1e-6
     assert used >= 2  # the slack is in use at several states
+
+
+# -- the builder on its own (robust controllers give it expressions with offsets c != 0) ----------------------
+def test_builder_rows_hold_exactly_where_the_expression_is_within_bounds():
+    from recede.mpc._formulation import Expression, QPBuilder
+    rng = np.random.default_rng(11)
+    nz, nth, rows = 4, 3, 5
+    for sparse in (False, True):
+        S = rng.normal(size=(rows, nz))
+        e = Expression(sp.csr_matrix(S) if sparse else S, rng.normal(size=(rows, nth)), rng.normal(size=rows))
+        z, theta = rng.normal(size=nz), rng.normal(size=nth)
+        np.testing.assert_allclose(e.evaluate(z, theta), S @ z + e.T @ theta + e.c, atol=1e-12)
+        lo, hi = np.array([-1.0, -np.inf, -0.5, -2.0, -np.inf]), np.array([1.0, 0.5, np.inf, 2.0, np.inf])
+        b = QPBuilder(nz, nth, sparse)
+        b.bound(e, lo, hi)
+        b.equal(Expression(e.S[:2], e.T[:2], e.c[:2]))
+        qp = b.finish(np.full(nz, -np.inf), np.full(nz, np.inf))
+        assert qp.n_constraints == 4 + 2  # the row with no finite bound is left out
+        assert qp.equality.tolist() == [False] * 4 + [True] * 2
+        A = qp.A.toarray() if sparse else qp.A
+        for _ in range(20):  # row i of the QP holds iff the expression's row is within its bounds
+            z, theta = rng.normal(size=nz) * 2, rng.normal(size=nth)
+            _, lower, upper = qp.vectors(theta)
+            value = e.evaluate(z, theta)
+            keep = np.isfinite(lo) | np.isfinite(hi)
+            np.testing.assert_allclose(A[:4] @ z - lower[:4], value[keep] - lo[keep], atol=1e-10)
+            np.testing.assert_allclose(upper[:4] - A[:4] @ z, hi[keep] - value[keep], atol=1e-10)
+            np.testing.assert_allclose(A[4:] @ z - lower[4:], value[:2], atol=1e-10)  # = 0 is S z + T th + c = 0
+            np.testing.assert_allclose(upper[4:], lower[4:], atol=0)
+
+
+def test_qp_data_types_follow_the_formulation():
+    for cons in (rc.Constraints(u=(-1, 1), y=(-2, 2)), None):
+        dense = rc.LinearMPC(plant(), 4, weights=rc.Weights(y=1.0, u=0.1), constraints=cons)
+        assert type(dense.qp.H) is np.ndarray and type(dense.qp.A) is np.ndarray  # not np.matrix, not sparse
+        assert not dense.qp.equality.any()
+        sparse = rc.LinearMPC(plant(), 4, weights=rc.Weights(y=1.0, u=0.1), constraints=cons, formulation="sparse")
+        assert sp.issparse(sparse.qp.H) and sp.issparse(sparse.qp.A)
+        assert int(sparse.qp.equality.sum()) == 4 * 3  # the dynamics x_k = A x_{k-1} + B u_{k-1} + Bv v
+    bare = rc.LinearMPC(plant(), 4, weights=rc.Weights(y=1.0, u=0.1))
+    assert bare.qp.A.shape == (0, bare.qp.n_variables)
+
+
+@pytest.mark.parametrize("du", [(-0.1, np.inf), (-np.inf, 0.1), rc.Polytope([[1.0, 1.0], [-1.0, -1.0]], [0.1, 0.1])])
+def test_input_increment_bounds_alone_bring_u_prev_in(du):
+    """Without a du weight, a one-sided du bound or a du polytope still needs u_prev in theta."""
+    mpc = rc.LinearMPC(plant(), 4, weights=rc.Weights(y=1.0, u=0.01), constraints=rc.Constraints(du=du))
+    assert mpc.layout.u_prev is not None
+    x = np.array([2.0, -1.0, 1.5])
+    far = np.array([3.0, 4.0])
+    u = mpc(x, r=[0.0, 0.0], u_prev=far, v=[0.0])
+    d = u - far
+    if isinstance(du, rc.Polytope):
+        assert np.all(du.A @ d <= du.b + 1e-7)
+    else:
+        assert np.all(d >= du[0] - 1e-7) and np.all(d <= du[1] + 1e-7)
+    assert not np.allclose(u, mpc(x, r=[0.0, 0.0], u_prev=-far, v=[0.0]), atol=1e-3)
