@@ -180,3 +180,24 @@ def test_input_increment_bounds_alone_bring_u_prev_in(du):
     else:
         assert np.all(d >= du[0] - 1e-7) and np.all(d <= du[1] + 1e-7)
     assert not np.allclose(u, mpc(x, r=[0.0, 0.0], u_prev=-far, v=[0.0]), atol=1e-3)
+
+
+@pytest.mark.parametrize("formulation", ["condensed", "sparse"])
+def test_delay_prediction_adds_the_measured_disturbance_over_the_queue(formulation):
+    """x_0 of the prediction is x(t+d): the queued inputs and v(t)..v(t+d-1) act on the plant first."""
+    d = 2
+    mpc = make(formulation, input_delay=d)
+    model = mpc.model
+    rng = np.random.default_rng(5)
+    x, queue = rng.normal(size=3) * 0.3, rng.normal(size=(d, 2)) * 0.2
+    v = np.array([[0.4], [-0.3], [0.2], [0.1]])  # v(t), v(t+1), ...: the last row is held
+    sol = mpc.solve(np.concatenate([x, queue.ravel()]), r=[0.2, -0.1], u_prev=queue[-1], v=v)
+    assert sol.ok
+    vk = lambda k: v[min(k, len(v) - 1)]
+    xs = [x]
+    for j in range(d):
+        xs.append(model.step(xs[-1], queue[j], v=vk(j)))
+    np.testing.assert_allclose(sol.X[0], xs[-1], atol=1e-10)
+    for k in range(mpc.horizon):  # and on from there with the planned moves
+        xs.append(model.step(xs[-1], sol.U[k], v=vk(d + k)))
+    np.testing.assert_allclose(sol.X, xs[d:], atol=1e-9)
