@@ -75,3 +75,92 @@ def test_unsupported_design_choices(cls: Any, changes: dict[str, Any], match: st
 def test_unknown_keyword_names_a_close_match() -> None:
     with pytest.raises(TypeError, match="disturbance"):
         _build(rc.TubeMPC, disturbances=None)
+
+
+# -- the zonotope containment certificate of the tube's error set ---------------------------------------------
+def _zonotope_case():
+    """An off-centre W and the zonotope E = scale F_s of minimal_invariant_set, re-centred at the fixed point
+    c* = (I - A_cl)^-1 w_c of the centres (still RPI: A_cl c* + w_c = c*), where the certificate's fixed
+    generator map has nothing left over for a centre offset."""
+    A_cl = np.array([[0.6, 0.3], [-0.2, 0.5]])
+    W = rc.Box([-0.01, -0.02], [0.03, 0.1])
+    F = rc.sets.minimal_invariant_set(A_cl, W, 1e-3, form="zonotope")
+    centre = np.linalg.solve(np.eye(2) - A_cl, (np.asarray(W.hi) + np.asarray(W.lo)) / 2)
+    return A_cl, W, rc.sets.Zonotope(centre, F.generators)
+
+
+def _invariant_by_lp(E, A_cl, W) -> float:
+    """Worst margin of A_cl E + W inside E over E's facets, by HiGHS LPs (not the certificate)."""
+    from scipy.optimize import linprog
+    P = E.to_polytope()
+    worst = np.inf
+    for a, b in zip(P.A, P.b):
+        d = A_cl.T @ a
+        h = -linprog(-d, A_ub=P.A, b_ub=P.b, bounds=[(None, None)] * 2, method="highs").fun
+        h += float(np.abs(a) @ (np.asarray(W.hi) - np.asarray(W.lo))) / 2 + a @ (np.asarray(W.hi) + np.asarray(W.lo)) / 2
+        worst = min(worst, b - h)
+    return float(worst)
+
+
+def test_zonotope_certificate_accepts_the_error_set_and_agrees_with_lps() -> None:
+    from recede.mpc._robust_design import zonotope_rpi_check
+    A_cl, W, E = _zonotope_case()
+    assert np.abs(E.center).max() > 1e-2  # the centre part of the certificate is exercised
+    for Wform in (W, rc.sets.Zonotope.from_box(W)):  # a Box or the same set as a Zonotope
+        chk = zonotope_rpi_check("E", E, A_cl, Wform)
+        assert chk.ok and chk.name == "E"
+        assert -1e-9 <= chk.margin <= 1e-9  # every generator but the first block's maps onto exactly one
+    assert _invariant_by_lp(E, A_cl, W) >= -1e-9
+
+
+def test_zonotope_certificate_rejects_sets_that_are_not_invariant() -> None:
+    from recede.mpc._robust_design import zonotope_rpi_check
+    A_cl, W, E = _zonotope_case()
+    G, c = np.asarray(E.generators), np.asarray(E.center)
+    shrunk = rc.sets.Zonotope(c, 0.9 * G)  # too small: its image plus W leaves it
+    moved = rc.sets.Zonotope(c + 0.5 * G[:, 0] + 0.3 * G[:, 1], G)  # right shape, wrong centre
+    bent = G.copy()
+    bent[:, -2:] *= 0.5  # the last block is not A_cl times the one before (and the set is too small)
+    for bad, lp_margin in ((shrunk, -1e-3), (moved, -1e-3), (rc.sets.Zonotope(c, bent), -1e-6)):
+        assert _invariant_by_lp(bad, A_cl, W) < lp_margin  # the LPs agree that it is not invariant
+        chk = zonotope_rpi_check("E", bad, A_cl, W)
+        assert not chk.ok
+    wrong_w = zonotope_rpi_check("E", E, A_cl, W.to_polytope() if hasattr(W, "to_polytope") else rc.Polytope(
+        np.vstack([np.eye(2), -np.eye(2)]), [0.03, 0.1, 0.01, 0.02]))
+    assert (wrong_w.ok, wrong_w.margin, wrong_w.name) == (False, -np.inf, "E")
+    odd = rc.sets.Zonotope(c, G[:, :-1])  # an odd generator count: not the structure of F_s
+    broken = zonotope_rpi_check("E", odd, A_cl, W)
+    assert (broken.ok, broken.margin, broken.name) == (False, -np.inf, "E")
+    empty_w = zonotope_rpi_check("E", E, A_cl, rc.sets.Zonotope([0.0, 0.0], np.zeros((2, 0))))
+    assert (empty_w.ok, empty_w.margin) == (False, -np.inf)
+
+
+def test_zonotope_certificate_in_one_dimension() -> None:
+    from recede.mpc._robust_design import zonotope_rpi_check
+    A_cl, W = np.array([[0.5]]), rc.Box([-0.1], [0.3])
+    E = rc.sets.minimal_invariant_set(A_cl, W, 1e-4, form="zonotope")
+    E = rc.sets.Zonotope([0.1 / 0.5], E.generators)  # centred at w_c / (1 - a)
+    chk = zonotope_rpi_check("E", E, A_cl, W)
+    assert chk.ok
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: the zonotope certificate's fixed generator map leaves no room for "
+                   "the centre offset of minimal_invariant_set's E when W is off-centre, so TubeMPC.certificate() "
+                   "fails for an RPI E (nx > 3, off-centre Box W)")
+def test_tube_certificate_with_an_off_centre_disturbance_and_a_zonotope_error_set() -> None:
+    c = case("four")
+    W = rc.Box([-0.01, -0.02, -0.015, -0.01], [0.03, 0.02, 0.02, 0.03])
+    ctrl = rc.TubeMPC(c.plant, W, c.horizon, **c.kwargs())
+    E = ctrl.error_set
+    assert isinstance(E, rc.sets.Zonotope)
+    A_K = c.plant.A + c.plant.B @ ctrl.K
+    G, cE = np.asarray(E.generators), np.asarray(E.center)
+    lo, hi = np.asarray(W.lo), np.asarray(W.hi)
+
+    def h_E(d):  # closed-form support of a zonotope
+        return float(cE @ d + np.abs(G.T @ d).sum())
+
+    rng = np.random.default_rng(0)
+    for d in rng.normal(size=(400, 4)):  # E is RPI: h_E(A_K' d) + h_W(d) <= h_E(d) in every direction tried
+        assert h_E(A_K.T @ d) + float(np.maximum(lo * d, hi * d).sum()) <= h_E(d) + 1e-9
+    assert ctrl.certificate().ok
