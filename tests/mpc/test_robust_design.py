@@ -164,3 +164,18 @@ def test_tube_certificate_with_an_off_centre_disturbance_and_a_zonotope_error_se
     for d in rng.normal(size=(400, 4)):  # E is RPI: h_E(A_K' d) + h_W(d) <= h_E(d) in every direction tried
         assert h_E(A_K.T @ d) + float(np.maximum(lo * d, hi * d).sum()) <= h_E(d) + 1e-9
     assert ctrl.certificate().ok
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_given_gain_is_used_and_checked(cls: Any) -> None:
+    default = _build(cls)
+    K = np.array(default.K)
+    same = _build(cls, K=K)  # the default (LQR) gain passed explicitly: the same controller
+    np.testing.assert_allclose(same.K, K, atol=0)
+    c = case("notes", horizon=4)
+    np.testing.assert_allclose(same(c.x0), default(c.x0), atol=1e-9)
+    assert np.max(np.abs(np.linalg.eigvals(c.plant.A - c.plant.B @ K))) > 1.0  # -K does not stabilise ...
+    with pytest.raises(InvalidParameterError, match=r"'K' parameter of " + cls.__name__ + r".*stabilise"):
+        _build(cls, K=-K)  # ... and is refused (the convention is u = K x)
+    with pytest.raises(DimensionError, match=r"^K of " + cls.__name__ + r" must have shape \(nu, nx\) = \(1, 2\)"):
+        _build(cls, K=np.zeros((2, 2)))

@@ -186,3 +186,35 @@ def test_skewed_disturbance_keeps_the_constraints_at_its_vertices() -> None:
             x = A @ x + B @ sol.u + V[rng.integers(len(V))]
             assert x[1] <= 2 + 1e-7, (seed, t, x)
     assert largest > 0.99  # the input constraint is reached, so the tightening is what keeps it
+
+
+TUBE_CHECKS = ["E robustly invariant: (A + B K) E + W inside E",
+               "state tightening: (X - E) + E inside X",
+               "input tightening: (U - K E) + K E inside U",
+               "terminal set inside X - E",
+               "terminal set invariant for A + B K with K Xf inside U - K E"]
+
+
+@pytest.mark.parametrize("name", ["notes", "four"])  # E as a polytope, and as a zonotope (nx > 3)
+def test_certificate_names_its_checks_and_reports_them(name: str) -> None:
+    c = case(name)
+    ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())
+    cert = ctrl.certificate()
+    assert cert.controller == "TubeMPC"
+    assert [chk.name for chk in cert.checks] == TUBE_CHECKS
+    text = repr(cert)
+    assert text.splitlines()[0] == f"RobustCertificate(TubeMPC: ok, worst margin {cert.worst:.3g})"
+    for chk, line in zip(cert.checks, text.splitlines()[1:]):
+        assert line == f"  [ok] {chk.name}: margin {chk.margin:.3g} ({chk.detail})"
+    assert cert.worst == min(chk.margin for chk in cert.checks)
+
+
+def test_certificate_catches_an_error_set_that_is_not_robustly_invariant() -> None:
+    """E shrunk to half is still invariant without W, but not with it: the RPI check must include W."""
+    c = case("notes")
+    ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())
+    object.__setattr__(ctrl, "error_set", ctrl.error_set * 0.5)  # simulate a wrong E behind the certificate
+    cert = ctrl.certificate()
+    failed = [chk.name for chk in cert.checks if not chk.ok]
+    assert TUBE_CHECKS[0] in failed
+    assert not cert.ok and "FAILED" in repr(cert) and "[FAIL] " + TUBE_CHECKS[0] in repr(cert)
