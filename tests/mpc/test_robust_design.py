@@ -179,3 +179,42 @@ def test_given_gain_is_used_and_checked(cls: Any) -> None:
         _build(cls, K=-K)  # ... and is refused (the convention is u = K x)
     with pytest.raises(DimensionError, match=r"^K of " + cls.__name__ + r" must have shape \(nu, nx\) = \(1, 2\)"):
         _build(cls, K=np.zeros((2, 2)))
+
+
+# -- the LP checks behind every certificate ------------------------------------------------------------------
+def test_inclusion_check_sums_the_supports_of_its_parts() -> None:
+    from recede.mpc._robust_design import inclusion_check
+    outer = rc.Box([-1.0, -1.0], [1.0, 1.0])
+    half = rc.Box([-0.6, -0.6], [0.6, 0.6])
+    assert inclusion_check("one", [half], outer).ok
+    both = inclusion_check("two", [half, half], outer)  # each fits alone, their sum (|x| <= 1.2) does not
+    assert (both.ok, both.name) == (False, "two")
+    assert both.margin == pytest.approx(1.0 - 1.2, abs=1e-9)
+    mapped = inclusion_check("map", [half, (half, np.array([[0.5, 0.0], [0.0, 0.5]]))], outer)
+    assert mapped.ok and mapped.margin == pytest.approx(1.0 - 0.9, abs=1e-9)
+    one_row = inclusion_check("row", [half, half], rc.Polytope([[1.0, 0.0]], [1.0]))  # a single row is checked
+    assert not one_row.ok
+    free = inclusion_check("free", [half], rc.Polytope(np.zeros((0, 2)), np.zeros(0)))
+    assert (free.name, free.ok, free.margin, free.detail) == ("free", True, np.inf, "no rows to check")
+
+
+def test_invariance_check_includes_the_disturbance_and_the_input_set() -> None:
+    from recede.mpc._robust_design import invariance_check
+    A_cl = np.array([[0.5, 0.0], [0.0, 0.5]])
+    S = rc.Box([-1.0, -1.0], [1.0, 1.0])
+    assert invariance_check("pi", S, A_cl).ok
+    small_w, big_w = rc.Box([-0.4, -0.4], [0.4, 0.4]), rc.Box([-0.6, -0.6], [0.6, 0.6])
+    assert invariance_check("rpi", S, A_cl, small_w).ok
+    chk = invariance_check("rpi", S, A_cl, big_w)  # 0.5 + 0.6 > 1
+    assert (chk.name, chk.ok) == ("rpi", False) and chk.margin == pytest.approx(-0.1, abs=1e-7)
+    assert isinstance(chk.detail, str) and chk.detail
+    K = np.array([[1.0, 0.0]])
+    assert not invariance_check("u", S, A_cl, None, rc.Box([-0.5], [0.5]), K).ok  # K S = [-1, 1] leaves U
+
+
+def test_an_empty_terminal_set_is_reported_by_name() -> None:
+    from recede.mpc._robust_design import invariant_set
+    A_cl = np.array([[2.0, 0.0], [0.0, 0.5]])  # unstable: nothing but the origin stays, and W pushes it out
+    X = rc.Box([-1.0, -1.0], [1.0, 1.0])
+    with pytest.raises(InvalidParameterError, match="The my terminal set of SomeMPC (is empty|excludes)"):
+        invariant_set(A_cl, X, rc.Box([-0.1, -0.1], [0.1, 0.1]), "my terminal set", "SomeMPC")
