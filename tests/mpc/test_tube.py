@@ -218,3 +218,16 @@ def test_certificate_catches_an_error_set_that_is_not_robustly_invariant() -> No
     failed = [chk.name for chk in cert.checks if not chk.ok]
     assert TUBE_CHECKS[0] in failed
     assert not cert.ok and "FAILED" in repr(cert) and "[FAIL] " + TUBE_CHECKS[0] in repr(cert)
+
+
+def test_solution_is_frozen_and_predicts_states_and_outputs() -> None:
+    c = case("notes")
+    plant = rc.LinearSystem(c.plant.A, c.plant.B, [[1.0, 0.5]], dt=1.0)  # one output: Y = C X differs from X
+    ctrl = rc.TubeMPC(plant, c.W, c.horizon, weights=c.weights, constraints=c.constraints)
+    sol = ctrl.solve(c.x0)
+    assert sol.ok and isinstance(sol.iterations, int) and sol.iterations >= 1
+    assert sol.X.shape == (c.horizon + 1, 2) and sol.Y.shape == (c.horizon + 1, 1)
+    np.testing.assert_allclose(sol.Y, sol.X @ np.array([[1.0], [0.5]]), atol=1e-12)
+    for array in (sol.U, sol.X, sol.Y):
+        with pytest.raises(ValueError, match="read-only"):
+            array[0] = 0.0
