@@ -88,7 +88,7 @@ def summarise(group: dict, work: Path) -> dict:
         for key, code in data["exit_code_by_key"].items():
             status = STATUS.get(code, "suspicious")
             counts[status] = counts.get(status, 0) + 1
-            if status == "survived":
+            if status in ("survived", "no tests"):  # "no tests": no selected test calls the mutated function
                 survivors.append(key)
     for counts in modules.values():
         counts["mutants"] = sum(counts.values())
