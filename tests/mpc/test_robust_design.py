@@ -218,3 +218,74 @@ def test_an_empty_terminal_set_is_reported_by_name() -> None:
     X = rc.Box([-1.0, -1.0], [1.0, 1.0])
     with pytest.raises(InvalidParameterError, match="The my terminal set of SomeMPC (is empty|excludes)"):
         invariant_set(A_cl, X, rc.Box([-0.1, -0.1], [0.1, 0.1]), "my terminal set", "SomeMPC")
+
+
+# -- the argument checks of the robust designs, on their own -------------------------------------------------
+def test_disturbance_check_measures_the_distance_to_each_face() -> None:
+    """The origin's distance to face i is b_i / |a_i| (per row), against the tolerance 1e-9."""
+    from recede.mpc._robust_design import check_disturbance
+    box = [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]
+
+    def W(rows, b):
+        return rc.Polytope(np.array(box + rows, dtype=float), np.array([1.0] * 4 + b))
+
+    ok = lambda S, interior=True: check_disturbance(S, 2, "M", interior=interior) is S  # noqa: E731
+    # a long normal with a small offset: b = 1e-6 is 1e-10 away, so the origin is not interior
+    with pytest.raises(InvalidParameterError, match="'disturbance' set of M must contain the origin in its interior"):
+        check_disturbance(W([[1e4, 0.0]], [1e-6]), 2, "M", interior=True)
+    assert ok(W([[1e4, 0.0]], [1e-6]), interior=False)  # on the boundary (within 1e-9) is allowed then
+    assert ok(W([[1e4, 0.0], [0.0, 1.0]], [1.0, 1e-6]))  # 1e-4 and 1e-6 away: each row by its own norm
+    assert ok(W([[0.5, 0.0]], [6e-10]))  # a short normal: 1.2e-9 away
+    assert ok(W([[0.0, 0.0]], [1.5e-9]))  # a zero row (0 <= b) is no face
+    with pytest.raises(InvalidParameterError, match="'w' set of M must contain the origin \\(w = 0\\)"):
+        check_disturbance(W([[2.0, 0.0]], [-1e-3]), 2, "M", "w", interior=False)
+    Z = rc.sets.Zonotope([0.0, 0.0], [[0.1, 0.0], [0.05, 0.1]])
+    assert check_disturbance(Z, 2, "M", interior=True) is Z  # a Zonotope is checked through its halfspaces
+
+
+def test_tightened_sets_must_keep_the_origin() -> None:
+    from recede.mpc._robust_design import nonempty
+    inside = rc.Box([-1.0, -1.0], [1.0, 1.0])
+    assert nonempty(inside, "thing", "M") is inside
+    assert nonempty(rc.Box([0.0, -1.0], [1.0, 1.0]), "thing", "M") is not None  # the origin on its boundary
+    with pytest.raises(InvalidParameterError, match=r"The thing of M excludes the origin \(by 0\.1\)"):
+        nonempty(rc.Box([0.1, -1.0], [1.0, 1.0]), "thing", "M")
+    with pytest.raises(InvalidParameterError, match="The thing of M is empty"):
+        nonempty(rc.Polytope([[1.0, 0.0], [-1.0, 0.0]], [-1.0, -1.0]), "thing", "M")
+
+
+def test_constraint_sets_from_bounds_and_polytopes() -> None:
+    from recede.mpc._robust_design import _constraint_sets
+    C = np.array([[1.0, 1.0]])
+    sizes = {"u": 1, "du": 1, "y": 1, "x": 2}
+    square = rc.Polytope([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], [2.0, 2.0, 3.0, 3.0])
+    cons = rc.Constraints(x=square, y=rc.Polytope([[1.0], [-1.0]], [1.5, 1.5]),
+                          u=rc.Polytope([[1.0], [-1.0]], [0.5, 0.7])).resolve(sizes, "M")
+    X, U = _constraint_sets(cons, C, "M")
+    for d, want in (([1, 0], 2.0), ([0, -1], 3.0), ([1, 1], 1.5), ([-1, -1], 1.5)):  # y = x1 + x2 rows mapped
+        assert float(X.support(np.array(d, float))) == pytest.approx(want, abs=1e-9)
+    assert float(U.support(np.array([1.0]))) == pytest.approx(0.5) and float(U.support(np.array([-1.0]))) == 0.7
+    bare, Ub = _constraint_sets(rc.Constraints(u=(-0.5, 0.5)).resolve(sizes, "M"), C, "M")  # no state rows
+    assert bare.n_constraints == 0 and bare.dim == 2
+    assert float(Ub.support(np.array([1.0]))) == pytest.approx(0.5)
+    with pytest.raises(InvalidParameterError, match=r"The input \(Constraints u=\) constraint set of M must "
+                                                    r"contain the origin.*violated by 0\.2"):
+        _constraint_sets(rc.Constraints(u=(0.2, 1.0)).resolve(sizes, "M"), C, "M")
+    with pytest.raises(InvalidParameterError, match=r"The state/output \(Constraints x=, y=\) constraint set of M"):
+        _constraint_sets(rc.Constraints(x=([0.3, -1.0], [1.0, 1.0])).resolve(sizes, "M"), C, "M")
+    edge, _ = _constraint_sets(rc.Constraints(x=([0.0, -1.0], [1.0, 1.0])).resolve(sizes, "M"), C, "M")
+    assert edge.n_constraints == 4  # the origin on the boundary is allowed
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_polytope_constraints_equal_the_same_bounds(cls: Any) -> None:
+    c = case("notes", horizon=4)
+    as_poly = rc.Constraints(x=rc.Polytope([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], [5.0] * 4),
+                             u=rc.Polytope([[1.0], [-1.0]], [1.0, 1.0]))
+    a, b = _build(cls), _build(cls, constraints=as_poly)
+    rng = np.random.default_rng(1)
+    for x in [c.x0, *(rng.uniform(-2, 2, 2) for _ in range(4))]:
+        sa, sb = a.solve(x), b.solve(x)
+        assert sa.status is sb.status
+        if sa.ok:
+            np.testing.assert_allclose(sb.u, sa.u, atol=1e-7)
