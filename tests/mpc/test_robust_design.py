@@ -289,3 +289,36 @@ def test_polytope_constraints_equal_the_same_bounds(cls: Any) -> None:
         assert sa.status is sb.status
         if sa.ok:
             np.testing.assert_allclose(sb.u, sa.u, atol=1e-7)
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_horizon_and_model_are_checked(cls: Any) -> None:
+    c = case("notes", horizon=4)
+    with pytest.raises(InvalidParameterError, match=f"^The 'horizon' parameter of {cls.__name__} must be an int >= 1"):
+        _build(cls, horizon=0)
+    assert _build(cls, horizon=1).horizon == 1
+    with_d = rc.LinearSystem(c.plant.A, c.plant.B, np.eye(2), D=[[0.1], [0.0]], dt=1.0)
+    with_v = rc.LinearSystem(c.plant.A, c.plant.B, dt=1.0, Bv=[[0.1], [0.0]])
+    for model, got in ((with_d, "max |D| = 0.1, nv = 0"), (with_v, "max |D| = 0, nv = 1")):
+        with pytest.raises(InvalidParameterError, match=f"'model' of {cls.__name__} must have no direct feedthrough.*"
+                                                         + got.replace("|", r"\|")):
+            _build(cls, model=model)
+
+
+def test_the_interior_is_required_by_the_tube_alone() -> None:
+    flat = rc.Box([-0.1, 0.0], [0.1, 0.0])
+    with pytest.raises(InvalidParameterError, match="^The 'disturbance' set of TubeMPC must contain the origin in "
+                                                    "its interior"):
+        _build(rc.TubeMPC, disturbance=flat)
+
+
+def test_a_law_is_checked_by_its_own_rule() -> None:
+    """The stochastic design passes its own disturbance check to resolve_robust (a law is not a set)."""
+    c = case("notes", horizon=4)
+    law = rc.Gaussian([0.0, 0.0], np.diag([1e-4, 1e-4]))
+    assert rc.StochasticMPC(c.plant, law, 4, constraints=c.constraints).horizon == 4
+    with pytest.raises(DimensionError, match="'disturbance' distribution of StochasticMPC has dimension 1; "
+                                             "the model has nx=2"):
+        rc.StochasticMPC(c.plant, rc.Gaussian([0.0], [[1.0]]), 4)
+    with pytest.raises(InvalidParameterError, match="Gaussian"):
+        rc.StochasticMPC(c.plant, c.W, 4)
