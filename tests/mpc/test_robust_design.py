@@ -127,10 +127,12 @@ def test_zonotope_certificate_rejects_sets_that_are_not_invariant() -> None:
         assert not chk.ok
     wrong_w = zonotope_rpi_check("E", E, A_cl, W.to_polytope() if hasattr(W, "to_polytope") else rc.Polytope(
         np.vstack([np.eye(2), -np.eye(2)]), [0.03, 0.1, 0.01, 0.02]))
-    assert (wrong_w.ok, wrong_w.margin, wrong_w.name) == (False, -np.inf, "E")
+    assert (wrong_w.ok, wrong_w.margin, wrong_w.name, wrong_w.detail) == (False, -np.inf, "E",
+                                                                           "W is not a Box or Zonotope")
     odd = rc.sets.Zonotope(c, G[:, :-1])  # an odd generator count: not the structure of F_s
     broken = zonotope_rpi_check("E", odd, A_cl, W)
-    assert (broken.ok, broken.margin, broken.name) == (False, -np.inf, "E")
+    assert (broken.ok, broken.margin, broken.name, broken.detail) == (
+        False, -np.inf, "E", "E does not have the generator structure of F_s")
     empty_w = zonotope_rpi_check("E", E, A_cl, rc.sets.Zonotope([0.0, 0.0], np.zeros((2, 0))))
     assert (empty_w.ok, empty_w.margin) == (False, -np.inf)
 
