@@ -324,3 +324,62 @@ def test_a_law_is_checked_by_its_own_rule() -> None:
         rc.StochasticMPC(c.plant, rc.Gaussian([0.0], [[1.0]]), 4)
     with pytest.raises(InvalidParameterError, match="Gaussian"):
         rc.StochasticMPC(c.plant, c.W, 4)
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_weights_resolve_like_the_lqr_cost(cls: Any) -> None:
+    """Weights(y=Qy) acts as Qx = C' Qy C; the default is Weights(x=1, u=1, terminal="lqr")."""
+    c = case("notes", horizon=4)
+    Cy = np.array([[1.0, 0.5]])
+    plant = rc.LinearSystem(c.plant.A, c.plant.B, Cy, dt=1.0)
+    by_y = _build(cls, model=plant, weights=rc.Weights(y=[2.0], x=[0.1, 0.1], u=[10.0], terminal="lqr"))
+    by_x = _build(cls, model=plant, weights=rc.Weights(x=0.1 * np.eye(2) + 2.0 * Cy.T @ Cy, u=[10.0], terminal="lqr"))
+    default = _build(cls, weights=None)
+    explicit = _build(cls, weights=rc.Weights(x=[1.0, 1.0], u=[1.0], terminal="lqr"))
+    rng = np.random.default_rng(4)
+    for x in [c.x0, *(rng.uniform(-2, 2, 2) for _ in range(3))]:
+        a, b = by_y.solve(x), by_x.solve(x)
+        assert a.status is b.status
+        if a.ok:
+            np.testing.assert_allclose(a.u, b.u, atol=1e-7)
+            assert a.cost == pytest.approx(b.cost, rel=1e-7, abs=1e-9)
+        d, e = default.solve(x), explicit.solve(x)
+        if d.ok:
+            np.testing.assert_allclose(d.u, e.u, atol=1e-9)
+    for weights, match in ((rc.Weights(x=[1, 1, 1], u=1), r"^Weights\.x must be nx=2x2"),
+                           (rc.Weights(x=[1, 1], u=[1, 1]), r"^Weights\.u must be nu=1x1"),
+                           (rc.Weights(x=[1, 1], y=[1, 1], u=1), r"^Weights\.y must be ny=1x1")):
+        with pytest.raises(DimensionError, match=match):
+            _build(cls, model=plant, weights=weights)
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_constraint_errors_name_the_controller(cls: Any) -> None:
+    name = cls.__name__
+    with pytest.raises(DimensionError, match=f"Constraints.x is a Box of dimension 3 but {name} has nx=2"):
+        _build(cls, constraints=rc.Constraints(x=rc.Box([-1, -1, -1], [1, 1, 1]), u=(-1, 1)))
+    with pytest.raises(InvalidParameterError, match=rf"The input \(Constraints u=\) constraint set of {name} must"):
+        _build(cls, constraints=rc.Constraints(x=(-5, 5), u=(0.2, 1.0)))
+    free = _build(cls, constraints=None)  # no constraints at all: nothing to tighten
+    assert free.solve(np.array([1.0, 0.0])).ok
+
+
+def test_solution_fields_of_a_robust_controller() -> None:
+    c = case("notes")
+    sol = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs()).solve(c.x0)
+    assert isinstance(sol.solve_time, float) and sol.solve_time > 0.0
+    assert isinstance(sol.active_set, tuple) and sol.slack == 0.0
+    assert isinstance(sol.message, str) and sol.message
+
+
+def test_check_details_say_what_was_checked() -> None:
+    from recede.mpc._robust_design import inclusion_check, zonotope_rpi_check
+    half, outer = rc.Box([-0.6, -0.6], [0.6, 0.6]), rc.Box([-1.0, -1.0], [1.0, 1.0])
+    assert inclusion_check("i", [half, half], outer).detail == "support of a sum of 2 set(s) against 4 rows"
+    A_cl, W, E = _zonotope_case()
+    detail = zonotope_rpi_check("E", E, A_cl, W).detail
+    assert detail.startswith(f"zonotope containment certificate, {E.n_generators} generators, residual ")
+    c = case("notes")
+    ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())
+    object.__setattr__(ctrl, "error_set", ctrl.error_set * 0.5)
+    assert repr(ctrl.certificate()).startswith("RobustCertificate(TubeMPC: FAILED, worst margin ")
