@@ -383,3 +383,21 @@ def test_check_details_say_what_was_checked() -> None:
     ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())
     object.__setattr__(ctrl, "error_set", ctrl.error_set * 0.5)
     assert repr(ctrl.certificate()).startswith("RobustCertificate(TubeMPC: FAILED, worst margin ")
+
+
+def test_terminal_matrix_adds_to_the_stage_weight_of_the_last_state() -> None:
+    """With Weights(terminal=P) the tube's cost is sum x' Q x + u' R u + x_N' (Q + P) x_N on its nominal plan."""
+    c = case("notes")
+    P = np.array([[3.0, 0.5], [0.5, 2.0]])
+    ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, weights=rc.Weights(x=[1.0, 1.0], u=[10.0], terminal=P),
+                      constraints=c.constraints)
+    for x in (c.x0, np.array([1.0, -0.5])):
+        sol = ctrl.solve(x)
+        X, U = sol.X, sol.U
+        J = sum(X[k] @ X[k] + 10.0 * U[k] @ U[k] for k in range(c.horizon)) + X[-1] @ (np.eye(2) + P) @ X[-1]
+        assert sol.cost == pytest.approx(J, rel=1e-9)
+    with pytest.raises(DimensionError, match=r"^Weights\.terminal must be nx=2x2"):
+        rc.TubeMPC(c.plant, c.W, c.horizon, weights=rc.Weights(x=[1, 1], u=[1], terminal=np.eye(3)),
+                   constraints=c.constraints)
+    lo, hi = ctrl.bounds["u"]
+    assert (lo.tolist(), hi.tolist()) == ([-1.0], [1.0])
