@@ -99,3 +99,328 @@ def test_output_feedback_certificate_holds_on_a_flat_noise_image() -> None:
     cert = _design(noise=rc.Box([-0.05], [0.05])).certificate()
     assert cert.ok, cert
     assert all(c.margin >= -c.tolerance for c in cert.checks)
+
+# -- the zonotope containment certificate of the tube's error set ---------------------------------------------
+def _zonotope_case():
+    """An off-centre W and the zonotope E = scale F_s of minimal_invariant_set, re-centred at the fixed point
+    c* = (I - A_cl)^-1 w_c of the centres (still RPI: A_cl c* + w_c = c*), where the certificate's fixed
+    generator map has nothing left over for a centre offset."""
+    A_cl = np.array([[0.6, 0.3], [-0.2, 0.5]])
+    W = rc.Box([-0.01, -0.02], [0.03, 0.1])
+    F = rc.sets.minimal_invariant_set(A_cl, W, 1e-3, form="zonotope")
+    centre = np.linalg.solve(np.eye(2) - A_cl, (np.asarray(W.hi) + np.asarray(W.lo)) / 2)
+    return A_cl, W, rc.sets.Zonotope(centre, F.generators)
+
+
+def _invariant_by_lp(E, A_cl, W) -> float:
+    """Worst margin of A_cl E + W inside E over E's facets, by HiGHS LPs (not the certificate)."""
+    from scipy.optimize import linprog
+    P = E.to_polytope()
+    worst = np.inf
+    for a, b in zip(P.A, P.b):
+        d = A_cl.T @ a
+        h = -linprog(-d, A_ub=P.A, b_ub=P.b, bounds=[(None, None)] * 2, method="highs").fun
+        h += float(np.abs(a) @ (np.asarray(W.hi) - np.asarray(W.lo))) / 2 + a @ (np.asarray(W.hi) + np.asarray(W.lo)) / 2
+        worst = min(worst, b - h)
+    return float(worst)
+
+
+def test_zonotope_certificate_accepts_the_error_set_and_agrees_with_lps() -> None:
+    from recede.mpc.robust._design import zonotope_rpi_check
+    A_cl, W, E = _zonotope_case()
+    assert np.abs(E.center).max() > 1e-2  # the centre part of the certificate is exercised
+    for Wform in (W, rc.sets.Zonotope.from_box(W)):  # a Box or the same set as a Zonotope
+        chk = zonotope_rpi_check("E", E, A_cl, Wform)
+        assert chk.ok and chk.name == "E"
+        assert -1e-9 <= chk.margin <= 1e-9  # every generator but the first block's maps onto exactly one
+    assert _invariant_by_lp(E, A_cl, W) >= -1e-9
+
+
+def test_zonotope_certificate_rejects_sets_that_are_not_invariant() -> None:
+    from recede.mpc.robust._design import zonotope_rpi_check
+    A_cl, W, E = _zonotope_case()
+    G, c = np.asarray(E.generators), np.asarray(E.center)
+    shrunk = rc.sets.Zonotope(c, 0.9 * G)  # too small: its image plus W leaves it
+    moved = rc.sets.Zonotope(c + 0.5 * G[:, 0] + 0.3 * G[:, 1], G)  # right shape, wrong centre
+    bent = G.copy()
+    bent[:, -2:] *= 0.5  # the last block is not A_cl times the one before (and the set is too small)
+    for bad, lp_margin in ((shrunk, -1e-3), (moved, -1e-3), (rc.sets.Zonotope(c, bent), -1e-6)):
+        assert _invariant_by_lp(bad, A_cl, W) < lp_margin  # the LPs agree that it is not invariant
+        chk = zonotope_rpi_check("E", bad, A_cl, W)
+        assert not chk.ok
+    wrong_w = zonotope_rpi_check("E", E, A_cl, W.to_polytope() if hasattr(W, "to_polytope") else rc.Polytope(
+        np.vstack([np.eye(2), -np.eye(2)]), [0.03, 0.1, 0.01, 0.02]))
+    assert (wrong_w.ok, wrong_w.margin, wrong_w.name, wrong_w.detail) == (False, -np.inf, "E",
+                                                                           "W is not a Box or Zonotope")
+    odd = rc.sets.Zonotope(c, G[:, :-1])  # an odd generator count: not the structure of F_s
+    broken = zonotope_rpi_check("E", odd, A_cl, W)
+    assert (broken.ok, broken.margin, broken.name, broken.detail) == (
+        False, -np.inf, "E", "E does not have the generator structure of F_s")
+    empty_w = zonotope_rpi_check("E", E, A_cl, rc.sets.Zonotope([0.0, 0.0], np.zeros((2, 0))))
+    assert (empty_w.ok, empty_w.margin) == (False, -np.inf)
+
+
+def test_zonotope_certificate_in_one_dimension() -> None:
+    from recede.mpc.robust._design import zonotope_rpi_check
+    A_cl, W = np.array([[0.5]]), rc.Box([-0.1], [0.3])
+    E = rc.sets.minimal_invariant_set(A_cl, W, 1e-4, form="zonotope")
+    E = rc.sets.Zonotope([0.1 / 0.5], E.generators)  # centred at w_c / (1 - a)
+    chk = zonotope_rpi_check("E", E, A_cl, W)
+    assert chk.ok
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: the zonotope certificate's fixed generator map leaves no room for "
+                   "the centre offset of minimal_invariant_set's E when W is off-centre, so TubeMPC.certificate() "
+                   "fails for an RPI E (nx > 3, off-centre Box W)")
+def test_tube_certificate_with_an_off_centre_disturbance_and_a_zonotope_error_set() -> None:
+    c = case("four")
+    W = rc.Box([-0.01, -0.02, -0.015, -0.01], [0.03, 0.02, 0.02, 0.03])
+    ctrl = rc.TubeMPC(c.plant, W, c.horizon, **c.kwargs())
+    E = ctrl.error_set
+    assert isinstance(E, rc.sets.Zonotope)
+    A_K = c.plant.A + c.plant.B @ ctrl.K
+    G, cE = np.asarray(E.generators), np.asarray(E.center)
+    lo, hi = np.asarray(W.lo), np.asarray(W.hi)
+
+    def h_E(d):  # closed-form support of a zonotope
+        return float(cE @ d + np.abs(G.T @ d).sum())
+
+    rng = np.random.default_rng(0)
+    for d in rng.normal(size=(400, 4)):  # E is RPI: h_E(A_K' d) + h_W(d) <= h_E(d) in every direction tried
+        assert h_E(A_K.T @ d) + float(np.maximum(lo * d, hi * d).sum()) <= h_E(d) + 1e-9
+    assert ctrl.certificate().ok
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_given_gain_is_used_and_checked(cls: Any) -> None:
+    default = _build(cls)
+    K = np.array(default.K)
+    same = _build(cls, K=K)  # the default (LQR) gain passed explicitly: the same controller
+    np.testing.assert_allclose(same.K, K, atol=0)
+    c = case("notes", horizon=4)
+    np.testing.assert_allclose(same(c.x0), default(c.x0), atol=1e-9)
+    assert np.max(np.abs(np.linalg.eigvals(c.plant.A - c.plant.B @ K))) > 1.0  # -K does not stabilise ...
+    with pytest.raises(InvalidParameterError, match=r"'K' parameter of " + cls.__name__ + r".*stabilise"):
+        _build(cls, K=-K)  # ... and is refused (the convention is u = K x)
+    with pytest.raises(DimensionError, match=r"^K of " + cls.__name__ + r" must have shape \(nu, nx\) = \(1, 2\)"):
+        _build(cls, K=np.zeros((2, 2)))
+
+
+# -- the LP checks behind every certificate ------------------------------------------------------------------
+def test_inclusion_check_sums_the_supports_of_its_parts() -> None:
+    from recede.mpc.robust._design import inclusion_check
+    outer = rc.Box([-1.0, -1.0], [1.0, 1.0])
+    half = rc.Box([-0.6, -0.6], [0.6, 0.6])
+    assert inclusion_check("one", [half], outer).ok
+    both = inclusion_check("two", [half, half], outer)  # each fits alone, their sum (|x| <= 1.2) does not
+    assert (both.ok, both.name) == (False, "two")
+    assert both.margin == pytest.approx(1.0 - 1.2, abs=1e-9)
+    mapped = inclusion_check("map", [half, (half, np.array([[0.5, 0.0], [0.0, 0.5]]))], outer)
+    assert mapped.ok and mapped.margin == pytest.approx(1.0 - 0.9, abs=1e-9)
+    one_row = inclusion_check("row", [half, half], rc.Polytope([[1.0, 0.0]], [1.0]))  # a single row is checked
+    assert not one_row.ok
+    free = inclusion_check("free", [half], rc.Polytope(np.zeros((0, 2)), np.zeros(0)))
+    assert (free.name, free.ok, free.margin, free.detail) == ("free", True, np.inf, "no rows to check")
+
+
+def test_invariance_check_includes_the_disturbance_and_the_input_set() -> None:
+    from recede.mpc.robust._design import invariance_check
+    A_cl = np.array([[0.5, 0.0], [0.0, 0.5]])
+    S = rc.Box([-1.0, -1.0], [1.0, 1.0])
+    assert invariance_check("pi", S, A_cl).ok
+    small_w, big_w = rc.Box([-0.4, -0.4], [0.4, 0.4]), rc.Box([-0.6, -0.6], [0.6, 0.6])
+    assert invariance_check("rpi", S, A_cl, small_w).ok
+    chk = invariance_check("rpi", S, A_cl, big_w)  # 0.5 + 0.6 > 1
+    assert (chk.name, chk.ok) == ("rpi", False) and chk.margin == pytest.approx(-0.1, abs=1e-7)
+    assert isinstance(chk.detail, str) and chk.detail
+    K = np.array([[1.0, 0.0]])
+    assert not invariance_check("u", S, A_cl, None, rc.Box([-0.5], [0.5]), K).ok  # K S = [-1, 1] leaves U
+
+
+def test_an_empty_terminal_set_is_reported_by_name() -> None:
+    from recede.mpc.robust._design import invariant_set
+    A_cl = np.array([[2.0, 0.0], [0.0, 0.5]])  # unstable: nothing but the origin stays, and W pushes it out
+    X = rc.Box([-1.0, -1.0], [1.0, 1.0])
+    with pytest.raises(InvalidParameterError, match="The my terminal set of SomeMPC (is empty|excludes)"):
+        invariant_set(A_cl, X, rc.Box([-0.1, -0.1], [0.1, 0.1]), "my terminal set", "SomeMPC")
+
+
+# -- the argument checks of the robust designs, on their own -------------------------------------------------
+def test_disturbance_check_measures_the_distance_to_each_face() -> None:
+    """The origin's distance to face i is b_i / |a_i| (per row), against the tolerance 1e-9."""
+    from recede.mpc.robust._design import check_disturbance
+    box = [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]
+
+    def W(rows, b):
+        return rc.Polytope(np.array(box + rows, dtype=float), np.array([1.0] * 4 + b))
+
+    ok = lambda S, interior=True: check_disturbance(S, 2, "M", interior=interior) is S  # noqa: E731
+    # a long normal with a small offset: b = 1e-6 is 1e-10 away, so the origin is not interior
+    with pytest.raises(InvalidParameterError, match="'disturbance' set of M must contain the origin in its interior"):
+        check_disturbance(W([[1e4, 0.0]], [1e-6]), 2, "M", interior=True)
+    assert ok(W([[1e4, 0.0]], [1e-6]), interior=False)  # on the boundary (within 1e-9) is allowed then
+    assert ok(W([[1e4, 0.0], [0.0, 1.0]], [1.0, 1e-6]))  # 1e-4 and 1e-6 away: each row by its own norm
+    assert ok(W([[0.5, 0.0]], [6e-10]))  # a short normal: 1.2e-9 away
+    assert ok(W([[0.0, 0.0]], [1.5e-9]))  # a zero row (0 <= b) is no face
+    with pytest.raises(InvalidParameterError, match="'w' set of M must contain the origin \\(w = 0\\)"):
+        check_disturbance(W([[2.0, 0.0]], [-1e-3]), 2, "M", "w", interior=False)
+    Z = rc.sets.Zonotope([0.0, 0.0], [[0.1, 0.0], [0.05, 0.1]])
+    assert check_disturbance(Z, 2, "M", interior=True) is Z  # a Zonotope is checked through its halfspaces
+
+
+def test_tightened_sets_must_keep_the_origin() -> None:
+    from recede.mpc.robust._design import nonempty
+    inside = rc.Box([-1.0, -1.0], [1.0, 1.0])
+    assert nonempty(inside, "thing", "M") is inside
+    assert nonempty(rc.Box([0.0, -1.0], [1.0, 1.0]), "thing", "M") is not None  # the origin on its boundary
+    with pytest.raises(InvalidParameterError, match=r"The thing of M excludes the origin \(by 0\.1\)"):
+        nonempty(rc.Box([0.1, -1.0], [1.0, 1.0]), "thing", "M")
+    with pytest.raises(InvalidParameterError, match="The thing of M is empty"):
+        nonempty(rc.Polytope([[1.0, 0.0], [-1.0, 0.0]], [-1.0, -1.0]), "thing", "M")
+
+
+def test_constraint_sets_from_bounds_and_polytopes() -> None:
+    from recede.mpc.robust._design import _constraint_sets
+    C = np.array([[1.0, 1.0]])
+    sizes = {"u": 1, "du": 1, "y": 1, "x": 2}
+    square = rc.Polytope([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], [2.0, 2.0, 3.0, 3.0])
+    cons = rc.Constraints(x=square, y=rc.Polytope([[1.0], [-1.0]], [1.5, 1.5]),
+                          u=rc.Polytope([[1.0], [-1.0]], [0.5, 0.7])).resolve(sizes, "M")
+    X, U = _constraint_sets(cons, C, "M")
+    for d, want in (([1, 0], 2.0), ([0, -1], 3.0), ([1, 1], 1.5), ([-1, -1], 1.5)):  # y = x1 + x2 rows mapped
+        assert float(X.support(np.array(d, float))) == pytest.approx(want, abs=1e-9)
+    assert float(U.support(np.array([1.0]))) == pytest.approx(0.5) and float(U.support(np.array([-1.0]))) == 0.7
+    bare, Ub = _constraint_sets(rc.Constraints(u=(-0.5, 0.5)).resolve(sizes, "M"), C, "M")  # no state rows
+    assert bare.n_constraints == 0 and bare.dim == 2
+    assert float(Ub.support(np.array([1.0]))) == pytest.approx(0.5)
+    with pytest.raises(InvalidParameterError, match=r"The input \(Constraints u=\) constraint set of M must "
+                                                    r"contain the origin.*violated by 0\.2"):
+        _constraint_sets(rc.Constraints(u=(0.2, 1.0)).resolve(sizes, "M"), C, "M")
+    with pytest.raises(InvalidParameterError, match=r"The state/output \(Constraints x=, y=\) constraint set of M"):
+        _constraint_sets(rc.Constraints(x=([0.3, -1.0], [1.0, 1.0])).resolve(sizes, "M"), C, "M")
+    edge, _ = _constraint_sets(rc.Constraints(x=([0.0, -1.0], [1.0, 1.0])).resolve(sizes, "M"), C, "M")
+    assert edge.n_constraints == 4  # the origin on the boundary is allowed
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_polytope_constraints_equal_the_same_bounds(cls: Any) -> None:
+    c = case("notes", horizon=4)
+    as_poly = rc.Constraints(x=rc.Polytope([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], [5.0] * 4),
+                             u=rc.Polytope([[1.0], [-1.0]], [1.0, 1.0]))
+    a, b = _build(cls), _build(cls, constraints=as_poly)
+    rng = np.random.default_rng(1)
+    for x in [c.x0, *(rng.uniform(-2, 2, 2) for _ in range(4))]:
+        sa, sb = a.solve(x), b.solve(x)
+        assert sa.status is sb.status
+        if sa.ok:
+            np.testing.assert_allclose(sb.u, sa.u, atol=1e-7)
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_horizon_and_model_are_checked(cls: Any) -> None:
+    c = case("notes", horizon=4)
+    with pytest.raises(InvalidParameterError, match=f"^The 'horizon' parameter of {cls.__name__} must be an int >= 1"):
+        _build(cls, horizon=0)
+    assert _build(cls, horizon=1).horizon == 1
+    with_d = rc.LinearSystem(c.plant.A, c.plant.B, np.eye(2), D=[[0.1], [0.0]], dt=1.0)
+    with_v = rc.LinearSystem(c.plant.A, c.plant.B, dt=1.0, Bv=[[0.1], [0.0]])
+    for model, got in ((with_d, "max |D| = 0.1, nv = 0"), (with_v, "max |D| = 0, nv = 1")):
+        with pytest.raises(InvalidParameterError, match=f"'model' of {cls.__name__} must have no direct feedthrough.*"
+                                                         + got.replace("|", r"\|")):
+            _build(cls, model=model)
+
+
+def test_the_interior_is_required_by_the_tube_alone() -> None:
+    flat = rc.Box([-0.1, 0.0], [0.1, 0.0])
+    with pytest.raises(InvalidParameterError, match="^The 'disturbance' set of TubeMPC must contain the origin in "
+                                                    "its interior"):
+        _build(rc.TubeMPC, disturbance=flat)
+
+
+def test_a_law_is_checked_by_its_own_rule() -> None:
+    """The stochastic design passes its own disturbance check to resolve_robust (a law is not a set)."""
+    c = case("notes", horizon=4)
+    law = rc.Gaussian([0.0, 0.0], np.diag([1e-4, 1e-4]))
+    assert rc.StochasticMPC(c.plant, law, 4, constraints=c.constraints).horizon == 4
+    with pytest.raises(DimensionError, match="'disturbance' distribution of StochasticMPC has dimension 1; "
+                                             "the model has nx=2"):
+        rc.StochasticMPC(c.plant, rc.Gaussian([0.0], [[1.0]]), 4)
+    with pytest.raises(InvalidParameterError, match="Gaussian"):
+        rc.StochasticMPC(c.plant, c.W, 4)
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_weights_resolve_like_the_lqr_cost(cls: Any) -> None:
+    """Weights(y=Qy) acts as Qx = C' Qy C; the default is Weights(x=1, u=1, terminal="lqr")."""
+    c = case("notes", horizon=4)
+    Cy = np.array([[1.0, 0.5]])
+    plant = rc.LinearSystem(c.plant.A, c.plant.B, Cy, dt=1.0)
+    by_y = _build(cls, model=plant, weights=rc.Weights(y=[2.0], x=[0.1, 0.1], u=[10.0], terminal="lqr"))
+    by_x = _build(cls, model=plant, weights=rc.Weights(x=0.1 * np.eye(2) + 2.0 * Cy.T @ Cy, u=[10.0], terminal="lqr"))
+    default = _build(cls, weights=None)
+    explicit = _build(cls, weights=rc.Weights(x=[1.0, 1.0], u=[1.0], terminal="lqr"))
+    rng = np.random.default_rng(4)
+    for x in [c.x0, *(rng.uniform(-2, 2, 2) for _ in range(3))]:
+        a, b = by_y.solve(x), by_x.solve(x)
+        assert a.status is b.status
+        if a.ok:
+            np.testing.assert_allclose(a.u, b.u, atol=1e-7)
+            assert a.cost == pytest.approx(b.cost, rel=1e-7, abs=1e-9)
+        d, e = default.solve(x), explicit.solve(x)
+        if d.ok:
+            np.testing.assert_allclose(d.u, e.u, atol=1e-9)
+    for weights, match in ((rc.Weights(x=[1, 1, 1], u=1), r"^Weights\.x must be nx=2x2"),
+                           (rc.Weights(x=[1, 1], u=[1, 1]), r"^Weights\.u must be nu=1x1"),
+                           (rc.Weights(x=[1, 1], y=[1, 1], u=1), r"^Weights\.y must be ny=1x1")):
+        with pytest.raises(DimensionError, match=match):
+            _build(cls, model=plant, weights=weights)
+
+
+@pytest.mark.parametrize("cls", CONTROLLERS)
+def test_constraint_errors_name_the_controller(cls: Any) -> None:
+    name = cls.__name__
+    with pytest.raises(DimensionError, match=f"Constraints.x is a Box of dimension 3 but {name} has nx=2"):
+        _build(cls, constraints=rc.Constraints(x=rc.Box([-1, -1, -1], [1, 1, 1]), u=(-1, 1)))
+    with pytest.raises(InvalidParameterError, match=rf"The input \(Constraints u=\) constraint set of {name} must"):
+        _build(cls, constraints=rc.Constraints(x=(-5, 5), u=(0.2, 1.0)))
+    free = _build(cls, constraints=None)  # no constraints at all: nothing to tighten
+    assert free.solve(np.array([1.0, 0.0])).ok
+
+
+def test_solution_fields_of_a_robust_controller() -> None:
+    c = case("notes")
+    sol = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs()).solve(c.x0)
+    assert isinstance(sol.solve_time, float) and sol.solve_time > 0.0
+    assert isinstance(sol.active_set, tuple) and sol.slack == 0.0
+    assert isinstance(sol.message, str) and sol.message
+
+
+def test_check_details_say_what_was_checked() -> None:
+    from recede.mpc.robust._design import inclusion_check, zonotope_rpi_check
+    half, outer = rc.Box([-0.6, -0.6], [0.6, 0.6]), rc.Box([-1.0, -1.0], [1.0, 1.0])
+    assert inclusion_check("i", [half, half], outer).detail == "support of a sum of 2 set(s) against 4 rows"
+    A_cl, W, E = _zonotope_case()
+    detail = zonotope_rpi_check("E", E, A_cl, W).detail
+    assert detail.startswith(f"zonotope containment certificate, {E.n_generators} generators, residual ")
+    c = case("notes")
+    ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())
+    object.__setattr__(ctrl, "error_set", ctrl.error_set * 0.5)
+    assert repr(ctrl.certificate()).startswith("RobustCertificate(TubeMPC: FAILED, worst margin ")
+
+
+def test_terminal_matrix_adds_to_the_stage_weight_of_the_last_state() -> None:
+    """With Weights(terminal=P) the tube's cost is sum x' Q x + u' R u + x_N' (Q + P) x_N on its nominal plan."""
+    c = case("notes")
+    P = np.array([[3.0, 0.5], [0.5, 2.0]])
+    ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, weights=rc.Weights(x=[1.0, 1.0], u=[10.0], terminal=P),
+                      constraints=c.constraints)
+    for x in (c.x0, np.array([1.0, -0.5])):
+        sol = ctrl.solve(x)
+        X, U = sol.X, sol.U
+        J = sum(X[k] @ X[k] + 10.0 * U[k] @ U[k] for k in range(c.horizon)) + X[-1] @ (np.eye(2) + P) @ X[-1]
+        assert sol.cost == pytest.approx(J, rel=1e-9)
+    with pytest.raises(DimensionError, match=r"^Weights\.terminal must be nx=2x2"):
+        rc.TubeMPC(c.plant, c.W, c.horizon, weights=rc.Weights(x=[1, 1], u=[1], terminal=np.eye(3)),
+                   constraints=c.constraints)
+    lo, hi = ctrl.bounds["u"]
+    assert (lo.tolist(), hi.tolist()) == ([-1.0], [1.0])
