@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from ..errors import InfeasibleError, InvalidParameterError, SolverError
 from ..mpc import LPMPC, LinearMPC, OffsetFreeMPC
-from ..mpc._predictive import rebuild_controller
+from .._controller import rebuild as rebuild_controller
 from ..qp import Status
 from ._constraint_rows import ConstraintRows
 from ._sampling import SetSampler

@@ -14,7 +14,6 @@ from ...errors import InvalidParameterError, RecedeError, RecedeWarning
 from ...estimation._observer import format_mode
 from ...sets import Polytope, controllable_set
 from .._constraints import ResolvedConstraints
-from .._predictive import PredictiveController
 from ..linear._integral import IntegralMPC
 from ..linear._linear import LinearMPC
 from ..linear._lp import LPMPC
@@ -65,7 +64,7 @@ class Finding:
         return f"{self.check}: {self.message}"
 
 
-def _parts(ctrl: Any) -> tuple[PredictiveController, Any, int, bool]:
+def _parts(ctrl: Any) -> tuple[Any, Any, int, bool]:
     """(inner predictive controller, plant model, nx of the plant, uses an observer)."""
     if isinstance(ctrl, (LinearMPC, LPMPC)):
         return ctrl, ctrl.model, int(ctrl.model.nx), False
@@ -112,7 +111,7 @@ def _input_set(cons: ResolvedConstraints, nu: int) -> Polytope | None:
     return Polytope(A, np.concatenate(rhs)) if A.shape[0] else None
 
 
-def _terminal_horizon(inner: PredictiveController, model: Any, nx: int) -> Finding | None:
+def _terminal_horizon(inner: Any, model: Any, nx: int) -> Finding | None:
     """Compare the N-step controllable set of X_f (the feasible set) with the (N+1)-step one."""
     cons = inner._resolved
     terminal = cons.terminal_set
@@ -152,7 +151,7 @@ def _terminal_horizon(inner: PredictiveController, model: Any, nx: int) -> Findi
         float(ratio))
 
 
-def _hessian(inner: PredictiveController, limit: float) -> Finding | None:
+def _hessian(inner: Any, limit: float) -> Finding | None:
     if not isinstance(inner, LinearMPC):
         return None  # an LP has no Hessian
     mpc = inner if inner.formulation == "condensed" else inner.replace(formulation="condensed")
@@ -238,7 +237,7 @@ def _integral(ctrl: Any, tol: float) -> Finding | None:
         sigma)
 
 
-def _weights(inner: PredictiveController, model: Any, nx: int, ctrl: Any, limit: float) -> Finding | None:
+def _weights(inner: Any, model: Any, nx: int, ctrl: Any, limit: float) -> Finding | None:
     """The diagonal weights, scaled by their variables' half-ranges, compared over every term."""
     cons = inner._resolved
     entries: list[tuple[float, str]] = []
@@ -279,7 +278,7 @@ def _weights(inner: PredictiveController, model: Any, nx: int, ctrl: Any, limit:
         ratio)
 
 
-def _hard_outputs(inner: PredictiveController, nx: int, observed: bool) -> Finding | None:
+def _hard_outputs(inner: Any, nx: int, observed: bool) -> Finding | None:
     cons = inner._resolved
     kinds = ["y"] + (["x"] if observed else [])
     hard: list[str] = []

@@ -7,13 +7,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_vector, as_weight, checked_keywords, describe
+from ..._validate import as_choice, as_vector, as_weight, checked_keywords, describe
 from ...errors import DimensionError, InvalidParameterError
 from ...estimation import EstimatorState, KalmanFilter, LuenbergerObserver, SteadyStateKalmanFilter
 from ...estimation._observer import check_measured
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from .._predictive import rebuild_controller, reject_keywords, resolve_design
+from .._design import resolve_design
+from .._predictive import rebuild_controller, reject_keywords
 from ._linear import LinearMPC
 from ._offset_free import _pad, _padded_constraints
 from .._solution import Solution
@@ -172,7 +173,8 @@ class IntegralMPC:
         lqr = isinstance(weights, Weights) and isinstance(weights.terminal, str)
         # every design argument checked at the plant's sizes ("lqr" is resolved later, on the extended model)
         checked = weights.replace(terminal=None) if isinstance(weights, Weights) and lqr else weights
-        plant = resolve_design(_OWNER, model, horizon, control_horizon, checked, constraints, on_failure, 0,
+        as_choice(on_failure, "on_failure", owner=_OWNER, choices=("raise", "fallback"))
+        plant = resolve_design(_OWNER, model, horizon, control_horizon, checked, constraints, 0,
                                u_ref, None)
         Ru = plant.problem.Ru
         if lqr and np.linalg.eigvalsh(Ru).min() <= 1e-12 * max(1.0, float(np.abs(Ru).max())):

@@ -9,14 +9,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, checked_keywords
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
+from ..._validate import as_choice
 from ...errors import RecedeWarning
 from ...qp import BACKENDS, ParametricQP, QPBackend, Status, make_backend
+from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from .._predictive import PredictiveController, _Predictor, reject_keywords, resolve_design
+from .._design import DesignedController, LinearDesign, resolve_design
 from .._formulation import transcribe
-from .._solution import Solution
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
@@ -24,9 +25,10 @@ FloatArray = NDArray[np.float64]
 __all__ = ["LinearMPC"]
 
 _OWNER = "LinearMPC"
+_NAN = float("nan")
 
 
-class LinearMPC(PredictiveController):
+class LinearMPC(DesignedController):
     """Linear MPC for ``x+ = A x + B u + Bv v``, ``y = C x + Dv v`` (DESIGN.md's problem, exactly).
 
     Parameters
@@ -69,13 +71,10 @@ class LinearMPC(PredictiveController):
     plan); use one controller per closed loop, and ``replace()`` for a fresh copy.
     """
 
-    __slots__ = ("formulation", "solver", "qp", "_backend")
-    formulation: str
+    __slots__ = ("solver", "_backend")
     solver: str
-    qp: ParametricQP
     _backend: QPBackend
 
-    @checked_keywords
     def __init__(
         self,
         model: LinearSystem,
@@ -92,107 +91,60 @@ class LinearMPC(PredictiveController):
         x_ref: Any = None,
         solver_options: Mapping[str, Any] | None = None,
     ) -> None:
-        args = dict(model=model, horizon=horizon, control_horizon=control_horizon, weights=weights,
-                    constraints=constraints, formulation=formulation, solver=solver, on_failure=on_failure,
-                    input_delay=input_delay, u_ref=u_ref, x_ref=x_ref, solver_options=solver_options)
         formulation = as_choice(formulation, "formulation", owner=_OWNER, choices=("auto", "condensed", "sparse"))
         as_choice(solver, "solver", owner=_OWNER, choices=BACKENDS)
-        design = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, on_failure,
-                                input_delay, u_ref, x_ref)
-        problem = design.problem
-        qp, layout, expr = transcribe(problem, "sparse" if formulation == "sparse" else "condensed")
+        base = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, input_delay, u_ref,
+                              x_ref)
+        problem = base.problem
+        transcription = transcribe(problem, "sparse" if formulation == "sparse" else "condensed")
         if formulation != "sparse":
-            lost = _condensing_lost(qp, problem)
+            lost = _condensing_lost(transcription[0], problem)
             if formulation == "auto" and lost is not None:
                 formulation = "sparse"
-                qp, layout, expr = transcribe(problem, "sparse")
+                transcription = transcribe(problem, "sparse")
             else:
                 formulation = "condensed"
-                _check_hessian(qp, lost)
-        backend = make_backend(qp, solver, solver_options, owner=_OWNER)
-        self._settle(args, design, layout, expr, formulation=formulation, solver=solver, qp=qp,
-                     _backend=backend)
+                _check_hessian(transcription[0], lost)
+        design = LinearDesign.transcribed(_OWNER, base, formulation, transcription)
+        self._set(design=design, solver=solver, _backend=make_backend(design.qp, solver, solver_options, owner=_OWNER))
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """Solve the MPC problem at state ``x``; never raises for infeasibility (see ``status``).
+    # -- the per-step path -----------------------------------------------------------------------
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        design = self.design
+        theta = design.parameters.build(x, r, u_prev, v)
+        res = self._backend.solve(theta, detail)
+        status = res.status
+        if status is not Status.OPTIMAL and status is not Status.INACCURATE:
+            return Step(status, None, None, None, theta, res.message, res.iterations, res.solve_time)
+        z = res.z
+        U = z[design.u_index]
+        U.flags.writeable = False  # shared by the Solution and the stored plan
+        if not detail:
+            return Step(status, U[0].copy(), U, U, theta, res.message)
+        qp = design.qp
+        # theta-only terms: 1/2 theta' Y theta + y0' theta + c0
+        cost = res.objective + float(0.5 * qp.Y.dot(theta).dot(theta) + qp.y0.dot(theta)) + qp.c0
+        slack = float(z[-1]) if design.resolved.soft else 0.0
+        return Step(status, U[0].copy(), U, U, theta, res.message, res.iterations, res.solve_time, cost,
+                    res.active, slack, design.prediction.of(z, theta))
 
-        Parameters
-        ----------
-        x : array_like, shape (nx,)
-            Measured state (with ``input_delay``, the state of ``model.with_input_delay(d)``).
-        r : array_like, optional
-            Output reference, (ny,) held over the horizon or an (Nr, ny) preview (row k-1 for y_k,
-            last row held); zeros if omitted. Only with an output weight.
-        u_prev : array_like, optional
-            Previous applied input u(t-1), shape (nu,); zeros if omitted.
-        v : array_like, optional
-            Measured disturbance, (nv,) held or an (Nv, nv) preview (row k is v(t+k)); zeros if omitted.
+    # -- the protocol ------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """DESIGN.md's quadratic cost: the weights that are present, with u_ref and x_ref."""
+        return self.design.cost_terms("quadratic")
 
-        Returns
-        -------
-        Solution
-            The move, the plan and predictions, cost, status and solver statistics.
-        """
-        if unknown:
-            reject_keywords("LinearMPC.solve", unknown)
-        theta = self._theta(x, r, u_prev, v)
-        res = self._backend.solve(theta)
-        # an INACCURATE solve keeps its point (finite, uncertified) unless the fallback policy takes over
-        if res.status is Status.OPTIMAL or (res.status is Status.INACCURATE and self.on_failure == "raise"):
-            qp, z = self.qp, res.z
-            U = z[self._u_index]
-            U.flags.writeable = False  # shared by the Solution and the stored plan
-            if res.status is Status.OPTIMAL:
-                memory = self._memory
-                memory.plan, memory.age = U, 0
-            # theta-only terms: 1/2 theta' Y theta + y0' theta + c0
-            cost = res.objective + float(0.5 * qp.Y.dot(theta).dot(theta) + qp.y0.dot(theta)) + qp.c0
-            slack = float(z[-1]) if self._resolved.soft else 0.0
-            return Solution(U[0].copy(), U, cost, res.status, res.iterations, res.solve_time,
-                            res.active, slack, res.message, None, _Predictor(self, z, theta))
-        return self._failed(theta, u_prev, res.status, res.iterations, res.solve_time, res.message)
+    def export(self) -> Export:
+        """The ParametricQP, its parameter layout, the plan's indices and the predictions' expressions."""
+        d = self.design
+        return Export(d.qp, d.layout, d.u_index, d.expressions, d.model, d.horizon, d.input_delay, d.formulation,
+                      self.solver, {"parameters": self.parameters, "controller": self})
 
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move to apply at ``x``: ``solve(x, r=r, u_prev=u_prev, v=v).u``, checked.
-
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`solve`.
-
-        Returns
-        -------
-        ndarray, shape (nu,)
-            The first planned move (or the fallback move with ``on_failure="fallback"``).
-
-        Raises
-        ------
-        InfeasibleError, SolverError
-            When the solve is neither OPTIMAL nor a FALLBACK.
-        """
-        # solve() without what only a Solution needs (cost, slack, prediction, active set)
-        if unknown:
-            reject_keywords("LinearMPC.__call__", unknown)
-        theta = self._theta(x, r, u_prev, v)
-        res = self._backend.solve(theta, False)
-        if res.status is Status.OPTIMAL:
-            U = res.z[self._u_index]
-            memory = self._memory
-            memory.plan, memory.age = U, 0
-            u: FloatArray = U[0].copy()
-            return u
-        sol = self._failed(theta, u_prev, res.status, res.iterations, res.solve_time, res.message)
-        if sol.status is Status.FALLBACK:
-            return sol.u
-        sol.raise_for_status()
-        raise AssertionError("unreachable")  # pragma: no cover
-
-    def __repr__(self) -> str:
+    def _summary(self) -> str:
         qp = self.qp
-        return (f"LinearMPC(nx={self.model.nx}, nu={self.nu}, ny={self.ny}, nv={self.nv}, horizon={self.horizon}, "
+        return (f"nx={self.model.nx}, nu={self.nu}, ny={self.ny}, nv={self.nv}, horizon={self.horizon}, "
                 f"control_horizon={self.control_horizon}, input_delay={self.input_delay}, "
                 f"formulation={self.formulation!r}, solver={self.solver!r}, on_failure={self.on_failure!r}; "
-                f"QP: {qp.n_variables} variables, {qp.n_constraints} rows, {qp.n_parameters} parameters)")
+                f"QP: {qp.n_variables} variables, {qp.n_constraints} rows, {qp.n_parameters} parameters")
 
 
 # the largest condition number of a condensed Hessian that double precision still solves to ~1e-6

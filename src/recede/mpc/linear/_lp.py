@@ -21,14 +21,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, CostTerms, Step
+from ..._validate import describe
 from ...errors import InvalidParameterError
 from ...qp import LinearProgram, Status
+from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from .._predictive import PredictiveController, _Predictor, reject_keywords, resolve_design
-from .._formulation import Expression, ParameterLayout, Problem, transcribe
-from .._solution import Solution
+from .._design import DesignedController, LinearDesign, resolve_design
+from .._formulation import Expression, ParameterLayout, Problem
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
@@ -83,7 +84,7 @@ class _EpigraphBuilder:
         return G, b0, Bth
 
 
-class LPMPC(PredictiveController):
+class LPMPC(DesignedController):
     """Linear MPC with 1- or inf-norm stage costs, solved as one LP per step (HiGHS, dual simplex).
 
     The plant, horizon, move blocking and every constraint are those of :class:`LinearMPC`
@@ -152,7 +153,6 @@ class LPMPC(PredictiveController):
     _nz: int
     _G: FloatArray
 
-    @checked_keywords
     def __init__(
         self,
         model: LinearSystem,
@@ -166,97 +166,48 @@ class LPMPC(PredictiveController):
         u_ref: Any = None,
         x_ref: Any = None,
     ) -> None:
-        args = dict(model=model, horizon=horizon, norm=norm, control_horizon=control_horizon, weights=weights,
-                    constraints=constraints, on_failure=on_failure, u_ref=u_ref, x_ref=x_ref)
         if isinstance(norm, bool) or norm not in ("inf", 1, np.inf):
             raise InvalidParameterError(
                 f"The 'norm' parameter of {_OWNER} must be 'inf' or 1; got {describe(norm)} instead.")
         p: str | int = "inf" if norm in ("inf", np.inf) else 1
-        design = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, on_failure, 0,
-                                u_ref, x_ref, lqr_terminal=False)
-        qp, layout, expr = transcribe(design.problem, "condensed")
-        G, b0, Bth, cost, lp, nz = _build_lp(qp, layout, expr, design.problem, p)
-        self._settle(args, design, layout, expr, norm=p, _lp=lp, _cost=cost, _b0=b0, _Bth=Bth, _nz=nz, _G=G)
+        base = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, 0, u_ref, x_ref,
+                              lqr_terminal=False)
+        design = LinearDesign.transcribed(_OWNER, base, "condensed")
+        G, b0, Bth, cost, lp, nz = _build_lp(design.qp, design.layout, design.expressions, base.problem, p)
+        self._set(design=design, norm=p, _lp=lp, _cost=cost, _b0=b0, _Bth=Bth, _nz=nz, _G=G)
 
     @property
     def lp_shape(self) -> tuple[int, int]:
         """``(variables, inequality rows)`` of the LP."""
         return int(self._G.shape[1]), int(self._G.shape[0])
 
-    def _run(self, theta: FloatArray) -> tuple[Any, float]:
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        design = self.design
+        theta = design.parameters.build(x, r, u_prev, v)
         start = time.perf_counter()
         lp = self._lp
         if self._b0.shape[0]:
             lp.set_b_ub(self._b0 + self._Bth @ theta)
         res = lp.solve(self._cost)
-        return res, time.perf_counter() - start
+        elapsed = time.perf_counter() - start
+        if res.status is not Status.OPTIMAL:
+            return Step(res.status, None, None, None, theta, f"HiGHS: {res.status.name.lower()}", 0, elapsed)
+        z = res.x[: self._nz]
+        U = z[design.u_index]
+        U.flags.writeable = False
+        slack = float(z[-1]) if design.resolved.soft else 0.0
+        return Step(Status.OPTIMAL, U[0].copy(), U, U, theta, "HiGHS: optimal", 0, elapsed, float(res.value), (),
+                    slack, design.prediction.of(z, theta))
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """Solve the LP at state ``x``; never raises for infeasibility (see ``status``).
+    def cost_terms(self) -> CostTerms:
+        """The norms of the cost, with the matrices used inside them."""
+        return self.design.cost_terms("inf-norm" if self.norm == "inf" else "1-norm")
 
-        Parameters
-        ----------
-        x : array_like, shape (nx,)
-            Measured state.
-        r : array_like, optional
-            Output reference, (ny,) held or an (Nr, ny) preview (row k-1 for y_k, last row held);
-            zeros if omitted. Only with an output weight.
-        u_prev : array_like, optional
-            Previous applied input u(t-1), shape (nu,); zeros if omitted.
-        v : array_like, optional
-            Measured disturbance, (nv,) held or an (Nv, nv) preview (row k is v(t+k)).
-
-        Returns
-        -------
-        Solution
-            The move, the plan and predictions, the LP objective as ``cost``, and the status.
-        """
-        if unknown:
-            reject_keywords("LPMPC.solve", unknown)
-        theta = self._theta(x, r, u_prev, v)
-        res, elapsed = self._run(theta)
-        if res.status is Status.OPTIMAL:
-            z = res.x[: self._nz]
-            U = z[self._u_index]
-            U.flags.writeable = False
-            memory = self._memory
-            memory.plan, memory.age = U, 0
-            slack = float(z[-1]) if self._resolved.soft else 0.0
-            return Solution(U[0].copy(), U, float(res.value), Status.OPTIMAL, 0, elapsed, (), slack,
-                            "HiGHS: optimal", None, _Predictor(self, z, theta))
-        return self._failed(theta, u_prev, res.status, 0, elapsed, f"HiGHS: {res.status.name.lower()}")
-
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move to apply at ``x``: ``solve(x, r=r, u_prev=u_prev, v=v).u``, checked.
-
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`solve`.
-
-        Returns
-        -------
-        ndarray, shape (nu,)
-            The first planned move (or the fallback move with ``on_failure="fallback"``).
-
-        Raises
-        ------
-        InfeasibleError, SolverError
-            When the solve is neither OPTIMAL nor a FALLBACK.
-        """
-        if unknown:
-            reject_keywords("LPMPC.__call__", unknown)
-        sol = self.solve(x, r=r, u_prev=u_prev, v=v)
-        if sol.status is Status.FALLBACK:
-            return sol.u
-        sol.raise_for_status()
-        return sol.u
-
-    def __repr__(self) -> str:
+    def _summary(self) -> str:
         n, m = self.lp_shape
-        return (f"LPMPC(nx={self.nx}, nu={self.nu}, ny={self.ny}, nv={self.nv}, horizon={self.horizon}, "
+        return (f"nx={self.nx}, nu={self.nu}, ny={self.ny}, nv={self.nv}, horizon={self.horizon}, "
                 f"control_horizon={self.control_horizon}, norm={self.norm!r}, on_failure={self.on_failure!r}; "
-                f"LP: {n} variables, {m} rows, {self.layout.size} parameters)")
+                f"LP: {n} variables, {m} rows, {self.layout.size} parameters")
 
 
 def _rows(S: Any) -> FloatArray:

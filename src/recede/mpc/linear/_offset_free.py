@@ -7,14 +7,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_vector, checked_keywords, describe
+from ..._validate import as_choice, as_vector, checked_keywords, describe
 from ...errors import InvalidParameterError
 from ...estimation import (DisturbanceModel, EstimatorState, SteadyStateKalmanFilter, augment,
                           output_disturbance_model)
 from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from .._predictive import rebuild_controller, reject_keywords, resolve_design
+from .._design import resolve_design
+from .._predictive import rebuild_controller, reject_keywords
 from ._linear import LinearMPC
 from .._solution import Solution
 from .._weights import Weights
@@ -150,7 +151,8 @@ class OffsetFreeMPC:
                 f"terminal_set='mpi' is not supported by {_OWNER}: the plant's invariant set ignores the "
                 "disturbance states. Pass a Polytope for the plant states (it is padded) or omit it.")
         # check every design argument at the plant's sizes (and get Qx, P and the resolved sets)
-        plant = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, on_failure, 0,
+        as_choice(on_failure, "on_failure", owner=_OWNER, choices=("raise", "fallback"))
+        plant = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, 0,
                                u_ref, None)
         if disturbance is None:
             disturbance = output_disturbance_model(model, measured)

@@ -146,7 +146,7 @@ class ScaledMPC:
             terminal=given.terminal if given.terminal is None or isinstance(given.terminal, str)
             else _congruence(mpc.P, sx),
         )
-        args = dict(mpc._args)
+        args = dict(mpc.params)
         args.update(model=scaling.system, weights=weights, constraints=constraints,
                     u_ref=mpc.u_ref / su, x_ref=mpc.x_ref / sx)
         controller = LinearMPC(**args)
