@@ -35,6 +35,7 @@ __all__ = ["Controller", "Solution", "Step", "Memory", "FailurePolicy", "Signals
            "Export", "is_controller", "rebuild"]
 
 _NAN = float("nan")
+_OPTIMAL = Status.OPTIMAL
 
 
 # -- the result of a solve ------------------------------------------------------------------------------
@@ -151,6 +152,12 @@ class Step(NamedTuple):
     predict: Callable[[str], FloatArray] | None = None
     cause: Status | None = None
     extra: Mapping[str, Any] | None = None  # the fields of a Solution subclass (``solution_type``)
+
+    @classmethod
+    def brief(cls, status: Status, u: FloatArray | None, U: FloatArray | None, plan: Any, context: Any,
+              message: str) -> Step:
+        """A step with only what ``__call__`` needs (built without the keyword machinery: the hot path)."""
+        return tuple.__new__(cls, (status, u, U, plan, context, message, 0, 0.0, _NAN, (), 0.0, None, None, None))
 
 
 # -- per-loop memory and the failure policy ------------------------------------------------------------
@@ -473,9 +480,14 @@ class Controller:
         """
         if unknown:
             reject_unknown_keywords(f"{type(self).__name__}.__call__", unknown, ("x", "r", "u_prev", "v"))
-        step = self._policy.settle(self, self._step(x, r, u_prev, v, False), u_prev)
-        status = step.status
-        if (status is Status.OPTIMAL or status is Status.FALLBACK) and step.u is not None:
+        step = self._step(x, r, u_prev, v, False)
+        if step[0] is _OPTIMAL:  # the policy's bookkeeping of an optimal step, inlined on the hot path
+            memory = self._memory
+            memory.plan = step[3] if step[3] is not None else step[2]
+            memory.age = 0
+            return step[1]  # type: ignore[return-value]  # an OPTIMAL step always has its move
+        step = self._policy.settle(self, step, u_prev)
+        if step.status is Status.FALLBACK and step.u is not None:
             return step.u
         self._solution(step).raise_for_status()
         raise AssertionError("unreachable")  # pragma: no cover

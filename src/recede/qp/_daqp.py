@@ -134,11 +134,20 @@ class DaqpBackend:
         np.add(out, self._c, out=out)
         f, bupper, blower = self._views
         model = self._model
+        if not active:  # the lean path of ctrl(x): no timing, no active set
+            model.update(f=f, bupper=bupper, blower=blower)
+            z, fval, flag, info = model.solve()
+            outcome = self._outcomes.get(flag)
+            if outcome is not None and outcome[0] is Status.OPTIMAL:
+                return tuple.__new__(QPResult, (z, fval, Status.OPTIMAL, info["iterations"], 0.0, (), outcome[1]))
+            return self._finish(theta, z, fval, int(flag), info, 0.0, False)
         start = time.perf_counter()
         model.update(f=f, bupper=bupper, blower=blower)
         z, fval, flag, info = model.solve()
-        elapsed = time.perf_counter() - start
-        flag = int(flag)
+        return self._finish(theta, z, fval, int(flag), info, time.perf_counter() - start, True)
+
+    def _finish(self, theta: FloatArray, z: FloatArray, fval: float, flag: int, info: Mapping[str, Any],
+                elapsed: float, active: bool) -> QPResult:
         outcome = self._outcomes.get(flag)
         status, message, has_point = outcome or (*daqp_outcome(flag), False)
         found: tuple[int, ...] = ()

@@ -111,7 +111,7 @@ class LinearMPC(DesignedController):
     # -- the per-step path -----------------------------------------------------------------------
     def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
         design = self.design
-        theta = design.parameters.build(x, r, u_prev, v)
+        theta = design.parameters.build(x, r, u_prev, v, detail)
         res = self._backend.solve(theta, detail)
         status = res.status
         if status is not Status.OPTIMAL and status is not Status.INACCURATE:
@@ -120,7 +120,7 @@ class LinearMPC(DesignedController):
         U = z[design.u_index]
         U.flags.writeable = False  # shared by the Solution and the stored plan
         if not detail:
-            return Step(status, U[0].copy(), U, U, theta, res.message)
+            return Step.brief(status, U[0].copy(), U, U, theta, res.message)
         qp = design.qp
         # theta-only terms: 1/2 theta' Y theta + y0' theta + c0
         cost = res.objective + float(0.5 * qp.Y.dot(theta).dot(theta) + qp.y0.dot(theta)) + qp.c0
