@@ -60,6 +60,44 @@ def test_free_variables_and_status_agree_with_linprog(seed):
         assert ours.value == -np.inf and np.isnan(ours.x).all()
 
 
+@FAST
+@given(seed=st.integers(0, 2**31 - 1), p=st.integers(0, 2))
+def test_sparse_constraints_give_the_dense_optimum(seed, p):
+    import scipy.sparse as sp
+    c, A, b, E, e = random_lp(seed, m=10, n=4, p=p)
+    x_feas = np.linalg.lstsq(E, e, rcond=None)[0] if p else np.zeros(4)
+    A[np.abs(A) < 0.5] = 0.0  # some structural zeros, and rows that keep a point feasible
+    b = A @ x_feas + np.abs(b - A @ x_feas) + 0.1
+    kw = {"A_eq": sp.csc_array(E), "b_eq": e} if p else {}
+    ours = solve_lp(c, sp.csr_array(A), b, bounds=(-5.0, 5.0), **kw)
+    ref = linprog(c, A_ub=A, b_ub=b, bounds=[(-5, 5)] * 4, method="highs", **({"A_eq": E, "b_eq": e} if p else {}))
+    assert ref.status == 0 and ours.status is Status.OPTIMAL
+    np.testing.assert_allclose(ours.value, ref.fun, rtol=LP_TOL, atol=LP_TOL)
+    assert np.all(A @ ours.x <= b + LP_TOL) and np.all(np.abs(ours.x) <= 5.0 + LP_TOL)
+    if p:
+        np.testing.assert_allclose(E @ ours.x, e, atol=LP_TOL)
+        mixed = solve_lp(c, A, b, bounds=(-5.0, 5.0), **kw)  # dense inequalities, sparse equalities
+        np.testing.assert_allclose(mixed.value, ref.fun, rtol=LP_TOL, atol=LP_TOL)
+
+
+def test_sparse_constraints_statuses_and_validation():
+    import scipy.sparse as sp
+    no_rows = solve_lp([1.0, -1.0], sp.csr_array((0, 2)), [], bounds=([0, 0], [1, 2]))
+    assert no_rows.status is Status.OPTIMAL and no_rows.value == pytest.approx(-2.0, abs=LP_TOL)
+    eq_infeasible = solve_lp([1.0], sp.csr_array((0, 1)), [], A_eq=sp.csr_array([[1.0], [1.0]]), b_eq=[0.0, 1.0])
+    assert eq_infeasible.status is Status.INFEASIBLE and eq_infeasible.value == np.inf
+    unbounded = solve_lp([-1.0, 0.0], sp.csr_array([[-1.0, 0.0]]), [0.0])
+    assert unbounded.status is Status.UNBOUNDED and unbounded.value == -np.inf
+    with pytest.raises(InvalidParameterError, match="^A_ub of solve_lp must not contain NaN"):
+        solve_lp([1.0], sp.csr_array([[np.nan]]), [1.0])
+    with pytest.raises(InvalidParameterError, match="^A_eq of solve_lp must not contain NaN"):
+        solve_lp([1.0], [[1.0]], [1.0], A_eq=sp.csr_array([[np.inf]]), b_eq=[0.0])
+    with pytest.raises(DimensionError, match=r"^A_eq of solve_lp must have shape \(p, n\) = \(any, 2\)"):
+        solve_lp([1.0, 1.0], [[1.0, 0.0]], [1.0], A_eq=sp.csr_array([[1.0, 0.0, 1.0]]), b_eq=[0.0])
+    with pytest.raises(DimensionError, match="^A_ub of solve_lp must have n=1 columns"):
+        solve_lp([1.0], sp.csr_array([[1.0, 2.0]]), [1.0])
+
+
 def test_infeasible_and_unbounded_statuses():
     infeasible = solve_lp([1.0, 0.0], [[1.0, 0.0], [-1.0, 0.0]], [0.0, -1.0])
     assert infeasible.status is Status.INFEASIBLE and infeasible.value == np.inf

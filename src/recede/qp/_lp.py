@@ -26,6 +26,7 @@ from typing import Any
 
 import highspy
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .._validate import as_bounds, as_float, as_matrix, as_vector
@@ -103,6 +104,17 @@ def _rowwise(A: FloatArray) -> tuple[NDArray[np.int32], NDArray[np.int32], Float
     return starts, index, np.ascontiguousarray(A[mask], dtype=np.float64)
 
 
+def _sparse_matrix(value: Any, name: str, owner: str, n: int | None) -> Any:
+    """A scipy.sparse constraint matrix as finite float64 CSR (``n`` columns when given)."""
+    M = sp.csr_array(value, dtype=np.float64, copy=True)
+    if n is not None and M.shape[1] != n:
+        raise DimensionError(f"{name} of {owner} must have shape (p, n) = (any, {n}); got shape {M.shape}.")
+    if not np.isfinite(M.data).all():
+        raise InvalidParameterError(f"{name} of {owner} must not contain NaN or infinite values.")
+    M.eliminate_zeros()
+    return M
+
+
 class LinearProgram:
     """An LP with fixed constraint matrices, solved for many cost vectors or right-hand sides.
 
@@ -110,7 +122,7 @@ class LinearProgram:
 
     Parameters
     ----------
-    A_ub : array_like, shape (m, n)
+    A_ub : array_like or scipy.sparse matrix, shape (m, n)
         Inequality matrix (``m`` may be 0; pass ``np.zeros((0, n))``).
     b_ub : array_like, shape (m,)
         Inequality right-hand side; ``+inf`` entries are rows that never bind. NaN and ``-inf``
@@ -118,8 +130,8 @@ class LinearProgram:
     bounds : (lo, hi) pair, optional
         Variable bounds, each a scalar, a vector of ``n`` or None (unbounded); default free
         variables.
-    A_eq : array_like, shape (p, n), optional
-        Equality matrix.
+    A_eq : array_like or scipy.sparse matrix, shape (p, n), optional
+        Equality matrix (a sparse matrix reaches HiGHS row by row, without a dense copy).
     b_eq : array_like, shape (p,), optional
         Equality right-hand side (finite).
 
@@ -146,8 +158,9 @@ class LinearProgram:
             self._highs.setOptionValue("dual_feasibility_tolerance", tol)
 
     def _setup(self, A_ub: Any, b_ub: Any, bounds: Any, A_eq: Any, b_eq: Any, owner: str,
-               highs: highspy.Highs | None) -> None:
-        A = as_matrix(A_ub, "A_ub", owner=owner)
+               highs: highspy.Highs | None, strategy: int = _PRIMAL) -> None:
+        sparse = sp.issparse(A_ub) or sp.issparse(A_eq)
+        A = _sparse_matrix(A_ub, "A_ub", owner, None) if sp.issparse(A_ub) else as_matrix(A_ub, "A_ub", owner=owner)
         n = A.shape[1]
         b = as_vector(b_ub, "b_ub", owner=owner, size=A.shape[0], label="rows of A_ub",
                       allow_inf=True, broadcast=False)
@@ -159,7 +172,8 @@ class LinearProgram:
             if b_eq is not None:
                 raise InvalidParameterError(f"b_eq of {owner} was given without A_eq.")
         else:
-            E = as_matrix(A_eq, "A_eq", owner=owner, shape=(None, n), labels=("p", "n"))
+            E = _sparse_matrix(A_eq, "A_eq", owner, n) if sp.issparse(A_eq) else as_matrix(
+                A_eq, "A_eq", owner=owner, shape=(None, n), labels=("p", "n"))
             if b_eq is None:
                 raise InvalidParameterError(f"A_eq of {owner} was given without b_eq.")
             e = as_vector(b_eq, "b_eq", owner=owner, size=E.shape[0], label="rows of A_eq",
@@ -170,7 +184,13 @@ class LinearProgram:
             lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
         else:
             lo, hi = as_bounds(bounds, "bounds", owner=owner, size=n, label="n")
-        full = np.vstack([A, E])
+        if sparse:  # HiGHS takes the rows as they are: no dense copy of a large LP
+            full = sp.vstack([sp.csr_array(A), sp.csr_array(E)], format="csr")
+            starts, index = full.indptr.astype(np.int32), full.indices.astype(np.int32)
+            values = np.ascontiguousarray(full.data, dtype=np.float64)
+        else:
+            full = np.vstack([A, E])
+            starts, index, values = _rowwise(full)
         lp = highspy.HighsLp()
         lp.num_col_ = n
         lp.num_row_ = full.shape[0]
@@ -179,7 +199,6 @@ class LinearProgram:
         lp.col_upper_ = hi
         lp.row_lower_ = np.concatenate([np.full(A.shape[0], -np.inf), e])
         lp.row_upper_ = np.concatenate([b, e])
-        starts, index, values = _rowwise(full)
         lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
         lp.a_matrix_.num_col_ = n
         lp.a_matrix_.num_row_ = full.shape[0]
@@ -189,9 +208,9 @@ class LinearProgram:
         h = _new_highs() if highs is None else highs
         h.clearSolver()
         h.passModel(lp)
-        h.setOptionValue("simplex_strategy", _PRIMAL)
-        self._strategy = _PRIMAL
-        self._pending = _PRIMAL
+        h.setOptionValue("simplex_strategy", strategy)
+        self._strategy = strategy
+        self._pending = strategy
         self._highs = h
         self._n = n
         self._m = A.shape[0]
@@ -384,14 +403,16 @@ def solve_lp(c: Any, A_ub: Any, b_ub: Any, bounds: Any = None, A_eq: Any = None,
     ----------
     c : array_like, shape (n,)
         Cost vector.
-    A_ub : array_like, shape (m, n)
+    A_ub : array_like or scipy.sparse matrix, shape (m, n)
         Inequality matrix (may have 0 rows).
     b_ub : array_like, shape (m,)
         Inequality right-hand side (``+inf`` allowed).
     bounds : (lo, hi) pair, optional
         Variable bounds (scalars, vectors or None); default free variables.
-    A_eq : array_like, shape (p, n), optional
-        Equality matrix.
+    A_eq : array_like or scipy.sparse matrix, shape (p, n), optional
+        Equality matrix. With a sparse ``A_ub`` or ``A_eq`` the rows reach HiGHS without a dense copy and
+        the LP is solved by presolve and the interior-point method with crossover (for large LPs; dense
+        ones go to a shared warm-started simplex).
     b_eq : array_like, shape (p,), optional
         Equality right-hand side.
 
@@ -410,15 +431,32 @@ def solve_lp(c: Any, A_ub: Any, b_ub: Any, bounds: Any = None, A_eq: Any = None,
     LinearProgram : the same LP solved for many costs with warm starts.
     """
     cost = as_vector(c, "c", owner="solve_lp")
-    A = as_matrix(A_ub, "A_ub", owner="solve_lp")
-    if A.size == 0 and A.shape[1] != cost.shape[0]:
+    A = _sparse_matrix(A_ub, "A_ub", "solve_lp", None) if sp.issparse(A_ub) else as_matrix(
+        A_ub, "A_ub", owner="solve_lp")
+    if A.shape[0] * A.shape[1] == 0 and A.shape[1] != cost.shape[0]:
         A = np.zeros((A.shape[0], cost.shape[0]))
     if A.shape[1] != cost.shape[0]:
         raise DimensionError(
             f"A_ub of solve_lp must have n={cost.shape[0]} columns to match c; got shape {A.shape}.")
     program = LinearProgram.__new__(LinearProgram)
-    program._setup(A, b_ub, bounds, A_eq, b_eq, "solve_lp", _shared_highs())
+    sparse = sp.issparse(A) or sp.issparse(A_eq)
+    if sparse:
+        program._setup(A, b_ub, bounds, A_eq, b_eq, "solve_lp", _large_highs(), _DUAL)
+    else:
+        program._setup(A, b_ub, bounds, A_eq, b_eq, "solve_lp", _shared_highs())
     return program._solve(cost)
+
+
+def _large_highs() -> highspy.Highs:
+    """A Highs object for one large sparse LP: presolve, then the interior-point method with crossover (a
+    vertex solution; the crossover's simplex is the dual one), several times faster than a cold primal
+    simplex on such LPs; feasibility tolerances 1e-9 (HiGHS' default 1e-7) as the set code uses."""
+    h = _new_highs()
+    h.setOptionValue("presolve", "on")
+    h.setOptionValue("solver", "ipm")
+    h.setOptionValue("primal_feasibility_tolerance", 1e-9)
+    h.setOptionValue("dual_feasibility_tolerance", 1e-9)
+    return h
 
 
 # Build the calling thread's solver now: HiGHS prints its banner on the first construction in a
