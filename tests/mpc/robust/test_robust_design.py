@@ -103,8 +103,7 @@ def test_output_feedback_certificate_holds_on_a_flat_noise_image() -> None:
 # -- the zonotope containment certificate of the tube's error set ---------------------------------------------
 def _zonotope_case():
     """An off-centre W and the zonotope E = scale F_s of minimal_invariant_set, re-centred at the fixed point
-    c* = (I - A_cl)^-1 w_c of the centres (still RPI: A_cl c* + w_c = c*), where the certificate's fixed
-    generator map has nothing left over for a centre offset."""
+    c* = (I - A_cl)^-1 w_c of the centres (still RPI: A_cl c* + w_c = c*)."""
     A_cl = np.array([[0.6, 0.3], [-0.2, 0.5]])
     W = rc.Box([-0.01, -0.02], [0.03, 0.1])
     F = rc.sets.minimal_invariant_set(A_cl, W, 1e-3, form="zonotope")
@@ -116,24 +115,114 @@ def _invariant_by_lp(E, A_cl, W) -> float:
     """Worst margin of A_cl E + W inside E over E's facets, by HiGHS LPs (not the certificate)."""
     from scipy.optimize import linprog
     P = E.to_polytope()
+    Wz = rc.sets.Zonotope.from_box(W) if isinstance(W, rc.Box) else W
     worst = np.inf
     for a, b in zip(P.A, P.b):
         d = A_cl.T @ a
-        h = -linprog(-d, A_ub=P.A, b_ub=P.b, bounds=[(None, None)] * 2, method="highs").fun
-        h += float(np.abs(a) @ (np.asarray(W.hi) - np.asarray(W.lo))) / 2 + a @ (np.asarray(W.hi) + np.asarray(W.lo)) / 2
+        h = -linprog(-d, A_ub=P.A, b_ub=P.b, bounds=[(None, None)] * len(a), method="highs").fun
+        h += float(a @ Wz.center + np.abs(a @ Wz.generators).sum())
         worst = min(worst, b - h)
     return float(worst)
 
 
+def _image(E, A_cl, W):
+    """Z1 = A_cl E + W as (centre, generators)."""
+    Wz = rc.sets.Zonotope.from_box(W) if isinstance(W, rc.Box) else W
+    return (A_cl @ E.center + Wz.center,
+            np.hstack([A_cl @ np.asarray(E.generators), np.asarray(Wz.generators)]))
+
+
+def _homothety_by_facets(E, A_cl, W) -> float:
+    """The least lam with A_cl E + W inside c_E + lam (E - c_E), over E's facets (closed-form supports).
+
+    A certificate with largest row sum t shows the inclusion for lam = t, so lam <= t always."""
+    c1, G1 = _image(E, A_cl, W)
+    P = E.to_polytope()
+    h1 = P.A @ c1 + np.abs(P.A @ G1).sum(axis=1)
+    return float(np.max((h1 - P.A @ E.center) / (P.b - P.A @ E.center)))
+
+
+def _stable(rng, n, radius=0.8):
+    """A random A_cl with the given spectral radius and some non-normality."""
+    A = rng.normal(size=(n, n))
+    return radius * A / np.max(np.abs(np.linalg.eigvals(A)))
+
+
 def test_zonotope_certificate_accepts_the_error_set_and_agrees_with_lps() -> None:
-    from recede.mpc.robust._design import zonotope_rpi_check
+    from recede.mpc.robust._design import CERTIFICATE_RTOL, zonotope_rpi_check
     A_cl, W, E = _zonotope_case()
     assert np.abs(E.center).max() > 1e-2  # the centre part of the certificate is exercised
+    assert _invariant_by_lp(E, A_cl, W) >= -1e-9
+    lam = _homothety_by_facets(E, A_cl, W)
     for Wform in (W, rc.sets.Zonotope.from_box(W)):  # a Box or the same set as a Zonotope
         chk = zonotope_rpi_check("E", E, A_cl, Wform)
         assert chk.ok and chk.name == "E"
-        assert -1e-9 <= chk.margin <= 1e-9  # every generator but the first block's maps onto exactly one
-    assert _invariant_by_lp(E, A_cl, W) >= -1e-9
+        t = 1.0 - chk.margin
+        assert lam <= t + 1e-9 and t <= 1.0 + chk.tolerance  # sound (lam <= t), and E is certified
+        assert chk.tolerance == pytest.approx(CERTIFICATE_RTOL * (1.0 + t), rel=1e-12)
+
+
+def test_zonotope_certificate_is_exact_for_a_parallelotope() -> None:
+    """With as many generators as dimensions Gamma = G_E^-1 G_1 is the only certificate: t is the closed form
+    max_i sum_j |[Gamma, beta]_ij|, and it equals the least homothety factor found over E's facets; so the
+    check accepts exactly the scalings of E that the facet LPs find invariant."""
+    from recede.mpc.robust._design import zonotope_rpi_check
+    rng = np.random.default_rng(3)
+    for n in (2, 3):
+        G = np.eye(n) + 0.2 * rng.normal(size=(n, n))
+        A_cl = _stable(rng, n)
+        A_cl *= 0.6 / np.abs(np.linalg.solve(G, A_cl @ G)).sum(axis=1).max()  # G^-1 A_cl G has row sums <= 0.6
+        W = rc.Box(-rng.uniform(0.01, 0.05, n), rng.uniform(0.0, 0.08, n))
+        centre = np.linalg.solve(np.eye(n) - A_cl, (np.asarray(W.lo) + np.asarray(W.hi)) / 2) + 0.01
+        outcomes = set()
+        for alpha in (0.05, 0.1, 0.2, 0.4, 0.8):
+            E = rc.sets.Zonotope(centre, alpha * G)
+            c1, G1 = _image(E, A_cl, W)
+            Y = np.linalg.solve(alpha * G, np.column_stack([G1, c1 - E.center]))
+            t_closed = float(np.abs(Y).sum(axis=1).max())
+            chk = zonotope_rpi_check("E", E, A_cl, W)
+            np.testing.assert_allclose(1.0 - chk.margin, t_closed, atol=1e-7)
+            np.testing.assert_allclose(_homothety_by_facets(E, A_cl, W), t_closed, atol=1e-9)
+            assert abs(t_closed - 1.0) > 1e-3  # no case at the threshold
+            assert chk.ok == (t_closed < 1.0) == (_invariant_by_lp(E, A_cl, W) > 0)
+            outcomes.add(chk.ok)
+        assert outcomes == {True, False}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_zonotope_certificate_agrees_with_support_functions_on_random_systems(seed: int) -> None:
+    """E = minimal_invariant_set of a random stable system and off-centre W is RPI, in 600 random directions
+    (h_E(A' d) + h_W(d) <= h_E(d), closed-form supports) and by the certificate; shrunk by 3 % about its
+    centre or shifted by a fifth of its extent it is not, in some sampled direction, and the certificate
+    rejects it too. The sampled directions bound the homothety factor from below: never above t."""
+    from recede.mpc.robust._design import zonotope_rpi_check
+    rng = np.random.default_rng(seed)
+    n = 2 + seed % 3
+    A_cl = _stable(rng, n, 0.7)
+    W = rc.Box(-rng.uniform(0.01, 0.05, n), rng.uniform(0.02, 0.1, n))
+    E = rc.sets.minimal_invariant_set(A_cl, W, 1e-2, form="zonotope")
+    D = rng.normal(size=(600, n))
+
+    def worst_gap(Z):  # max over D of h_{A_cl Z + W}(d) - h_Z(d), and the homothety factor seen on D
+        c1, G1 = _image(Z, A_cl, W)
+        h1 = D @ c1 + np.abs(D @ G1).sum(axis=1)
+        hZ = D @ Z.center + np.abs(D @ np.asarray(Z.generators)).sum(axis=1)
+        lam = np.max((h1 - D @ Z.center) / (hZ - D @ Z.center))
+        return float(np.max(h1 - hZ)), float(lam)
+
+    gap, lam = worst_gap(E)
+    chk = zonotope_rpi_check("E", E, A_cl, W)
+    assert gap <= 1e-9 and chk.ok
+    assert lam <= 1.0 - chk.margin + 1e-9
+    G = np.asarray(E.generators)
+    radius = np.abs(G).sum(axis=1)
+    shrunk = rc.sets.Zonotope(E.center, 0.97 * G)
+    shifted = rc.sets.Zonotope(E.center + 0.2 * radius * rng.choice([-1.0, 1.0], n), G)
+    for bad in (shrunk, shifted):
+        gap, lam = worst_gap(bad)
+        chk = zonotope_rpi_check("E", bad, A_cl, W)
+        assert gap > 1e-6 and not chk.ok
+        assert lam <= 1.0 - chk.margin + 1e-9
 
 
 def test_zonotope_certificate_rejects_sets_that_are_not_invariant() -> None:
@@ -144,20 +233,30 @@ def test_zonotope_certificate_rejects_sets_that_are_not_invariant() -> None:
     moved = rc.sets.Zonotope(c + 0.5 * G[:, 0] + 0.3 * G[:, 1], G)  # right shape, wrong centre
     bent = G.copy()
     bent[:, -2:] *= 0.5  # the last block is not A_cl times the one before (and the set is too small)
-    for bad, lp_margin in ((shrunk, -1e-3), (moved, -1e-3), (rc.sets.Zonotope(c, bent), -1e-6)):
-        assert _invariant_by_lp(bad, A_cl, W) < lp_margin  # the LPs agree that it is not invariant
+    fewer = rc.sets.Zonotope(c, G[:, :-1])  # one generator dropped
+    for bad in (shrunk, moved, rc.sets.Zonotope(c, bent), fewer):
+        assert _invariant_by_lp(bad, A_cl, W) < -1e-6  # the LPs agree that it is not invariant
         chk = zonotope_rpi_check("E", bad, A_cl, W)
-        assert not chk.ok
-    wrong_w = zonotope_rpi_check("E", E, A_cl, W.to_polytope() if hasattr(W, "to_polytope") else rc.Polytope(
-        np.vstack([np.eye(2), -np.eye(2)]), [0.03, 0.1, 0.01, 0.02]))
+        assert not chk.ok and chk.margin < -chk.tolerance
+        assert _homothety_by_facets(bad, A_cl, W) <= 1.0 - chk.margin + 1e-9
+    wrong_w = zonotope_rpi_check("E", E, A_cl, rc.Polytope(np.vstack([np.eye(2), -np.eye(2)]),
+                                                           [0.03, 0.1, 0.01, 0.02]))
     assert (wrong_w.ok, wrong_w.margin, wrong_w.name, wrong_w.detail) == (False, -np.inf, "E",
                                                                            "W is not a Box or Zonotope")
-    odd = rc.sets.Zonotope(c, G[:, :-1])  # an odd generator count: not the structure of F_s
-    broken = zonotope_rpi_check("E", odd, A_cl, W)
-    assert (broken.ok, broken.margin, broken.name, broken.detail) == (
-        False, -np.inf, "E", "E does not have the generator structure of F_s")
-    empty_w = zonotope_rpi_check("E", E, A_cl, rc.sets.Zonotope([0.0, 0.0], np.zeros((2, 0))))
-    assert (empty_w.ok, empty_w.margin) == (False, -np.inf)
+    point = rc.sets.Zonotope([0.0, 0.0], np.zeros((2, 0)))  # W = {0}: A_cl E inside E, E off the origin
+    chk = zonotope_rpi_check("E", E, A_cl, point)
+    assert chk.ok == (_invariant_by_lp(E, A_cl, point) >= 0)
+
+
+def test_zonotope_certificate_reports_an_infeasible_lp() -> None:
+    """A flat E (generators in a line) cannot hold the full-dimensional A_cl E + W: G_E Gamma = G_1 has no
+    solution, the LP is infeasible and the check fails with margin -inf."""
+    from recede.mpc.robust._design import zonotope_rpi_check
+    A_cl, W, _ = _zonotope_case()
+    flat = rc.sets.Zonotope([0.0, 0.0], [[1.0, 2.0], [0.0, 0.0]])
+    chk = zonotope_rpi_check("E", flat, A_cl, W)
+    assert (chk.ok, chk.margin, chk.name) == (False, -np.inf, "E")
+    assert chk.detail == "zonotope containment LP over 2 generators: INFEASIBLE"
 
 
 def test_zonotope_certificate_in_one_dimension() -> None:
@@ -169,9 +268,6 @@ def test_zonotope_certificate_in_one_dimension() -> None:
     assert chk.ok
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: the zonotope certificate's fixed generator map leaves no room for "
-                   "the centre offset of minimal_invariant_set's E when W is off-centre, so TubeMPC.certificate() "
-                   "fails for an RPI E (nx > 3, off-centre Box W)")
 def test_tube_certificate_with_an_off_centre_disturbance_and_a_zonotope_error_set() -> None:
     c = case("four")
     W = rc.Box([-0.01, -0.02, -0.015, -0.01], [0.03, 0.02, 0.02, 0.03])
@@ -401,7 +497,7 @@ def test_check_details_say_what_was_checked() -> None:
     assert inclusion_check("i", [half, half], outer).detail == "support of a sum of 2 set(s) against 4 rows"
     A_cl, W, E = _zonotope_case()
     detail = zonotope_rpi_check("E", E, A_cl, W).detail
-    assert detail.startswith(f"zonotope containment certificate, {E.n_generators} generators, residual ")
+    assert detail.startswith(f"zonotope containment LP, {E.n_generators} generators, residual ")
     c = case("notes")
     ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())
     object.__setattr__(ctrl, "error_set", ctrl.error_set * 0.5)

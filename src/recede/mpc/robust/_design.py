@@ -18,12 +18,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..._validate import as_int, as_matrix, as_weight, describe
 from ...control import dare, dlqr
 from ...errors import DimensionError, InvalidParameterError, RecedeWarning
-from ...qp import ParametricQP, Status
+from ...qp import ParametricQP, Status, solve_lp
 from ...sets import Box, Polytope, Zonotope, is_invariant, maximal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints, ResolvedConstraints
@@ -396,36 +397,41 @@ def solution(u: FloatArray, U: FloatArray, cost: float, status: Status, iteratio
 
 
 def zonotope_rpi_check(name: str, E: Zonotope, A_cl: FloatArray, W: Any) -> Check:
-    """``A_cl E + W`` inside E for ``E = scale (W + A_cl W + ... + A_cl^{s-1} W)`` (minimal_invariant_set's
-    zonotope form), by exhibiting the containment certificate of Sadraddini and Tedrake (2019): a matrix
-    ``Gamma`` with ``G_E Gamma = [A_cl G_E, G_W]`` and row sums of ``|Gamma|`` at most 1 (the margin is
-    1 minus the largest row sum). ``Gamma`` maps block i+1 of the image onto block i+2 of E, the last block
-    ``scale A_cl^s G_W`` onto the first by least squares, and ``G_W`` onto the first block divided by scale;
-    every residual is checked."""
+    """``A_cl E + W`` inside E, by the zonotope containment LP of Sadraddini and Tedrake (2019).
+
+    ``Z1 = (c1, G1)`` is inside ``Z2 = (c2, G2)`` when some ``Gamma``, ``beta`` have ``G2 Gamma = G1``,
+    ``G2 beta = c1 - c2`` and every row sum of ``|[Gamma, beta]|`` at most 1 (a sufficient condition). Here
+    ``Z1 = (A_cl c_E + c_W, [A_cl G_E, G_W])`` and ``Z2 = E``; one HiGHS LP minimises the largest row sum
+    ``t`` (``|.|`` through ``Gamma = Gamma+ - Gamma-`` with both parts nonnegative) and the margin is
+    ``1 - t``. The data are divided by the largest ``|G_E|`` entry first (``Gamma`` and ``beta`` are
+    unchanged), so the equality residual, checked and reported, is relative to E's generators."""
     Wz = Zonotope.from_box(W) if isinstance(W, Box) else W
     if not isinstance(Wz, Zonotope):
         return Check(name, False, float("-inf"), "W is not a Box or Zonotope")
-    G, GE = np.asarray(Wz.generators), np.asarray(E.generators)
-    k = G.shape[1]
-    if k == 0 or GE.shape[1] % k:
-        return Check(name, False, float("-inf"), "E does not have the generator structure of F_s")
-    s = GE.shape[1] // k
-    blocks = [GE[:, i * k:(i + 1) * k] for i in range(s)]
-    scale = float(np.sum(blocks[0] * G) / np.sum(G * G))
-    residual = float(np.abs(blocks[0] - scale * G).max())
-    for i in range(s - 1):
-        residual = max(residual, float(np.abs(A_cl @ blocks[i] - blocks[i + 1]).max()))
-    Lam, *_ = np.linalg.lstsq(blocks[0], A_cl @ blocks[-1], rcond=None)
-    residual = max(residual, float(np.abs(blocks[0] @ Lam - A_cl @ blocks[-1]).max()))
-    centre_gap = np.asarray(A_cl @ E.center + Wz.center - E.center)
-    beta, *_ = np.linalg.lstsq(GE, centre_gap, rcond=None)
-    residual = max(residual, float(np.abs(GE @ beta - centre_gap).max()))
-    rows = np.ones(GE.shape[1])
-    rows[:k] = np.abs(Lam).sum(axis=1) + 1.0 / scale
-    rows += np.abs(beta)
-    margin = 1.0 - float(rows.max())
-    # least squares and products only (no LP): round-off of a few hundred ulps of the data
-    tol = 1e-12 * GE.shape[1]
-    ok = residual <= 1e-9 * max(1.0, float(np.abs(GE).max())) and margin >= -tol
-    return Check(name, ok, margin, f"zonotope containment certificate, {GE.shape[1]} generators, residual "
-                                   f"{residual:.1e}", tol)
+    G2 = np.asarray(E.generators, dtype=np.float64)
+    n, q = G2.shape
+    size = max(float(np.abs(G2).max(initial=0.0)), np.finfo(np.float64).tiny)
+    # right-hand side [G1, c1 - c2] of G2 [Gamma, beta] = ..., one column per generator of Z1 and the centre
+    M = np.column_stack([A_cl @ G2, np.asarray(Wz.generators), A_cl @ E.center + Wz.center - E.center]) / size
+    cols = M.shape[1]
+    # unknowns Y = [Gamma, beta] (q x cols) by rows as y+ - y- (y+, y- >= 0), then t: G2 Y = M, |Y| 1 <= t
+    G = sp.kron(sp.csr_array(G2 / size), sp.eye_array(cols), format="csr")
+    R = sp.kron(sp.eye_array(q), sp.csr_array(np.ones((1, cols))), format="csr")
+    A_eq = sp.hstack([G, -G, sp.csr_array((n * cols, 1))], format="csr")
+    A_ub = sp.hstack([R, R, sp.csr_array(-np.ones((q, 1)))], format="csr")
+    nv = 2 * q * cols
+    cost = np.zeros(nv + 1)
+    cost[-1] = 1.0
+    lo = np.concatenate([np.zeros(nv), [-np.inf]])
+    res = solve_lp(cost, A_ub, np.zeros(q), (lo, np.inf), A_eq, M.reshape(-1))
+    if res.status is not Status.OPTIMAL:
+        return Check(name, False, float("-inf"), f"zonotope containment LP over {q} generators: "
+                                                 f"{res.status.name}", 0.0)
+    Y = (res.x[:q * cols] - res.x[q * cols:nv]).reshape(q, cols)
+    t = float(np.abs(Y).sum(axis=1).max(initial=0.0))
+    residual = float(np.abs(G2 @ Y / size - M).max(initial=0.0))
+    margin = 1.0 - t
+    # an LP value compared with 1 and equality rows of order 1: HiGHS's feasibility tolerance, relative
+    tol = CERTIFICATE_RTOL * (1.0 + t)
+    ok = residual <= tol and margin >= -tol
+    return Check(name, ok, margin, f"zonotope containment LP, {q} generators, residual {residual:.1e}", tol)
