@@ -8,7 +8,7 @@ import pytest
 from scipy.stats import beta, norm
 
 import recede as rc
-from recede.errors import DimensionError, InvalidParameterError
+from recede.errors import DimensionError, InvalidParameterError, UnknownParameterError
 from recede.mpc.stochastic._stochastic import order_statistic
 
 PLANT = rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], dt=1.0)
@@ -254,3 +254,227 @@ def test_sampled_tightening_is_the_kth_order_statistic(samples, risks, conf):
         # the last row holds the largest order statistic over every age
         assert table[ages, i] == pytest.approx(max(np.sort(values[t][:, i])[k - 1] for t in range(ages + 1)),
                                                rel=1e-12, abs=1e-15)
+
+
+# -- the per-step path: predicted means, cost, failure policy, call checks ------------------------------------
+def test_error_horizon_is_the_first_age_where_the_power_has_decayed():
+    from recede.mpc.stochastic._stochastic import error_horizon
+    A = np.array([[0.5, 0.2], [0.0, 0.5]])
+
+    def first(tol, cap):  # brute force: the least t >= 1 with ||A^t||_2 <= tol, else cap
+        return next((t for t in range(1, cap + 1) if np.linalg.norm(np.linalg.matrix_power(A, t), 2) <= tol), cap)
+    for tol in (1e-1, 1e-3, 1e-9):
+        t = first(tol, 1000)
+        assert error_horizon(A, tol, 1000) == t
+        assert error_horizon(A, tol, t) == t  # found at the cap itself
+        assert error_horizon(A, tol, t - 1) == t - 1  # not found: the cap
+        assert error_horizon(A, tol, t + 1) == t
+    assert error_horizon(np.zeros((2, 2)), 1e-9, 10) == 1  # A_K^1 = 0: one step
+    assert error_horizon(np.eye(2), 1e-9, 7) == 7  # never decays
+
+
+def test_order_statistic_at_the_exact_existence_threshold():
+    # 1 - (1 - 1/2)^2 = 3/4 exactly: a quantile exists (the maximum, k = 2) at confidence 3/4, not above it
+    assert order_statistic(2, 0.5, 0.75) == 2
+    assert order_statistic(2, 0.5, 0.75 + 1e-12) == 0
+    assert order_statistic(1, 0.5, 0.5) == 1
+    # k = 1 (the minimum) when risk^M >= confidence: P[Bin(M, 1 - risk) <= 0] = risk^M
+    assert order_statistic(3, 0.9, 0.729) == 1 and order_statistic(3, 0.9, 0.73) == 2
+
+
+def test_sampled_tightening_refuses_too_few_samples_and_takes_the_minimum_for_k_1():
+    from recede.mpc.stochastic._stochastic import sampled_tightening
+    ctrl = smpc()
+    A_K = PLANT.A + PLANT.B @ ctrl.K
+    H = np.array([[0.0, 1.0]])
+    with pytest.raises(InvalidParameterError, match="10 samples cannot give a quantile at risk 0.1"):
+        sampled_tightening(A_K, NOISE, H, np.array([0.1]), 3, 10, 0.99, np.random.default_rng(0))
+    law = _Recording(NOISE)
+    table = sampled_tightening(A_K, law, np.vstack([H, H]), np.array([0.99, 0.5]), 3, 5, 0.9,
+                               np.random.default_rng(1))
+    assert order_statistic(5, 0.99, 0.9) == 1 and order_statistic(5, 0.5, 0.9) > 1
+    e = np.zeros((5, 2))
+    for t in range(3):
+        np.testing.assert_allclose(table[t, 0], (e @ H.T).min(), rtol=1e-12, atol=1e-15)
+        e = e @ A_K.T + law.draws[t]
+    assert np.all(table[:3, 1] >= table[:3, 0])
+
+
+def test_certificate_names_its_checks():
+    cert = smpc().certificate()
+    assert cert.controller == "StochasticMPC" and cert.ok
+    assert [c.name for c in cert.checks] == ["Z_f invariant for A + B K with K Z_f inside U - p_sup",
+                                             "Z_f inside X - q_sup"]
+    assert repr(cert).startswith("RobustCertificate(StochasticMPC: ok")
+
+
+def _mean_law():
+    return rc.Gaussian([0.004, -0.01], NOISE.covariance)
+
+
+def _output_plant():
+    return rc.LinearSystem(PLANT.A, PLANT.B, [[0.0, 1.0]], dt=1.0)  # y = x2 (C is not the identity)
+
+
+def test_predicted_means_follow_the_model_and_the_cost_is_theirs():
+    """Solution.X, .U are the means of x and u under u = v + K (x - z) and w with a non-zero mean: they obey
+    E x+ = A E x + B E u + mean, start at the measured x, and the cost is DESIGN.md's sum over them with the
+    DARE solution (terminal="lqr") on the last state; Y = X C'."""
+    from scipy.linalg import solve_discrete_are
+    law, plant, N = _mean_law(), _output_plant(), 6
+    ctrl = rc.StochasticMPC(plant, law, N, risk=RISK, weights=WEIGHTS,
+                            constraints=rc.Constraints(u=(-1.0, 1.0), y=(-10.0, SPEED)))
+    A, B, C = plant.A, plant.B, plant.C
+    P = solve_discrete_are(A, B, np.eye(2), np.eye(1))
+    rng = np.random.default_rng(4)
+    x = X0.copy()
+    for step in range(4):
+        sol = ctrl.solve(x)
+        assert sol.ok and sol.X.shape == (N + 1, 2) and sol.U.shape == (N, 1) and sol.Y.shape == (N + 1, 1)
+        np.testing.assert_allclose(sol.X[0], x, atol=1e-12)
+        for k in range(N):
+            np.testing.assert_allclose(sol.X[k + 1], A @ sol.X[k] + B @ sol.U[k] + law.mean, atol=1e-10)
+        np.testing.assert_allclose(sol.Y, sol.X @ C.T, atol=1e-12)
+        np.testing.assert_allclose(sol.u, sol.U[0], atol=1e-12)  # e_0 = x - z_0 enters u and its mean alike
+        J = sum(sol.X[k] @ sol.X[k] + sol.U[k] @ sol.U[k] for k in range(N)) + sol.X[N] @ P @ sol.X[N]
+        np.testing.assert_allclose(sol.cost, J, rtol=1e-9)
+        assert isinstance(sol.iterations, int) and sol.iterations >= 0 and sol.solve_time > 0.0
+        assert isinstance(sol.active_set, tuple) and isinstance(sol.message, str) and sol.cause is None
+        assert ctrl._track.age == step + 1  # the error age: time since the first call
+        x = A @ x + B @ sol.u + law.sample(rng, 1)[0]
+    # the nominal state carried to the next step is the plan's z_1, rolled out from z_0 with v_0
+    Z = ctrl._track.Z
+    np.testing.assert_allclose(ctrl._track.nominal, A @ Z[0] + B @ ctrl._track.V[0], atol=1e-12)
+    for k in range(N):
+        np.testing.assert_allclose(Z[k + 1], A @ Z[k] + B @ ctrl._track.V[k], atol=1e-12)
+
+
+class _Failing:
+    """The controller's backend, reporting INFEASIBLE while ``failing`` is set (a solver that gives up)."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.failing = inner, inner.name, False
+
+    def solve(self, theta, active=True):
+        res = self.inner.solve(theta, active)
+        if not self.failing:
+            return res
+        return res._replace(z=np.full_like(res.z, np.nan), status=rc.Status.INFEASIBLE, message="forced failure",
+                            active=())
+
+
+def _failing(ctrl):
+    backend = _Failing(ctrl._backend)
+    object.__setattr__(ctrl, "_backend", backend)
+    return backend
+
+
+def test_fallback_replays_the_plan_with_its_feedback_and_then_k_z():
+    """After one optimal solve, failed solves apply v_j + K (x - z_j) of that plan, j = 1, 2, ..., continued by
+    z_j = (A + B K)^(j - N) z_N, v_j = K z_j beyond the horizon; ctrl(x) applies the same moves. The nominal
+    state and error age advance by one each step, and the next optimal solve starts from that nominal state."""
+    N = 3
+    ctrl, twin = smpc(horizon=N, on_failure="fallback"), smpc(horizon=N, on_failure="fallback")
+    A, B, K = PLANT.A, PLANT.B, ctrl.K
+    A_K = A + B @ K
+    x0 = np.array([-1.0, 0.2])  # feasible with the short horizon
+    first = ctrl.solve(x0)
+    assert first.ok
+    np.testing.assert_allclose(twin(x0), first.u, atol=1e-12)
+    Zp, Vp = first.X.copy(), first.U.copy()  # zero-mean noise, z_0 = x: the means are the nominal plan
+    backend, twin_backend = _failing(ctrl), _failing(twin)
+    backend.failing = twin_backend.failing = True
+    rng = np.random.default_rng(8)
+    x, u = x0, first.u
+    for j in range(1, N + 3):
+        x = A @ x + B @ u + NOISE.sample(rng, 1)[0]
+        z = Zp[j] if j <= N else np.linalg.matrix_power(A_K, j - N) @ Zp[N]
+        v = Vp[j] if j < N else K @ z
+        sol = ctrl.solve(x)
+        assert sol.status is rc.Status.FALLBACK and sol.cause is rc.Status.INFEASIBLE and np.isnan(sol.cost)
+        assert sol.message == f"forced failure; applied step {j} of the last optimal plan with its feedback"
+        np.testing.assert_allclose(sol.u, v + K @ (x - z), atol=1e-10)
+        np.testing.assert_allclose(twin(x), sol.u, atol=1e-10)
+        # the prediction: from x, the plan's steps j..j+N with their feedback (means of x and u)
+        assert sol.X.shape == (N + 1, 2) and sol.U.shape == (N, 1)
+        np.testing.assert_allclose(sol.X[0], x, atol=1e-12)
+        np.testing.assert_allclose(sol.U[0], sol.u, atol=1e-10)
+        for k in range(N):
+            np.testing.assert_allclose(sol.X[k + 1], A @ sol.X[k] + B @ sol.U[k], atol=1e-10)
+        np.testing.assert_allclose(sol.Y, sol.X, atol=1e-12)
+        assert (sol.active_set, ctrl._track.index, ctrl._track.age) == ((), j, j + 1)
+        np.testing.assert_allclose(ctrl._track.nominal, A @ z + B @ v, atol=1e-10)
+        u = sol.u
+    nominal = ctrl._track.nominal.copy()
+    backend.failing = False
+    again = ctrl.solve(A @ x + B @ u)
+    assert again.ok and ctrl._track.age == N + 4
+    np.testing.assert_allclose(ctrl._track.Z[0], nominal, atol=1e-12)
+
+
+def test_failures_without_a_plan_or_with_raise_report_and_raise():
+    far = np.array([40.0, 9.0])  # infeasible at the first call (no plan yet)
+    for policy, note in (("raise", ""), ("fallback", "; no earlier plan to fall back on")):
+        ctrl = smpc(on_failure=policy)
+        sol = ctrl.solve(far)
+        assert sol.status is rc.Status.INFEASIBLE and sol.cause is None and sol.active_set == ()
+        assert np.isnan(sol.cost) and sol.u.shape == (1,) and np.isnan(sol.u).all()
+        assert sol.U.shape == (8, 1) and np.isnan(sol.U).all()
+        assert sol.X.shape == (9, 2) and np.isnan(sol.X).all() and sol.Y.shape == (9, 2) and np.isnan(sol.Y).all()
+        assert sol.message.endswith(note) and isinstance(sol.iterations, int) and sol.solve_time >= 0.0
+        with pytest.raises(rc.errors.InfeasibleError):
+            ctrl(far)
+    ny1 = rc.StochasticMPC(_output_plant(), NOISE, 4, constraints=rc.Constraints(u=(-1.0, 1.0), y=(-10.0, SPEED)))
+    assert ny1.solve(far).Y.shape == (5, 1)
+    ctrl = smpc()  # on_failure="raise" with a plan: the failure is reported, not replayed
+    ctrl.solve(X0)
+    _failing(ctrl).failing = True
+    sol = ctrl.solve(X0)
+    assert sol.status is rc.Status.INFEASIBLE and sol.message == "forced failure" and np.isnan(sol.u).all()
+    with pytest.raises(rc.errors.InfeasibleError):
+        ctrl(X0)
+
+
+def test_reset_initialization_restarts_the_error_at_the_measured_state():
+    ctrl = smpc(initialization="reset")
+    sol = ctrl.solve(X0)
+    assert ctrl._track.age == 1
+    x1 = PLANT.A @ X0 + PLANT.B @ sol.u + np.array([0.01, -0.03])
+    ctrl.solve(x1)
+    np.testing.assert_allclose(ctrl._track.Z[0], x1, atol=1e-12)  # z_0 = x (age 0) while that QP is feasible
+    assert ctrl._track.age == 1
+    nominal = ctrl._track.nominal.copy()
+    far = ctrl.solve(np.array([40.0, 9.0]))  # z_0 = x is infeasible there: the shifted plan's z_1 instead
+    assert far.ok and ctrl._track.age == 2
+    np.testing.assert_allclose(ctrl._track.Z[0], nominal, atol=1e-12)
+    indirect = smpc()
+    indirect.solve(X0)
+    indirect.solve(x1)
+    assert indirect._track.age == 2  # indirect feedback never resets
+
+
+def test_call_arguments_are_checked_and_named():
+    import re
+    for name in ("StochasticMPC.solve", "StochasticMPC.__call__"):
+        ctrl = smpc()
+        call = ctrl.solve if name.endswith("solve") else ctrl
+        with pytest.raises(InvalidParameterError, match=re.escape(name) + " regulates to the origin"):
+            call(X0, r=[1.0, 0.0])
+        with pytest.raises(InvalidParameterError, match=re.escape(name) + " regulates to the origin"):
+            call(X0, v=[1.0])
+        with pytest.raises(UnknownParameterError, match=re.escape(name) + " got unknown keyword argument"):
+            call(X0, horizon=3)
+        with pytest.raises(DimensionError, match=re.escape(f"u_prev of {name} must have shape (1,)")):
+            call(X0, u_prev=[0.0, 0.0])
+        with pytest.raises(DimensionError, match=re.escape(f"x of {name} must have shape (2,)")):
+            call([1.0, 2.0, 3.0])
+        u = call(X0, u_prev=[0.3])  # accepted and ignored
+        u = u.u if name.endswith("solve") else u
+        np.testing.assert_allclose(u, smpc()(X0), atol=1e-12)
+
+
+def test_repr_states_the_design():
+    text = repr(smpc())
+    assert text.startswith("StochasticMPC(nx=2, nu=1, horizon=8, risk=(0.1, 0.1), initialization='indirect', "
+                           "method='gaussian'; QP: 8 variables, ")
+    assert text.endswith(" rows)")
