@@ -287,7 +287,9 @@ def _mpi_by_vertices(A: FloatArray, H: FloatArray, h: FloatArray, h_W: SupportFu
             if not new.any():
                 RA, Rb = S.rows()
                 keep = S.facets()
-                return Polytope._irredundant(RA[keep], Rb[keep], S.vertices)
+                tight = getattr(S, "T", None)
+                return Polytope._irredundant(RA[keep], Rb[keep], S.vertices,
+                                             None if tight is None else tight[:, keep])
             S.add(rows[new], offsets[new])
     except Degenerate:
         return None

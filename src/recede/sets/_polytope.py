@@ -132,16 +132,20 @@ class Polytope:
         return Polytope(*ops.empty_hrep(dim))
 
     @classmethod
-    def _irredundant(cls, A: FloatArray, b: FloatArray, vertices: FloatArray | None = None) -> Polytope:
+    def _irredundant(cls, A: FloatArray, b: FloatArray, vertices: FloatArray | None = None,
+                     tight: Any = None) -> Polytope:
         """A Polytope whose rows the caller knows to be irredundant, finite and of unit norm.
 
         It is its own ``minimal()`` (at the default tolerance); with ``vertices`` (the caller
-        computed them exactly) it is also known to be nonempty and bounded.
+        computed them exactly) it is also known to be nonempty and bounded, and ``tight`` (vertices x
+        rows, boolean) is their incidence with the rows.
         """
         P = cls(A, b)
         P._cache[f"minimal{1e-9}"] = P
         if vertices is not None:
             P._cache.update(vertices=_frozen(vertices), empty=False, bounded=True, ready=True)
+            if tight is not None:
+                P._cache["enumeration"] = (P._A, P._b, tight)
         return P
 
     # ------------------------------------------------------------------ attributes
@@ -298,10 +302,14 @@ class Polytope:
                 f"this set has dim={self.dim}.")
 
     def vertices(self) -> FloatArray:
-        """The vertices, one per row (Qhull ``HalfspaceIntersection`` from the Chebyshev centre).
+        """The vertices, one per row.
 
-        Lower-dimensional sets are first reduced to their affine hull (implicit equalities found
-        by LPs), so their vertices are exact too. An empty set gives shape ``(0, dim)``.
+        Qhull's halfspace intersection about the Chebyshev centre proposes them; each is then solved
+        again from its own rows and the whole set is checked (feasibility, rank, every edge of every
+        simple vertex leads to a vertex found), with Qhull's joggle and an exhaustive search as
+        fallbacks (``recede.sets._enumeration``). Lower-dimensional sets are first reduced to their
+        affine hull (implicit equalities found by LPs), so their vertices are exact too. An empty set
+        gives shape ``(0, dim)``.
 
         Raises
         ------
@@ -309,6 +317,8 @@ class Polytope:
             If the set is unbounded.
         DimensionError
             If ``dim > 10``.
+        SolverError
+            If no enumeration route passes the checks (a numerically degenerate set).
         """
         cached = self._cache.get("vertices")
         if cached is None:
@@ -319,17 +329,20 @@ class Polytope:
                 raise InvalidParameterError(
                     f"{self!r} is unbounded: it has no vertex representation; intersect it with a Box first.")
             else:
-                cached = ops.vertices(self._A, self._b)
+                cached, found = ops.enumerate_set(self._A, self._b)
+                if found is not None:
+                    self._cache["enumeration"] = found
             cached = _frozen(cached)
             self._cache["vertices"] = cached
         verts: FloatArray = cached
         return verts
 
     def volume(self) -> float:
-        """The ``dim``-dimensional volume: Qhull volume of the vertices (``dim <= 10``).
+        """The ``dim``-dimensional volume, from the verified vertices (``dim <= 10``).
 
-        0 for empty and lower-dimensional sets; ``inf`` for unbounded nonempty sets with an
-        interior; in 1-D the length.
+        Up to 4-D, Qhull's ConvexHull volume of the vertices; from 5-D, or when Qhull fails, an exact
+        pulling decomposition over the faces (``recede.sets._volume``). 0 for empty and
+        lower-dimensional sets; ``inf`` for unbounded nonempty sets with an interior; in 1-D the length.
         """
         if self.is_empty():
             return 0.0
@@ -338,12 +351,23 @@ class Polytope:
         verts = self.vertices()
         if self.dim == 1:
             return float(np.ptp(verts[:, 0])) if verts.shape[0] else 0.0
-        red = ops.affine_reduction(self._A, self._b)
-        if red is None or red[1].shape[1] < self.dim or verts.shape[0] <= self.dim:
-            return 0.0
-        from scipy.spatial import ConvexHull
+        found = self._cache.get("enumeration")
+        if found is None:  # lower-dimensional, or vertices handed over without their incidence
+            red = ops.affine_reduction(self._A, self._b)
+            if red is None or red[1].shape[1] < self.dim or verts.shape[0] <= self.dim:
+                return 0.0
+            found = ops.incidence(red[2], red[3], verts)
+            self._cache["enumeration"] = found
+        from ._volume import polytope_volume
 
-        return float(ConvexHull(verts).volume)
+        if self.dim <= 4:
+            from scipy.spatial import ConvexHull, QhullError
+
+            try:
+                return float(ConvexHull(verts).volume)
+            except QhullError:
+                pass
+        return polytope_volume(verts, *found)
 
     # ------------------------------------------------------------------ set algebra
     def __and__(self, other: Any) -> Polytope:

@@ -7,19 +7,27 @@ vertex and facet enumeration through SciPy's Qhull.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+from scipy.spatial import ConvexHull, QhullError
 
 from ..errors import SolverError
 from ..qp import LinearProgram, Status
 from ..qp._lp import shared_program
+from ._enumeration import facet_enumeration, facet_mask, tight_matrix, vertex_enumeration
+from ._tolerance import GEOMETRY_TOL
 
 FloatArray = NDArray[np.float64]
+#: ``(A_unit, b_unit, tight)``: the rows of a full-dimensional set and which are tight at each vertex.
+Enumerated = tuple[FloatArray, FloatArray, Any]
 
 __all__: list[str] = []
 
 TOL = 1e-9
+#: Up to this dimension conv(V) is Qhull's ConvexHull as it comes; above, ``facet_enumeration`` (checked).
+QHULL_HULL_DIM = 3
 
 
 class EmptySetError(Exception):
@@ -183,11 +191,10 @@ def minimal(A: FloatArray, b: FloatArray, tol: float = TOL) -> tuple[FloatArray,
 
 
 def _facets_by_vertices(A: FloatArray, b: FloatArray, tol: float) -> NDArray[np.bool_] | None:
-    """Facet rows of a bounded full-dimensional set from its Qhull vertices; None if not applicable.
+    """Facet rows of a bounded full-dimensional set from its verified vertices; None if not applicable.
 
-    A row is kept when it is tight (to ``tol``) at ``dim`` affinely independent vertices: it
-    supports a facet. Rows tight at fewer vertices are redundant (they touch a face of lower
-    dimension or nothing); near-ties keep the row, which never changes the set.
+    A row is kept when it is tight at ``dim`` affinely independent vertices: it supports a facet. Rows
+    tight at fewer vertices are redundant (they touch a face of lower dimension or nothing).
     """
     dim = A.shape[1]
     vals = support(A, b, np.vstack([np.eye(dim), -np.eye(dim)]))
@@ -201,33 +208,10 @@ def _facets_by_vertices(A: FloatArray, b: FloatArray, tol: float) -> NDArray[np.
     if radius <= 1e-6 * scale:
         return None
     try:
-        verts = HalfspaceIntersection(np.column_stack([A, -b]), centre).intersections
-    except QhullError:
+        found = vertex_enumeration(A, b, centre)
+    except SolverError:
         return None
-    return facet_mask(A, b, verts, tol, scale)
-
-
-def facet_mask(A: FloatArray, b: FloatArray, verts: FloatArray, tol: float,
-               scale: float | None = None) -> NDArray[np.bool_]:
-    """Rows of a bounded full-dimensional set that are tight at ``dim`` affinely independent vertices.
-
-    ``verts`` are the set's vertices; ``scale`` its size (default the largest vertex coordinate).
-    Near-ties keep the row, which never changes the set.
-    """
-    dim = A.shape[1]
-    if scale is None:
-        scale = max(1.0, float(np.max(np.abs(verts), initial=0.0)))
-    slack = b[:, None] - A @ verts.T
-    tight = np.abs(slack) <= max(tol, 1e-9) * scale * 10
-    keep = np.zeros(A.shape[0], dtype=bool)
-    for i in np.flatnonzero(tight.sum(axis=1) >= dim):
-        pts = verts[tight[i]]
-        rel = pts[1:] - pts[0]
-        if dim == 2:
-            keep[i] = float(np.max(np.abs(rel))) > 1e-9 * scale
-        else:
-            keep[i] = np.linalg.matrix_rank(rel, tol=1e-9 * scale) >= dim - 1
-    return keep
+    return facet_mask(A, b, found.vertices, found.tight)
 
 
 def affine_reduction(A: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray,
@@ -286,25 +270,38 @@ def _interval(A: FloatArray, b: FloatArray) -> tuple[float, float]:
 
 def vertices(A: FloatArray, b: FloatArray) -> FloatArray:
     """Vertices of a nonempty bounded set (the caller checks both), one per row."""
+    return enumerate_set(A, b)[0]
+
+
+def enumerate_set(A: FloatArray, b: FloatArray) -> tuple[FloatArray, Enumerated | None]:
+    """Vertices of a nonempty bounded set and, when it is full-dimensional, ``(A_unit, b_unit, tight)``.
+
+    Lower-dimensional sets are first written in their affine hull (``affine_reduction``), so their
+    vertices are exact too; the incidence is then not returned (None).
+    """
     n = A.shape[1]
     red = affine_reduction(A, b)
     if red is None:
-        return np.zeros((0, n))
+        return np.zeros((0, n)), None
     x0, N, Ar, br, centre = red
     r = N.shape[1]
     if r == 0:
-        return x0[None, :]
+        return x0[None, :], None
     if r == 1:
         lo, hi = _interval(Ar, br)
         z = np.array([[lo], [hi]]) if hi - lo > TOL * scale_of(br) else np.array([[0.5 * (lo + hi)]])
-        return x0 + z @ N.T
-    try:
-        hs = HalfspaceIntersection(np.column_stack([Ar, -br]), centre)
-        pts = hs.intersections
-        hull = ConvexHull(pts)
-    except QhullError as exc:
-        raise SolverError(f"Qhull failed to enumerate the vertices: {exc}") from exc
-    return x0 + pts[np.sort(hull.vertices)] @ N.T
+        return x0 + z @ N.T, None
+    found = vertex_enumeration(Ar, br, centre)
+    V = x0 + found.vertices @ N.T
+    if r < n:
+        return V, None
+    return V, (Ar, br - Ar @ x0, found.tight)
+
+
+def incidence(A: FloatArray, b: FloatArray, V: FloatArray) -> Enumerated:
+    """``(A, b, tight)``: which rows of a full-dimensional set (unit rows) are tight at the vertices V."""
+    size = max(float(np.max(np.abs(V), initial=0.0)), float(np.max(np.abs(b), initial=0.0)), 1e-300)
+    return A, b, tight_matrix(A, b, V, GEOMETRY_TOL * size * 10)[0]
 
 
 def hull_hrep(V: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -324,7 +321,7 @@ def hull_hrep(V: FloatArray) -> tuple[FloatArray, FloatArray]:
         G, g = np.zeros((0, 0)), np.zeros(0)
     elif r == 1:
         G, g = np.array([[1.0], [-1.0]]), np.array([Z[:, 0].max(), -Z[:, 0].min()])
-    else:
+    elif r <= QHULL_HULL_DIM:
         try:
             hull = ConvexHull(Z)
         except QhullError as exc:
@@ -333,6 +330,8 @@ def hull_hrep(V: FloatArray) -> tuple[FloatArray, FloatArray]:
         key = np.round(np.column_stack([G, g]) / scale, 10)
         _, idx = np.unique(key, axis=0, return_index=True)
         G, g = G[np.sort(idx)], g[np.sort(idx)]
+    else:  # 4-D and up: Qhull's merged facets are proposals, refitted and checked (``_enumeration``)
+        G, g, _ = facet_enumeration(Z)
     A_out = G @ basis.T if r else np.zeros((0, n))
     b_out = g + A_out @ c
     if comp.shape[1]:

@@ -7,11 +7,13 @@ product (``max_v a' v``) instead of one LP per row, and adding rows is exact:
 Polygon     2-D. Vertices in counter-clockwise order and, for each edge, the row that defines it.
             A row is added by clipping; each new vertex is solved from its two defining rows
             (a 2x2 system), so no error accumulates over many clips. No LP at all.
-QhullSet    3-D and 4-D. Vertices by Qhull's halfspace intersection from an interior point (the
-            origin when it is well inside, else the Chebyshev centre by one LP, recomputed only when
+QhullSet    3-D to 8-D. Verified vertices (``_enumeration.vertex_enumeration``: Qhull's halfspace
+            intersection, each vertex re-solved from its rows, the set checked) about an interior point
+            (the origin when it is well inside, else the Chebyshev centre by one LP, recomputed only when
             new rows come close to it), rebuilt when rows cut a vertex off.
 vertex_set  the right one of the two for ``{x : A x <= b}``, or None when the fast route does not
-            apply (dimension 1 or above 4, unbounded, lower-dimensional): callers then use LPs.
+            apply (dimension 1 or above 8, unbounded, lower-dimensional, numerically degenerate):
+            callers then use LPs.
 
 Both raise ``EmptySetError`` when a row empties the set and ``Degenerate`` when the set becomes
 lower-dimensional (the callers fall back to LPs from the start, which handle that case).
@@ -24,17 +26,21 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import HalfspaceIntersection, QhullError
+from scipy.sparse import csr_matrix
+from scipy.sparse import hstack as sparse_hstack
 
+from ..errors import SolverError
 from . import _polytope_ops as ops
+from ._enumeration import facet_mask, vertex_enumeration
 from ._polytope_ops import EmptySetError
+from ._tolerance import GEOMETRY_TOL
 
 FloatArray = NDArray[np.float64]
 
 __all__: list[str] = []
 
 #: Largest dimension for which the vertex route is used (Qhull cost and vertex counts grow fast).
-MAX_VERTEX_ROUTE_DIM = 4
+MAX_VERTEX_ROUTE_DIM = 8
 _BOX = 1e6  # 2-D clipping starts from the square |x|_inf <= _BOX * max(1, |b|_inf)
 
 
@@ -150,15 +156,16 @@ class Polygon:
 
 
 class QhullSet:
-    """A bounded full-dimensional polytope in 3-D or 4-D with its vertices (Qhull).
+    """A bounded full-dimensional polytope in 3-D to 8-D with its verified vertices and incidence.
 
-    The interior point Qhull needs is the origin when it is well inside (the usual case for
-    invariant sets), else the Chebyshev centre (one LP). The facet rows are the halfspaces whose
-    dual points are vertices of Qhull's dual hull (the others are redundant or touch the set only
-    in a lower-dimensional face).
+    The vertices come from :func:`._enumeration.vertex_enumeration` (Qhull's halfspace intersection,
+    each vertex re-solved from its rows and the set checked). The interior point it needs is the origin
+    when it is well inside (the usual case for invariant sets), else the Chebyshev centre (one LP),
+    recomputed only when new rows come close to it. The facet rows are those tight at ``dim`` affinely
+    independent vertices.
     """
 
-    __slots__ = ("A", "b", "V", "centre", "margin", "_hull")
+    __slots__ = ("A", "b", "V", "T", "centre", "margin")
 
     def __init__(self, A: FloatArray, b: FloatArray) -> None:
         self.A, self.b = A, b
@@ -184,33 +191,29 @@ class QhullSet:
 
     def _rebuild(self) -> None:
         try:
-            hs = HalfspaceIntersection(np.column_stack([self.A, -self.b]), self.centre)
-        except QhullError as exc:
+            found = vertex_enumeration(self.A, self.b, self.centre)
+        except SolverError as exc:  # unbounded, or numerically degenerate: the LP route decides
             raise Degenerate from exc
-        if not np.all(hs.dual_equations[:, -1] < 0):  # origin not inside the dual hull: unbounded
-            raise Degenerate
-        V = hs.intersections
-        if not np.all(np.isfinite(V)):
-            raise Degenerate
-        self.V = V
-        self._hull = hs
+        self.V, self.T = found.vertices, found.tight
 
     def add(self, A: FloatArray, b: FloatArray) -> None:
         """Intersect with ``{x : A x <= b}`` (unit rows)."""
         if A.shape[0] == 0:
             return
         self.A, self.b = np.vstack([self.A, A]), np.concatenate([self.b, b])
-        if np.all(self.V @ A.T <= b + 1e-12 * max(1.0, float(np.max(np.abs(self.V))))):
-            return  # no vertex cut off: the rows are redundant, the vertices and facets stay
+        slack = b[None, :] - self.V @ A.T
+        size = float(np.max(np.abs(self.V)))
+        if float(slack.min()) >= -GEOMETRY_TOL * size:
+            # no vertex cut off: the rows are redundant, the vertices stay (the incidence grows)
+            self.T = sparse_hstack([self.T, csr_matrix(slack <= GEOMETRY_TOL * size)], format="csr")
+            return
         if np.any(b - A @ self.centre < self.margin):  # the centre comes close to a new row: re-centre
             self._centre()
         self._rebuild()
 
     def facets(self) -> NDArray[np.intp]:
-        """Indices of the facet-defining rows (in the order the rows were given): the halfspaces at the
-        vertices of the dual hull. Qhull may merge coplanar dual facets, so the facet index lists are
-        ragged (SciPy's ``dual_vertices`` cannot stack them), hence this union."""
-        return np.unique(np.concatenate([np.asarray(f, dtype=np.intp) for f in self._hull.dual_facets]))
+        """Indices of the facet-defining rows (in the order the rows were given)."""
+        return np.flatnonzero(facet_mask(self.A, self.b, self.V, self.T))
 
     def rows(self) -> tuple[FloatArray, FloatArray]:
         return self.A, self.b
