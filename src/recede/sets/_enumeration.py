@@ -30,10 +30,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from itertools import combinations
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse import coo_matrix, csr_matrix, issparse
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import HalfspaceIntersection, QhullError, cKDTree
 
@@ -52,6 +53,7 @@ MAX_JOGGLE_POINTS = 3000
 _ILL = 1e10  # condition number above which a vertex's defining rows are numerically dependent
 _WALK_COND = 1e8  # the edges of vertices whose rows are worse conditioned than this are not walked
 _CHUNK = 4_000_000  # entries of a slack block computed at once
+_DENSE = 4_000_000  # incidence matrices up to this many entries are dense
 _MAX_EDGE_SUBSETS = 64  # degenerate vertices with more (n-1)-subsets of tight rows are matched by incidence
 _FULL_CHECK = 50_000_000  # vertex-row pairs up to which every vertex is checked against every row
 
@@ -60,17 +62,51 @@ class EnumerationError(Exception):
     """Internal: a proposal failed its checks (the caller tries the next route)."""
 
 
+#: An incidence matrix (vertices x rows, True where the row is tight): a dense boolean array when it has
+#: at most ``_DENSE`` entries, else a ``scipy.sparse.csr_matrix`` (large sets in low dimension).
+Incidence = Any
+
+
 @dataclass(frozen=True, slots=True)
 class Enumeration:
-    """Vertices of ``{x : A x <= b}`` and the sparse incidence ``tight[k, i]``: row i is tight at vertex k."""
+    """Vertices of ``{x : A x <= b}`` and the incidence ``tight[k, i]``: row i is tight at vertex k."""
 
     vertices: FloatArray
-    tight: csr_matrix
+    tight: Incidence
     route: str
 
 
-def tight_matrix(A: FloatArray, s: FloatArray, V: FloatArray, tol: float) -> tuple[csr_matrix, FloatArray]:
-    """``(T, least)``: ``T[k, i]`` when ``s_i - a_i' v_k <= tol`` (sparse), and each vertex's least slack."""
+def incidence_from_pairs(k: int, m: int, r: NDArray[np.intp], c: NDArray[np.intp]) -> Incidence:
+    """The k x m incidence with True at the pairs ``(r[j], c[j])``."""
+    if k * m <= _DENSE:
+        T = np.zeros((k, m), dtype=bool)
+        T[r, c] = True
+        return T
+    S = csr_matrix((np.ones(r.size, dtype=bool), (r, c)), shape=(k, m))
+    S.sum_duplicates()
+    S.data[:] = True
+    return S
+
+
+def counts_of(T: Incidence) -> NDArray[np.intp]:
+    """Tight rows per vertex."""
+    return np.diff(T.indptr) if issparse(T) else T.sum(axis=1)
+
+
+def rows_of(T: Incidence, vs: NDArray[np.intp], t: int) -> NDArray[np.intp]:
+    """The t tight rows (sorted) of each vertex in ``vs`` (each must have exactly t)."""
+    if issparse(T):
+        return np.asarray(T.indices[T.indptr[vs][:, None] + np.arange(t)], dtype=np.intp)
+    return np.nonzero(T[vs])[1].reshape(-1, t)
+
+
+def dense_rows(T: Incidence, vs: NDArray[np.intp]) -> BoolArray:
+    """The incidence rows of the vertices ``vs`` as a dense array."""
+    return np.asarray(T[vs].toarray() if issparse(T) else T[vs], dtype=bool)
+
+
+def tight_matrix(A: FloatArray, s: FloatArray, V: FloatArray, tol: float) -> tuple[Incidence, FloatArray]:
+    """``(T, least)``: ``T[k, i]`` when ``s_i - a_i' v_k <= tol``, and each vertex's least slack."""
     k, m = V.shape[0], A.shape[0]
     step = max(1, _CHUNK // max(m, 1))
     least = np.empty(k)
@@ -82,8 +118,7 @@ def tight_matrix(A: FloatArray, s: FloatArray, V: FloatArray, tol: float) -> tup
         rows.append(r + start)
         cols.append(c)
     r, c = (np.concatenate(rows), np.concatenate(cols)) if rows else (np.zeros(0, int), np.zeros(0, int))
-    T = csr_matrix((np.ones(r.size, dtype=bool), (r, c)), shape=(k, m))
-    return T, least
+    return incidence_from_pairs(k, m, r, c), least
 
 
 def vertex_enumeration(A: FloatArray, b: FloatArray, centre: FloatArray) -> Enumeration:
@@ -98,8 +133,9 @@ def vertex_enumeration(A: FloatArray, b: FloatArray, centre: FloatArray) -> Enum
         raise SolverError("vertex enumeration needs a point strictly inside the set.")
     keep = _distinct_rows(A_all, s_all)
     V, T, route = _enumerate(A_all[keep], s_all[keep])
-    T = T.tocoo()
-    T = csr_matrix((T.data, (T.row, keep[T.col])), shape=(V.shape[0], A_all.shape[0]))
+    if keep.size < A_all.shape[0]:
+        r, c = (T.tocoo().row, T.tocoo().col) if issparse(T) else np.nonzero(T)
+        T = incidence_from_pairs(V.shape[0], A_all.shape[0], r, keep[c])
     return Enumeration(V + centre, T, route)
 
 
@@ -112,8 +148,8 @@ def _distinct_rows(A: FloatArray, s: FloatArray) -> NDArray[np.intp]:
     everything = np.arange(A.shape[0])
     if A.shape[0] <= 1:
         return everything
-    label = _clusters(A, 1.0 / _ILL)
-    if label is None:
+    label, first = group_rows(np.round(A * _ILL))    # a grid of 1 / _ILL (pairs split by it stay: harmless)
+    if first.size == A.shape[0]:
         return everything
     order = np.lexsort((s, label))                  # within each group, the smallest offset first
     _, first = np.unique(label[order], return_index=True)
@@ -130,12 +166,16 @@ def _clusters(P: FloatArray, radius: float) -> NDArray[np.intp] | None:
     return label
 
 
-def _enumerate(A: FloatArray, s: FloatArray) -> tuple[FloatArray, csr_matrix, str]:
+def _enumerate(A: FloatArray, s: FloatArray) -> tuple[FloatArray, Incidence, str]:
     """Vertices of ``{x : A x <= s}`` (origin inside, distinct unit rows): the routes in turn."""
     n = A.shape[1]
     routes: list[tuple[str, str | None]] = [("qhull", None)]
     if A.shape[0] <= MAX_JOGGLE_POINTS:
-        routes.append(("qhull-joggled", "QJ"))
+        # from 5-D Qhull's default pre-merging ("Qx") is slow and is where its answers went wrong; the joggled
+        # hull is simplicial and, polished and checked, exact. Up to 4-D the default comes first (joggling
+        # a very degenerate set, a cross-polytope say, multiplies the candidates).
+        joggled = ("qhull-joggled", "QJ")
+        routes = [joggled] + routes if n >= 5 else routes + [joggled]
     failures = []
     for name, options in routes:
         try:
@@ -166,7 +206,7 @@ def _size(s: FloatArray, V: FloatArray) -> float:
 
 
 def polish(A: FloatArray, s: FloatArray, X: FloatArray,
-           facets: list[list[int]]) -> tuple[FloatArray, csr_matrix, BoolArray]:
+           facets: list[list[int]]) -> tuple[FloatArray, Incidence, BoolArray]:
     """Re-solve each candidate from its defining rows and merge duplicates: ``(V, T, moved)``.
 
     ``{x : A x <= s}`` with the origin inside; ``X`` are Qhull's candidates, ``facets[k]`` the rows whose
@@ -181,18 +221,33 @@ def polish(A: FloatArray, s: FloatArray, X: FloatArray,
     if k == 0:
         raise EnumerationError("no candidate vertex")
     V = np.empty((k, n))
-    sizes = np.fromiter((len(f) for f in facets), dtype=np.intp, count=k)
+    try:                                              # every dual facet simplicial: one (k, n) array
+        square = np.array(facets, dtype=np.intp)
+        uniform = square.ndim == 2 and square.shape[1] == n
+    except ValueError:
+        uniform = False
+    sizes = np.full(k, n, dtype=np.intp) if uniform else np.fromiter((len(f) for f in facets), dtype=np.intp,
+                                                                      count=k)
     if np.any(sizes < n):
         raise EnumerationError("a candidate vertex has fewer than n defining rows")
     simple = np.flatnonzero(sizes == n)
+    size = max(float(np.max(s)), float(np.max(np.abs(X))))
+    odd_any = False
     if simple.size:
-        rows = np.array([facets[i] for i in simple], dtype=np.intp)
+        rows = square if uniform else np.array([facets[i] for i in simple], dtype=np.intp)
         M = A[rows]
-        U, sv, Wt = np.linalg.svd(M)
-        good = sv > sv[:, :1] / _ILL
-        inv = np.divide(1.0, sv, out=np.zeros_like(sv), where=good)
         r = s[rows] - np.einsum("kij,kj->ki", M, X[simple])
-        V[simple] = X[simple] + np.einsum("kji,kj->ki", Wt, inv * np.einsum("kji,kj->ki", U, r))
+        try:
+            step = np.linalg.solve(M, r[..., None])[..., 0]
+            odd = np.flatnonzero(~np.isfinite(step).all(axis=1) | (np.abs(step).max(axis=1) > 1e-6 * size))
+        except np.linalg.LinAlgError:                  # an exactly singular system: all through the SVD
+            step, odd = np.zeros_like(r), np.arange(simple.size)
+        odd_any = bool(odd.size)
+        if odd.size:  # large corrections come from nearly dependent rows: keep Qhull's estimate along those
+            U, sv, Wt = np.linalg.svd(M[odd])
+            inv = np.divide(1.0, sv, out=np.zeros_like(sv), where=sv > sv[:, :1] / _ILL)
+            step[odd] = np.einsum("kji,kj->ki", Wt, inv * np.einsum("kji,kj->ki", U, r[odd]))
+        V[simple] = X[simple] + step
     for t in np.unique(sizes[sizes != n]):             # merged dual facets, grouped by their size
         group = np.flatnonzero(sizes == t)
         rows = np.array([facets[i] for i in group], dtype=np.intp)
@@ -201,22 +256,37 @@ def polish(A: FloatArray, s: FloatArray, X: FloatArray,
         V[group] = X[group] + np.einsum("kij,kj->ki", np.linalg.pinv(M, rcond=1.0 / _ILL), r)
     size = _size(s, V)
     moved = np.max(np.abs(V - X), axis=1) > GEOMETRY_TOL * size
-    label = _clusters(V, GEOMETRY_TOL * size)
-    if label is None:
-        label = np.arange(k)
-    groups, first, label = np.unique(label, return_index=True, return_inverse=True)
-    order = np.argsort(first)                        # clusters numbered by their first candidate
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    owner = rank[label.reshape(-1)]
-    cols = np.concatenate([np.asarray(f, dtype=np.intp) for f in facets])
-    T = csr_matrix((np.ones(cols.size, dtype=bool), (np.repeat(owner, sizes), cols)),
-                   shape=(groups.size, A.shape[0]))
-    T.sum_duplicates()
-    T.data[:] = True
+    # duplicates (the candidates of one degenerate vertex) agree to rounding once polished exactly: a grid of
+    # GEOMETRY_TOL of the set's size merges them; otherwise (ill-conditioned or merged candidates) clusters
+    if uniform and not odd_any:
+        owner, first = group_rows(np.round(V / (GEOMETRY_TOL * size)))
+    else:
+        clusters = _clusters(V, GEOMETRY_TOL * size)
+        owner, first = group_rows(np.arange(k)[:, None] if clusters is None else clusters[:, None])
+    groups = first
+    cols = square.reshape(-1) if uniform else np.concatenate([np.asarray(f, dtype=np.intp) for f in facets])
+    T = incidence_from_pairs(groups.size, A.shape[0], np.repeat(owner, sizes), cols)
     moved_vertex = np.zeros(groups.size, dtype=bool)
     np.logical_or.at(moved_vertex, owner, moved)
-    return V[np.sort(first)], T, moved_vertex
+    return V[first], T, moved_vertex
+
+
+def group_rows(Q: NDArray[Any]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``(label, first)``: equal rows of Q share a label; labels count up in order of first appearance,
+    and ``first[g]`` is the first row with label g."""
+    k = Q.shape[0]
+    if k == 0:
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    order = np.lexsort(Q.T[::-1]) if Q.shape[1] > 1 else np.argsort(Q[:, 0], kind="stable")
+    sorted_q = Q[order]
+    new = np.r_[True, np.any(sorted_q[1:] != sorted_q[:-1], axis=1)]
+    sorted_label = np.cumsum(new) - 1
+    heads = np.minimum.reduceat(order, np.flatnonzero(new))        # first row of each group
+    rank = np.empty(heads.size, dtype=np.intp)
+    rank[np.argsort(heads, kind="stable")] = np.arange(heads.size)
+    label = np.empty(k, dtype=np.intp)
+    label[order] = rank[sorted_label]
+    return label, np.sort(heads)
 
 
 def merge_points(V: FloatArray, radius: float) -> FloatArray:
@@ -230,7 +300,7 @@ def merge_points(V: FloatArray, radius: float) -> FloatArray:
     return V[np.sort(first)]
 
 
-def verify(A: FloatArray, s: FloatArray, V: FloatArray, T: csr_matrix, moved: BoolArray) -> None:
+def verify(A: FloatArray, s: FloatArray, V: FloatArray, T: Incidence, moved: BoolArray) -> None:
     """Raise EnumerationError unless V is a feasible vertex set closed under the edge walk.
 
     Feasibility is checked against every row (in blocks) up to ``_FULL_CHECK`` vertex-row pairs, and
@@ -246,7 +316,7 @@ def verify(A: FloatArray, s: FloatArray, V: FloatArray, T: csr_matrix, moved: Bo
         least = least_slack(A, s, V[check])
         if float(least.min()) < -GEOMETRY_TOL * size:
             raise EnumerationError(f"a vertex violates a row by {-float(least.min()):.2e}")
-    if np.any(np.diff(T.indptr) < n):
+    if np.any(counts_of(T) < n):
         raise EnumerationError("a vertex is tight on fewer than n rows")
     _walk(A, s, V, T, size)
 
@@ -260,13 +330,15 @@ def least_slack(A: FloatArray, s: FloatArray, V: FloatArray) -> FloatArray:
     return out
 
 
-def _as_keys(sub: NDArray[np.intp]) -> NDArray[np.void]:
-    """One hashable key per row of an integer array."""
-    sub = np.ascontiguousarray(sub, dtype=np.intp)
+def _as_keys(sub: NDArray[np.intp], m: int) -> NDArray[Any]:
+    """One sortable key per row of an array of row indices below m (an int64 when they fit in one)."""
+    sub = np.ascontiguousarray(sub, dtype=np.int64)
+    if sub.shape[1] * math.log2(max(m, 2)) < 62:
+        return sub @ (np.int64(m) ** np.arange(sub.shape[1], dtype=np.int64))
     return sub.view(np.dtype((np.void, sub.shape[1] * sub.itemsize))).ravel()
 
 
-def _walk(A: FloatArray, s: FloatArray, V: FloatArray, T: csr_matrix, size: float) -> None:
+def _walk(A: FloatArray, s: FloatArray, V: FloatArray, T: Incidence, size: float) -> None:
     """Check that every edge of every (well-conditioned) simple vertex ends at a vertex of V.
 
     An edge of a simple vertex v leaves one of its n tight rows and stays on the other n - 1; its other
@@ -276,43 +348,45 @@ def _walk(A: FloatArray, s: FloatArray, V: FloatArray, T: csr_matrix, size: floa
     followed by a ratio test and their end looked up by distance.
     """
     n = A.shape[1]
-    counts = np.diff(T.indptr)
+    counts = counts_of(T)
     simple = np.flatnonzero(counts == n)
     if simple.size == 0:
         return
-    rows = T.indices[T.indptr[simple][:, None] + np.arange(n)]          # (k, n), sorted
+    rows = rows_of(T, simple, n)                                         # (k, n), sorted
     keep_cols = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.intp)
     edge_rows = rows[:, keep_cols]                                       # (k, n edges, n - 1): edge j leaves row j
-    parts = [_as_keys(edge_rows.reshape(-1, n - 1))]
+    m = A.shape[0]
+    parts = [_as_keys(edge_rows.reshape(-1, n - 1), m)]
     many = []
     for t in np.unique(counts[counts > n]):
         vs = np.flatnonzero(counts == t)
         if math.comb(int(t), n - 1) > _MAX_EDGE_SUBSETS:
             many.append(vs)
             continue
-        deg_rows = T.indices[T.indptr[vs][:, None] + np.arange(t)]
+        deg_rows = rows_of(T, vs, int(t))
         combo = np.array(list(combinations(range(int(t)), n - 1)), dtype=np.intp)
-        parts.append(_as_keys(deg_rows[:, combo].reshape(-1, n - 1)))
+        parts.append(_as_keys(deg_rows[:, combo].reshape(-1, n - 1), m))
     _, inverse, seen = np.unique(np.concatenate(parts), return_inverse=True, return_counts=True)
     lonely = (seen[inverse.reshape(-1)[: simple.size * n]] < 2).reshape(-1, n)
     if not lonely.any():
         return
-    M = A[rows]
-    sv = np.linalg.svd(M, compute_uv=False)
-    lonely &= (sv[:, -1] > sv[:, 0] / _WALK_COND)[:, None]
     vk, ej = np.nonzero(lonely)                                          # indices into simple, edge
+    M = A[rows[vk]]
+    sv = np.linalg.svd(M, compute_uv=False)
+    sharp = sv[:, -1] > sv[:, 0] / _WALK_COND
+    vk, ej, M = vk[sharp], ej[sharp], M[sharp]
     crowded = np.concatenate(many) if many else np.zeros(0, dtype=np.intp)
     if vk.size and crowded.size and crowded.size * A.shape[0] <= _CHUNK:
-        Td = T[crowded].toarray()                                        # ends at a very degenerate vertex?
+        Td = dense_rows(T, crowded)                                      # ends at a very degenerate vertex?
         hit = np.zeros(vk.size, dtype=bool)
         step = max(1, _CHUNK // (crowded.size * (n - 1)))
         for start in range(0, vk.size, step):
             part = edge_rows[vk[start:start + step], ej[start:start + step]]
             hit[start:start + step] = Td[:, part].all(axis=2).any(axis=0)
-        vk, ej = vk[~hit], ej[~hit]
+        vk, ej, M = vk[~hit], ej[~hit], M[~hit]
     if vk.size == 0:
         return
-    D = -np.linalg.inv(M[vk])                                            # column j: leave row j
+    D = -np.linalg.inv(M)                                                # column j: leave row j
     d = D[np.arange(vk.size), :, ej]                                     # (e, n) edge directions
     start_points = V[simple[vk]]
     ends = np.empty((vk.size, n))
@@ -363,21 +437,35 @@ def exhaustive(A: FloatArray, s: FloatArray) -> FloatArray:
     return merge_points(V, GEOMETRY_TOL * _size(s, V))
 
 
-def facet_mask(A: FloatArray, b: FloatArray, V: FloatArray, T: csr_matrix | None = None) -> BoolArray:
-    """Rows tight at ``dim`` affinely independent vertices (the facets) of a bounded full-dimensional set.
+def facet_mask(A: FloatArray, b: FloatArray, V: FloatArray, T: Incidence | None = None) -> BoolArray:
+    """Rows that support a facet of a bounded full-dimensional set, from its vertices and incidence.
 
-    ``T`` is the incidence (computed from V at ``10 GEOMETRY_TOL`` of the set's size if omitted). Of
-    several rows that define the same facet, the first is kept.
+    A row's tight vertices form a face; the facets are the maximal ones (no other row's tight set holds
+    them strictly), or, for many rows, those spanning ``dim - 1`` dimensions. Of several rows that define
+    the same facet, the first is kept. ``T`` is computed from V at ``10 GEOMETRY_TOL`` of the set's size
+    if omitted.
     """
     n = A.shape[1]
     size = max(1e-300, float(np.max(np.abs(V), initial=0.0)), float(np.max(np.abs(b), initial=0.0)))
     if T is None:
         T, _ = tight_matrix(A, b, V, GEOMETRY_TOL * size * 10)
-    C = csr_matrix(T).tocsc()
-    keep = np.zeros(A.shape[0], dtype=bool)
+    m = A.shape[0]
+    if not issparse(T) and m <= 2000:
+        bits = np.packbits(T.T, axis=1)                  # rows x vertex bits
+        sizes = T.sum(axis=0)
+        inside = np.ones((m, m), dtype=bool)             # row a's vertices all tight at row b
+        step = max(1, _CHUNK // max(m * bits.shape[1], 1))
+        for start in range(0, m, step):
+            part = bits[start:start + step, None, :]
+            inside[start:start + step] = ((part & bits[None, :, :]) == part).all(axis=2)
+        strictly = inside & (sizes[:, None] < sizes[None, :])
+        same_earlier = inside & inside.T & np.tri(m, m, -1, dtype=bool)
+        return (sizes >= n) & ~(strictly | same_earlier).any(axis=1)
+    Ccsc = csr_matrix(T).tocsc()
+    keep = np.zeros(m, dtype=bool)
     seen: set[bytes] = set()
-    for i in np.flatnonzero(np.diff(C.indptr) >= n):
-        on = C.indices[C.indptr[i]:C.indptr[i + 1]]
+    for i in np.flatnonzero(np.diff(Ccsc.indptr) >= n):
+        on = Ccsc.indices[Ccsc.indptr[i]:Ccsc.indptr[i + 1]]
         pts = V[on]
         if np.linalg.matrix_rank(pts[1:] - pts[0], tol=GEOMETRY_TOL * size * 10) >= n - 1:
             key = np.sort(on).tobytes()
@@ -407,7 +495,7 @@ def facet_enumeration(V: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray
     A = Y / ny[:, None]
     b = 1.0 / ny + A @ c
     Q = V[keep]
-    on = polar.tight.T.tocsr()                          # on[p, f]: point p lies on facet f
+    on = csr_matrix(polar.tight).T.tocsr()              # on[p, f]: point p lies on facet f
     counts = np.diff(on.indptr)
     extreme = np.zeros(Q.shape[0], dtype=bool)
     for p in np.flatnonzero(counts >= n):

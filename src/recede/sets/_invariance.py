@@ -45,9 +45,11 @@ from ._reachability import (
     support_of,
     support_program,
 )
-from ._vertex_sets import Degenerate, vertex_set
+from ._vertex_sets import Degenerate, Polygon, vertex_set
 
 FloatArray = NDArray[np.float64]
+
+_BATCH = 2  # Gilbert-Tan steps whose new rows are added together in 3-D and up (see _mpi_by_vertices)
 
 __all__ = [
     "pre_set", "maximal_invariant_set", "minimal_invariant_set", "control_invariant_set", "controllable_set",
@@ -274,23 +276,40 @@ def _zero_rows_ok(offsets: FloatArray, norms: FloatArray, tol: float) -> NDArray
 
 def _mpi_by_vertices(A: FloatArray, H: FloatArray, h: FloatArray, h_W: SupportFunction | None, iters: int,
                      tol: float) -> Polytope | None:
-    """Gilbert-Tan with the current set kept by its vertices (2-D to 4-D, bounded X): each redundancy test is
-    ``max_v a' v``. None when the route does not apply (the caller uses LPs); EmptySetError if empty."""
+    """Gilbert-Tan with the current set kept by its vertices (2-D to 8-D, bounded X): each redundancy test is
+    ``max_v a' v``. None when the route does not apply (the caller uses LPs); EmptySetError if empty.
+
+    In 3-D and up, rebuilding the vertices (one Qhull call and its checks) is the cost, so the rows of
+    ``_BATCH`` consecutive steps are tested against the vertices of the set before them and added together:
+    a row that does not cut that larger set does not cut the smaller one either, and a row that no longer
+    cuts once the others are in is only redundant (the facet rows are picked at the end). The iteration
+    stops at the first step none of whose rows cuts the set, which is then the limit.
+    """
     S = vertex_set(H, h)
     if S is None:
         return None
+    batch = 1 if isinstance(S, Polygon) else _BATCH
+    pending_A: list[FloatArray] = []
+    pending_b: list[FloatArray] = []
     try:
         for rows, offsets, norms in _gilbert_tan_rows(A, H, h, h_W, iters):
             live = _zero_rows_ok(offsets, norms, tol)
             vals = np.max(rows @ S.vertices.T, axis=1)
             new = live & (vals > offsets + tol * (1.0 + np.abs(offsets)))
+            if new.any():
+                pending_A.append(rows[new])
+                pending_b.append(offsets[new])
+                if len(pending_A) < batch:
+                    continue
+            if pending_A:
+                S.add(np.vstack(pending_A), np.concatenate(pending_b))
+                pending_A, pending_b = [], []
             if not new.any():
                 RA, Rb = S.rows()
                 keep = S.facets()
                 tight = getattr(S, "T", None)
                 return Polytope._irredundant(RA[keep], Rb[keep], S.vertices,
                                              None if tight is None else tight[:, keep])
-            S.add(rows[new], offsets[new])
     except Degenerate:
         return None
     return None  # not finitely determined within iters: the LP route reports it

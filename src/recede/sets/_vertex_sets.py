@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import csr_matrix
+from scipy.sparse import csr_matrix, issparse
 from scipy.sparse import hstack as sparse_hstack
 
 from ..errors import SolverError
@@ -205,7 +205,9 @@ class QhullSet:
         size = float(np.max(np.abs(self.V)))
         if float(slack.min()) >= -GEOMETRY_TOL * size:
             # no vertex cut off: the rows are redundant, the vertices stay (the incidence grows)
-            self.T = sparse_hstack([self.T, csr_matrix(slack <= GEOMETRY_TOL * size)], format="csr")
+            new = slack <= GEOMETRY_TOL * size
+            self.T = sparse_hstack([self.T, csr_matrix(new)], format="csr") if issparse(self.T) else \
+                np.hstack([self.T, new])
             return
         if np.any(b - A @ self.centre < self.margin):  # the centre comes close to a new row: re-centre
             self._centre()
