@@ -231,13 +231,14 @@ def test_contains_matches_an_independent_lp_and_the_h_representation():
     np.testing.assert_array_equal(got, gauges[keep] < 1)
     np.testing.assert_array_equal(got, [P.contains(x) for x in X[keep]])
     assert 10 < got.sum() < got.size - 10  # both outcomes exercised
-    # boundary points are in, points pushed out along the maximising direction are out
+    # boundary points are in, points pushed out along the maximising direction are out: by 1e-5 here, 14x
+    # the default relative tolerance (1e-7 of Z's size, about 7); a push of 1e-6 is within it now
     for d in unit_directions(rng, 20, 3):
         s = np.where(Z.generators.T @ d >= 0, 1.0, -1.0)
         x = Z.center + Z.generators @ s
         assert x in Z
-        assert not Z.contains(x + 1e-6 * d)
-        assert Z.contains(x + 1e-6 * d, tol=1e-5)
+        assert not Z.contains(x + 1e-5 * d)
+        assert Z.contains(x + 1e-5 * d, tol=1e-5)
 
 
 # --------------------------------------------------------------------------- volume

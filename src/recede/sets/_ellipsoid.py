@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from .._validate import as_float, as_matrix, as_vector, as_weight, check_psd, checked_keywords
 from ..errors import DimensionError, InvalidParameterError
 from ._polytope import Box
+from ._tolerance import check_tol
 
 FloatArray = NDArray[np.float64]
 
@@ -247,29 +248,34 @@ class Ellipsoid:
         return np.sqrt(quad), off
 
     @checked_keywords
-    def contains(self, x: Any, tol: float = 1e-9) -> bool | NDArray[np.bool_]:
-        """True if ``sqrt((x - c)' S^{-1} (x - c)) <= 1 + tol``.
+    def contains(self, x: Any, tol: float | None = None) -> bool | NDArray[np.bool_]:
+        """True if ``sqrt((x - c)' S^{-1} (x - c)) <= 1 + tol``, the tolerance of ``recede.sets``.
 
-        For a degenerate ellipsoid S^{-1} is the pseudo-inverse and ``x - c`` must also lie in
-        ``range(S)`` to within ``tol`` (Euclidean distance).
+        The gauge is already relative to the ellipsoid's size. For a degenerate ellipsoid S^{-1} is the
+        pseudo-inverse and ``x - c`` must also lie in ``range(S)`` to within ``tol * scale`` (Euclidean
+        distance), ``scale`` the larger of the ellipsoid's size (``|c|_inf`` plus its largest semi-axis) and
+        ``|x|_inf``.
 
         Parameters
         ----------
         x : array_like, shape (dim,) or (k, dim)
             One point, or k points as rows (then a boolean array of shape (k,) is returned).
-        tol : float, default 1e-9
-            Relative slack on the gauge (and absolute slack off the range of S).
+        tol : float, optional
+            Relative tolerance, default ``1e-7`` (0: exact).
         """
-        tol_ = as_float(tol, "tol", owner="Ellipsoid.contains", minimum=0.0)
+        tol_ = check_tol(tol, "Ellipsoid.contains")
+        size = float(np.max(np.abs(self._center), initial=0.0)) + float(np.sqrt(np.max(self._eigvals, initial=0.0)))
         if np.ndim(x) == 2:
             pts = as_matrix(x, "x", owner="Ellipsoid.contains", shape=(None, self.dim),
                             labels=("k", "dim"))
             gauge, off = self._gauge(pts - self._center)
-            return (gauge <= 1.0 + tol_) & (off <= tol_)
+            scale = np.maximum(size, np.max(np.abs(pts), axis=1, initial=0.0))
+            return (gauge <= 1.0 + tol_) & (off <= tol_ * scale)
         point = as_vector(x, "x", owner="Ellipsoid.contains", size=self.dim, label="dim",
                           broadcast=False)
         gauge, off = self._gauge((point - self._center)[None, :])
-        return bool(gauge[0] <= 1.0 + tol_ and off[0] <= tol_)
+        scale_1 = max(size, float(np.max(np.abs(point), initial=0.0)))
+        return bool(gauge[0] <= 1.0 + tol_ and off[0] <= tol_ * scale_1)
 
     def __contains__(self, x: Any) -> bool:
         return bool(self.contains(x))

@@ -6,7 +6,7 @@ minimal_invariant_set   epsilon outer approximation of the mRPI (Rakovic et al. 
 control_invariant_set   maximal (robust) control invariant set of x+ = A x + B u (+ w) inside X, u in U
 controllable_set        N-step (robust) controllable set to a target
 disturbance_reachable_sets  E_0 = {0}, E_{k+1} = A_cl E_k + W (in ._reachability)
-is_invariant            LP certificate that A_cl S + W is inside S (and K S inside U)
+is_invariant            LP certificate that A_cl S + W is inside S (and K S inside U), with its margins
 feasible_set            the states where a regulation LinearMPC's QP is feasible
 
 Every LP goes through one reused HiGHS model per set (a :class:`recede.qp.LinearProgram`, see
@@ -45,6 +45,7 @@ from ._reachability import (
     support_of,
     support_program,
 )
+from ._tolerance import check_tol, value_margins
 from ._vertex_sets import Degenerate, Polygon, vertex_set
 
 FloatArray = NDArray[np.float64]
@@ -467,16 +468,23 @@ class InvarianceCertificate:
     Attributes
     ----------
     ok : bool
-        True when every margin is at least ``-tol``.
+        True when every margin is at least ``-tol * scale``.
     margins : ndarray
-        One per checked row: ``b_i - h_S(A_cl' a_i) - h_W(a_i)`` for the rows ``a_i' x <= b_i`` of S, then
-        ``g_j - h_S(K' f_j)`` for the rows ``f_j' u <= g_j`` of U (when U and K are given).
+        One per checked row, in distance units (each row scaled to a unit normal): ``(b_i - h_S(A_cl' a_i)
+        - h_W(a_i)) / |a_i|`` for the rows ``a_i' x <= b_i`` of S, then ``(g_j - h_S(K' f_j)) / |f_j|`` for
+        the rows ``f_j' u <= g_j`` of U (when U and K are given).
     worst : float
         The smallest margin (``inf`` if nothing was checked).
     checked : str
         What was checked, in words.
     tol : float
-        The tolerance used.
+        The relative tolerance used.
+    scale : float
+        The data scale the tolerance multiplies: the largest ``|b_i| / |a_i|`` and support value (per unit
+        normal) of the rows checked.
+    relative_margin : float
+        ``worst / scale``: the margin found, as a fraction of the data's size (``inf`` if nothing was
+        checked; ``worst`` itself when the scale is 0).
     """
 
     ok: bool
@@ -484,15 +492,18 @@ class InvarianceCertificate:
     worst: float
     checked: str
     tol: float
+    scale: float = 0.0
+    relative_margin: float = float("inf")
 
 
 @checked_keywords
 def is_invariant(S: Any, A_cl: Any, W: Any = None, U: Any = None, K: Any = None, *,
-                 tol: float = 1e-9) -> InvarianceCertificate:
+                 tol: float | None = None) -> InvarianceCertificate:
     """Check by LPs that S is (robustly) positively invariant for ``x+ = A_cl x (+ w)``.
 
     Checks ``A_cl S + W`` inside S row by row (``h_S(A_cl' a_i) + h_W(a_i) <= b_i``, one LP per row of S) and,
-    with U and K, ``K S`` inside U (``h_S(K' f_j) <= g_j``).
+    with U and K, ``K S`` inside U (``h_S(K' f_j) <= g_j``). The tolerance is the sets' policy (module
+    ``recede.sets._tolerance``): margins per unit normal, compared with ``-tol * scale``.
 
     Parameters
     ----------
@@ -506,37 +517,43 @@ def is_invariant(S: Any, A_cl: Any, W: Any = None, U: Any = None, K: Any = None,
         Input set (needs K).
     K : array_like, shape (m, n), optional
         Feedback gain.
-    tol : float, default 1e-9
-        Absolute tolerance on the margins.
+    tol : float, optional
+        Relative tolerance on the margins, default ``1e-7`` (of the data's scale).
 
     Returns
     -------
     InvarianceCertificate
+        With the margins, the worst one, the scale and the relative margin found.
     """
     owner = "is_invariant"
     A = _check_square(A_cl, owner, set_dim(S))
     n = A.shape[0]
-    tol_ = as_float(tol, "tol", owner=owner, minimum=0.0)
+    tol_ = check_tol(tol, owner)
     if (U is None) != (K is None):
         raise InvalidParameterError("U and K of is_invariant go together (the input constraint K x in U).")
     Hs, hs = hrep(S, "S", owner, n)
     lp = support_program(Hs, hs)
     try:
-        margins = hs - maximize(lp, Hs @ A)
+        values = maximize(lp, Hs @ A)
     except EmptySetError:
         return InvarianceCertificate(True, _frozen(np.zeros(0)), float("inf"), "S is empty (trivially invariant)",
-                                     tol_)
+                                     tol_, 0.0, float("inf"))
     what = f"A_cl S inside S ({Hs.shape[0]} rows, one LP each)"
     if W is not None:
-        margins = margins - support_of(W, Hs)
+        values = values + support_of(W, Hs)
         what = f"A_cl S + W inside S ({Hs.shape[0]} rows, one LP each)"
+    margins, scale = value_margins(Hs, hs, values)
     if K is not None:
         Gu, gu = hrep(U, "U", owner)
         K_ = as_matrix(K, "K", owner=owner, shape=(Gu.shape[1], n), labels=("m", "n"))
-        margins = np.concatenate([margins, gu - maximize(lp, Gu @ K_)])
+        u_margins, u_scale = value_margins(Gu, gu, maximize(lp, Gu @ K_))
+        margins = np.concatenate([margins, u_margins])
+        scale = max(scale, u_scale)
         what += f"; K S inside U ({Gu.shape[0]} rows)"
     worst = float(margins.min()) if margins.size else float("inf")
-    return InvarianceCertificate(bool(worst >= -tol_), _frozen(margins), worst, what, tol_)
+    relative = worst / scale if scale > 0 and np.isfinite(worst) else worst
+    return InvarianceCertificate(bool(worst >= -tol_ * scale), _frozen(margins), worst, what, tol_, scale,
+                                 relative)
 
 
 def _frozen(a: FloatArray) -> FloatArray:

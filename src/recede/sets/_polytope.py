@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from .._validate import as_float, as_matrix, as_vector
 from ..errors import DimensionError, InfeasibleError, InvalidParameterError
 from . import _polytope_ops as ops
+from ._tolerance import TOL, check_tol, passes, point_margins, value_margins
 
 FloatArray = NDArray[np.float64]
 
@@ -170,28 +171,35 @@ class Polytope:
         return int(self._A.shape[0])
 
     # ------------------------------------------------------------------ membership, LPs
-    def contains(self, x: Any, tol: float = 1e-9) -> Any:
-        """Whether points satisfy every halfspace to within ``tol``.
+    def contains(self, x: Any, tol: float | None = None) -> Any:
+        """Whether points lie in the set, to the tolerance of ``recede.sets`` (relative to the data).
+
+        Point x passes when every row's unit margin ``(b_i - a_i' x) / |a_i|`` is at least
+        ``-tol * scale``, with ``scale = max(max_i |b_i| / |a_i|, |x|_inf)`` (module ``_tolerance``).
 
         Parameters
         ----------
         x : array_like, shape (dim,) or (k, dim)
             One point, or ``k`` points as rows.
-        tol : float, default 1e-9
-            Slack allowed on each row.
+        tol : float, optional
+            Relative tolerance, default ``1e-7``; 0 compares exactly; a negative value asks for a margin
+            of ``|tol| * scale`` inside every row.
 
         Returns
         -------
         bool or ndarray of bool, shape (k,)
         """
         owner = f"{type(self).__name__}.contains"
+        tol_ = check_tol(tol, owner, signed=True)
         arr = np.asarray(x) if not isinstance(x, (str, bytes)) else x
         if isinstance(arr, np.ndarray) and arr.ndim == 2 and arr.shape[1] == self.dim and not (
                 arr.shape[0] == self.dim and arr.shape[1] == 1 and self.dim > 1):
             pts = as_matrix(arr, "x", owner=owner, shape=(None, self.dim), labels=("k", "dim"))
-            return np.all(pts @ self._A.T <= self._b + tol, axis=1)
+            margins, scale = point_margins(self._A, self._b, pts)
+            return np.asarray(passes(margins, scale, tol_), dtype=bool).reshape(pts.shape[0])
         point = as_vector(x, "x", owner=owner, size=self.dim, label="dim")
-        return bool(np.all(self._A @ point <= self._b + tol))
+        margins, scale = point_margins(self._A, self._b, point[None, :])
+        return bool(np.all(margins[0] >= -tol_ * float(scale[0])))
 
     def __contains__(self, x: Any) -> bool:
         return bool(self.contains(x))
@@ -242,7 +250,12 @@ class Polytope:
         return bool(self._cache["ready"])
 
     def is_empty(self) -> bool:
-        """True if no point satisfies all rows (one feasibility LP; lower-dimensional sets are not empty)."""
+        """True if no point satisfies all rows to the tolerance of ``recede.sets`` (one LP).
+
+        The LP finds the depth ``t* = max_x min_i (b_i - a_i' x) / |a_i|`` (negative: the least uniform
+        violation); the set is empty when ``t* < -1e-7 * scale``, ``scale`` the largest of
+        ``|b_i| / |a_i|`` and the LP point's coordinates. Lower-dimensional sets are not empty.
+        """
         if "empty" not in self._cache:
             self._cache["empty"] = ops.is_empty(self._A, self._b)
         return bool(self._cache["empty"])
@@ -588,25 +601,30 @@ class Polytope:
         if A.shape[0] == 0:
             return True
         h = np.asarray(other.support(A), dtype=np.float64).reshape(-1)
-        return bool(np.all(h <= b + 1e-9 * np.maximum(1.0, np.abs(b))))
+        margins, scale = value_margins(A, b, h)
+        return passes(margins, scale, TOL)
 
-    def is_subset(self, other: Any, tol: float = 1e-9) -> bool:
+    def is_subset(self, other: Any, tol: float | None = None) -> bool:
         """True if this set lies inside ``other``: ``h_P(a_i) <= b_i`` for every row of ``other``.
+
+        Passes when every unit margin ``(b_i - h_P(a_i)) / |a_i|`` is at least ``-tol * scale``, the
+        scale being the largest ``|b_i| / |a_i|`` and ``|h_P(a_i)| / |a_i|`` (module ``_tolerance``).
 
         Parameters
         ----------
         other : Polytope
             The candidate superset.
-        tol : float, default 1e-9
-            Relative slack ``tol max(1, |b_i|)`` allowed on each row.
+        tol : float, optional
+            Relative tolerance (default ``1e-7``).
         """
         Q = _as_set(other, "other", "Polytope.is_subset", self.dim)
-        tol_ = as_float(tol, "tol", owner="Polytope.is_subset", minimum=0.0)
+        tol_ = check_tol(tol, "Polytope.is_subset")
         A, b = ops.finite_rows(Q._A, Q._b)
         if A.shape[0] == 0:
             return True
         h = self._support(A)
-        return bool(np.all(h <= b + tol_ * np.maximum(1.0, np.abs(b))))
+        margins, scale = value_margins(A, b, h)
+        return passes(margins, scale, tol_)
 
     # ------------------------------------------------------------------ plotting
     def plot(self, ax: Any = None, **style: Any) -> Any:

@@ -17,7 +17,8 @@ from ..errors import SolverError
 from ..qp import LinearProgram, Status
 from ..qp._lp import shared_program
 from ._enumeration import facet_enumeration, facet_mask, tight_matrix, vertex_enumeration
-from ._tolerance import GEOMETRY_TOL
+from ._tolerance import GEOMETRY_TOL, offset_scale, row_norms
+from ._tolerance import TOL as CHECK_TOL
 
 FloatArray = NDArray[np.float64]
 #: ``(A_unit, b_unit, tight)``: the rows of a full-dimensional set and which are tight at each vertex.
@@ -83,13 +84,38 @@ def support(A: FloatArray, b: FloatArray, D: FloatArray, lp: LinearProgram | Non
     return out
 
 
-def is_empty(A: FloatArray, b: FloatArray) -> bool:
+def depth(A: FloatArray, b: FloatArray) -> tuple[float, float]:
+    """``(t*, scale)``: ``t* = max_x min_i (b_i - a_i' x) / |a_i|`` over the finite rows (``+inf`` when
+    unbounded, ``-inf`` when a zero row fails) and the data scale (``_tolerance``)."""
     Af, bf = finite_rows(A, b)
+    n = A.shape[1]
     if Af.shape[0] == 0:
-        return False
-    res = shared_program(Af, bf)._solve(np.zeros(A.shape[1]))
-    _check(res.status, "a feasibility check")
-    return res.status is Status.INFEASIBLE
+        return np.inf, 0.0
+    norms = np.linalg.norm(Af, axis=1)
+    zero = norms == 0.0
+    scale = offset_scale(bf, row_norms(Af))
+    if np.any(zero):
+        worst_zero = float(np.min(bf[zero]))
+        if Af[~zero].shape[0] == 0:
+            return worst_zero, scale
+        t, s = depth(Af[~zero], bf[~zero])
+        return min(t, worst_zero), max(s, scale)
+    lp = shared_program(np.column_stack([Af, norms]), bf)
+    cost = np.zeros(n + 1)
+    cost[-1] = -1.0
+    res = lp._solve(cost)
+    _check(res.status, "the depth of a set")
+    if res.status is Status.UNBOUNDED:
+        return np.inf, scale
+    if res.status is not Status.OPTIMAL:  # pragma: no cover - the depth LP is always feasible
+        raise SolverError(f"HiGHS stopped with status {res.status.name} on the depth LP.")
+    return float(res.x[-1]), max(scale, float(np.max(np.abs(res.x[:n]), initial=0.0)))
+
+
+def is_empty(A: FloatArray, b: FloatArray, tol: float = CHECK_TOL) -> bool:
+    """No point within ``tol * scale`` of every row (``depth`` below ``-tol * scale``)."""
+    t, scale = depth(A, b)
+    return bool(t < -tol * scale)
 
 
 def is_bounded(A: FloatArray, b: FloatArray) -> bool:

@@ -40,43 +40,55 @@ TOL = 1e-7
 GEOMETRY_TOL = 1e-9
 
 
-def check_tol(tol: Any, owner: str) -> float:
-    """``tol`` as a float >= 0 (``None`` means the default :data:`TOL`)."""
-    return TOL if tol is None else as_float(tol, "tol", owner=owner, minimum=0.0)
+def check_tol(tol: Any, owner: str, *, signed: bool = False) -> float:
+    """``tol`` as a float (``None``: the default :data:`TOL`); ``>= 0`` unless ``signed``.
 
-
-def unit_rows(A: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``(A / |a|, b / |a|, |a|)`` for the rows of nonzero norm and finite offset (others dropped)."""
-    norms = np.linalg.norm(A, axis=1)
-    keep = (norms > 0) & np.isfinite(b)
-    return A[keep] / norms[keep, None], b[keep] / norms[keep], norms[keep]
-
-
-def data_scale(b_unit: FloatArray, *values: Any) -> float:
-    """``max(|b_i|)`` over unit-norm offsets and ``max |v|`` over the other arrays (0 if all are empty)."""
-    parts = [np.abs(np.asarray(b_unit, dtype=np.float64)).reshape(-1)]
-    parts += [np.abs(np.asarray(v, dtype=np.float64)).reshape(-1) for v in values]
-    flat = np.concatenate(parts) if parts else np.zeros(0)
-    flat = flat[np.isfinite(flat)]
-    return float(flat.max()) if flat.size else 0.0
-
-
-def row_margins(A: FloatArray, b: FloatArray, values: FloatArray) -> tuple[FloatArray, float]:
-    """Unit margins ``(b_i - values_i) / |a_i|`` of rows ``a_i' x <= b_i`` and their data scale.
-
-    ``values`` are the left-hand sides (``a_i' x`` or a support value ``h(a_i)``). Zero rows give the
-    margin ``b_i - values_i`` itself (a zero row holds iff ``0 <= b_i``). Rows with ``b_i = +inf`` get
-    ``+inf``.
+    A negative tolerance (membership only) asks for a margin of ``|tol| * scale`` inside every row.
     """
-    norms = np.linalg.norm(A, axis=-1)
-    safe = np.where(norms > 0, norms, 1.0)
+    if tol is None:
+        return TOL
+    return as_float(tol, "tol", owner=owner, minimum=None if signed else 0.0)
+
+
+def row_norms(A: FloatArray) -> FloatArray:
+    """Euclidean row norms, 1 for zero rows (whose margin is then the offset itself)."""
+    norms = np.linalg.norm(A, axis=1)
+    return np.where(norms > 0, norms, 1.0)
+
+
+def offset_scale(b: FloatArray, norms: FloatArray) -> float:
+    """``max |b_i| / |a_i|`` over the finite offsets (0 if there are none): the size of ``{A x <= b}``."""
+    finite = np.isfinite(b)
+    return float(np.max(np.abs(b[finite]) / norms[finite], initial=0.0))
+
+
+def point_margins(A: FloatArray, b: FloatArray, X: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Unit margins ``(b_i - a_i' x) / |a_i|`` of k points (rows of X), shape (k, m), and each point's scale.
+
+    The scale of point x is ``max(offset_scale, |x|_inf)``. Rows with ``b_i = +inf`` get ``+inf``.
+    """
+    norms = row_norms(A)
     with np.errstate(invalid="ignore"):
-        margins = np.where(np.isposinf(b), np.inf, (b - values) / safe)
-    finite_b = np.where(np.isfinite(b), b, 0.0) / safe
-    finite_v = np.where(np.isfinite(values), values, 0.0) / safe
-    return margins, data_scale(finite_b, finite_v)
+        M = (b[None, :] - X @ A.T) / norms[None, :]
+    scale = np.maximum(offset_scale(b, norms), np.max(np.abs(X), axis=1, initial=0.0))
+    return M, scale
 
 
-def passes(margins: FloatArray, scale: float, tol: float) -> bool:
-    """Every margin at least ``-tol * scale``."""
-    return bool(np.all(margins >= -tol * scale))
+def value_margins(A: FloatArray, b: FloatArray, values: FloatArray) -> tuple[FloatArray, float]:
+    """Unit margins ``(b_i - values_i) / |a_i|`` (values: ``a_i' x`` or a support value) and their scale.
+
+    The scale is the largest ``|b_i| / |a_i|`` and ``|values_i| / |a_i|`` over the finite entries.
+    """
+    norms = row_norms(A)
+    with np.errstate(invalid="ignore"):
+        margins = (b - values) / norms
+    finite = np.isfinite(values)
+    scale = max(offset_scale(b, norms), float(np.max(np.abs(values[finite]) / norms[finite], initial=0.0)))
+    return margins, scale
+
+
+def passes(margins: FloatArray, scale: Any, tol: float) -> Any:
+    """Every margin (along the last axis) at least ``-tol * scale``."""
+    scale = np.asarray(scale, dtype=np.float64)
+    return np.all(margins >= -tol * scale[..., None], axis=-1) if margins.ndim > 1 else \
+        bool(np.all(margins >= -tol * float(scale)))

@@ -20,6 +20,7 @@ from .._validate import as_float, as_matrix, as_vector, checked_keywords
 from ..errors import DimensionError, InvalidParameterError, SolverError
 from ..qp import LinearProgram, Status
 from ._polytope import Box, Polytope
+from ._tolerance import check_tol
 
 FloatArray = NDArray[np.float64]
 
@@ -327,8 +328,8 @@ class Zonotope:
         radius = np.abs(self._generators).sum(axis=1)
         return Box(self._center - radius, self._center + radius)
 
-    def _within(self, X: FloatArray, tol: float) -> NDArray[np.bool_]:
-        """For each row x of X: min over xi in [-1, 1]^ng of ||c + G xi - x||_inf <= tol.
+    def _within(self, X: FloatArray, tol: Any) -> NDArray[np.bool_]:
+        """For each row x of X: min over xi in [-1, 1]^ng of ||c + G xi - x||_inf <= tol (per point).
 
         One HiGHS LP in (xi, s) shared by all points (only the right-hand side changes, so each
         solve warm-starts); points outside the interval hull are rejected without an LP.
@@ -336,6 +337,7 @@ class Zonotope:
         G = self._generators
         dim, ng = G.shape
         R = X - self._center
+        tol = np.broadcast_to(np.asarray(tol, dtype=np.float64), (X.shape[0],))
         out = np.max(np.abs(R) - np.abs(G).sum(axis=1), axis=1) <= tol
         if ng == 0:
             return out & (np.max(np.abs(R), axis=1) <= tol)
@@ -357,28 +359,34 @@ class Zonotope:
                     f"Zonotope.contains: the membership LP ended with status {result.status.name}."
                 )
             xi = np.clip(result.x[:ng], -1.0, 1.0)  # residual recomputed from a feasible xi
-            out[i] = bool(np.max(np.abs(G @ xi - R[i])) <= tol)
+            out[i] = bool(np.max(np.abs(G @ xi - R[i])) <= tol[i])
         return out
 
     @checked_keywords
-    def contains(self, x: Any, tol: float = 1e-9) -> bool | NDArray[np.bool_]:
-        """True if ``x`` lies in Z to within ``tol`` (inf-norm distance), by one HiGHS LP per point.
+    def contains(self, x: Any, tol: float | None = None) -> bool | NDArray[np.bool_]:
+        """True if ``x`` lies in Z to the tolerance of ``recede.sets`` (one HiGHS LP per point).
+
+        A point passes when its inf-norm distance from Z is at most ``tol * scale``, with ``scale`` the
+        larger of Z's size (the largest ``|c_j| + sum_i |G_ji|``) and ``|x|_inf``.
 
         Parameters
         ----------
         x : array_like, shape (dim,) or (k, dim)
             One point, or k points as rows (then a boolean array of shape (k,) is returned).
-        tol : float, default 1e-9
-            Allowed inf-norm distance from Z.
+        tol : float, optional
+            Relative tolerance, default ``1e-7`` (0: exact).
         """
-        tol_ = as_float(tol, "tol", owner="Zonotope.contains", minimum=0.0)
+        tol_ = check_tol(tol, "Zonotope.contains")
+        size = float(np.max(np.abs(self._center) + np.abs(self._generators).sum(axis=1), initial=0.0))
         if np.ndim(x) == 2:
             pts = as_matrix(x, "x", owner="Zonotope.contains", shape=(None, self.dim),
                             labels=("k", "dim"))
-            return self._within(pts, tol_)
+            scale = np.maximum(size, np.max(np.abs(pts), axis=1, initial=0.0))
+            return self._within(pts, tol_ * scale)
         point = as_vector(x, "x", owner="Zonotope.contains", size=self.dim, label="dim",
                           broadcast=False)
-        return bool(self._within(point[None, :], tol_)[0])
+        scale_1 = max(size, float(np.max(np.abs(point), initial=0.0)))
+        return bool(self._within(point[None, :], np.array([tol_ * scale_1]))[0])
 
     def __contains__(self, x: Any) -> bool:
         return bool(self.contains(x))
