@@ -51,6 +51,7 @@ MAX_SUBSETS = 400_000
 #: Joggled proposals are skipped for more dual points than this (the joggled hull is triangulated).
 MAX_JOGGLE_POINTS = 3000
 _ILL = 1e10  # condition number above which a vertex's defining rows are numerically dependent
+_RANK = 1e-12  # defining rows whose smallest singular value is below this (relative) are dependent
 _WALK_COND = 1e8  # the edges of vertices whose rows are worse conditioned than this are not walked
 _CHUNK = 4_000_000  # entries of a slack block computed at once
 _DENSE = 4_000_000  # incidence matrices up to this many entries are dense
@@ -121,18 +122,21 @@ def tight_matrix(A: FloatArray, s: FloatArray, V: FloatArray, tol: float) -> tup
     return incidence_from_pairs(k, m, r, c), least
 
 
-def vertex_enumeration(A: FloatArray, b: FloatArray, centre: FloatArray) -> Enumeration:
+def vertex_enumeration(A: FloatArray, b: FloatArray, centre: FloatArray, *,
+                       joggle_first: bool | None = None, joggle: bool = True) -> Enumeration:
     """The vertices of the bounded full-dimensional set ``{x : A x <= b}`` (unit rows, finite b).
 
-    ``centre`` must be strictly inside (the Chebyshev centre, say). Raises SolverError when no route
-    passes the checks.
+    ``centre`` must be strictly inside (the Chebyshev centre, say). ``joggle_first`` tries Qhull's joggle
+    before its default (default: from 5-D); ``joggle=False`` never joggles. Raises SolverError when no
+    route passes the checks.
     """
     A_all = np.ascontiguousarray(A, dtype=np.float64)
     s_all = b - A_all @ centre
     if s_all.size == 0 or float(s_all.min()) <= 0.0:
         raise SolverError("vertex enumeration needs a point strictly inside the set.")
     keep = _distinct_rows(A_all, s_all)
-    V, T, route = _enumerate(A_all[keep], s_all[keep])
+    first = A_all.shape[1] >= 5 if joggle_first is None else joggle_first
+    V, T, route = _enumerate(A_all[keep], s_all[keep], first, joggle)
     if keep.size < A_all.shape[0]:
         r, c = (T.tocoo().row, T.tocoo().col) if issparse(T) else np.nonzero(T)
         T = incidence_from_pairs(V.shape[0], A_all.shape[0], r, keep[c])
@@ -166,16 +170,20 @@ def _clusters(P: FloatArray, radius: float) -> NDArray[np.intp] | None:
     return label
 
 
-def _enumerate(A: FloatArray, s: FloatArray) -> tuple[FloatArray, Incidence, str]:
-    """Vertices of ``{x : A x <= s}`` (origin inside, distinct unit rows): the routes in turn."""
+def _enumerate(A: FloatArray, s: FloatArray, joggle_first: bool,
+               joggle: bool = True) -> tuple[FloatArray, Incidence, str]:
+    """Vertices of ``{x : A x <= s}`` (origin inside, distinct unit rows): the routes in turn.
+
+    From 5-D Qhull's default pre-merging ("Qx") is slow and is where its unpolished answers went wrong; the
+    joggled hull is simplicial and, polished and checked, exact, so it comes first there. Up to 4-D, and
+    for very degenerate sets (the polar of a point cloud, a cross-polytope), the default comes first:
+    joggling multiplies the candidates and the slivers between them.
+    """
     n = A.shape[1]
     routes: list[tuple[str, str | None]] = [("qhull", None)]
-    if A.shape[0] <= MAX_JOGGLE_POINTS:
-        # from 5-D Qhull's default pre-merging ("Qx") is slow and is where its answers went wrong; the joggled
-        # hull is simplicial and, polished and checked, exact. Up to 4-D the default comes first (joggling
-        # a very degenerate set, a cross-polytope say, multiplies the candidates).
+    if joggle and A.shape[0] <= MAX_JOGGLE_POINTS:
         joggled = ("qhull-joggled", "QJ")
-        routes = [joggled] + routes if n >= 5 else routes + [joggled]
+        routes = [joggled] + routes if joggle_first else routes + [joggled]
     failures = []
     for name, options in routes:
         try:
@@ -233,6 +241,7 @@ def polish(A: FloatArray, s: FloatArray, X: FloatArray,
     simple = np.flatnonzero(sizes == n)
     size = max(float(np.max(s)), float(np.max(np.abs(X))))
     odd_any = False
+    sound = np.ones(k, dtype=bool)    # defining rows of rank n: a candidate that can be a vertex
     if simple.size:
         rows = square if uniform else np.array([facets[i] for i in simple], dtype=np.intp)
         M = A[rows]
@@ -247,15 +256,22 @@ def polish(A: FloatArray, s: FloatArray, X: FloatArray,
             U, sv, Wt = np.linalg.svd(M[odd])
             inv = np.divide(1.0, sv, out=np.zeros_like(sv), where=sv > sv[:, :1] / _ILL)
             step[odd] = np.einsum("kji,kj->ki", Wt, inv * np.einsum("kji,kj->ki", U, r[odd]))
+            sound[simple[odd]] = sv[:, -1] > sv[:, 0] * _RANK
         V[simple] = X[simple] + step
     for t in np.unique(sizes[sizes != n]):             # merged dual facets, grouped by their size
         group = np.flatnonzero(sizes == t)
         rows = np.array([facets[i] for i in group], dtype=np.intp)
         M = A[rows]
         r = s[rows] - np.einsum("kij,kj->ki", M, X[group])
-        V[group] = X[group] + np.einsum("kij,kj->ki", np.linalg.pinv(M, rcond=1.0 / _ILL), r)
+        U, sv, Wt = np.linalg.svd(M, full_matrices=False)
+        inv = np.divide(1.0, sv, out=np.zeros_like(sv), where=sv > sv[:, :1] / _ILL)
+        V[group] = X[group] + np.einsum("kji,kj->ki", Wt, inv * np.einsum("kji,kj->ki", U, r))
+        sound[group] = sv[:, n - 1] > sv[:, 0] * _RANK
     size = _size(s, V)
     moved = np.max(np.abs(V - X), axis=1) > GEOMETRY_TOL * size
+    if moved.any():  # a candidate polishing moved off the set came from an ill-conditioned sliver: no vertex
+        far = np.flatnonzero(moved)
+        sound[far[least_slack(A, s, V[far]) < -GEOMETRY_TOL * size]] = False
     # duplicates (the candidates of one degenerate vertex) agree to rounding once polished exactly: a grid of
     # GEOMETRY_TOL of the set's size merges them; otherwise (ill-conditioned or merged candidates) clusters
     if uniform and not odd_any:
@@ -263,12 +279,22 @@ def polish(A: FloatArray, s: FloatArray, X: FloatArray,
     else:
         clusters = _clusters(V, GEOMETRY_TOL * size)
         owner, first = group_rows(np.arange(k)[:, None] if clusters is None else clusters[:, None])
-    groups = first
     cols = square.reshape(-1) if uniform else np.concatenate([np.asarray(f, dtype=np.intp) for f in facets])
-    T = incidence_from_pairs(groups.size, A.shape[0], np.repeat(owner, sizes), cols)
-    moved_vertex = np.zeros(groups.size, dtype=bool)
+    T = incidence_from_pairs(first.size, A.shape[0], np.repeat(owner, sizes), cols)
+    moved_vertex = np.zeros(first.size, dtype=bool)
     np.logical_or.at(moved_vertex, owner, moved)
-    return V[first], T, moved_vertex
+    pick = first.copy()
+    if not sound.all():
+        # a point whose defining rows are dependent is no vertex (a sliver of a joggled or merged hull, on an
+        # edge or ridge): such clusters go, and a vertex is represented by one of its sound candidates
+        good = np.zeros(first.size, dtype=bool)
+        np.logical_or.at(good, owner, sound)
+        chosen = np.full(first.size, -1)
+        idx = np.flatnonzero(sound)
+        chosen[owner[idx[::-1]]] = idx[::-1]          # the first sound candidate of each cluster
+        pick = np.where(good, chosen, first)[good]
+        T, moved_vertex = T[good], moved_vertex[good]
+    return V[pick], T, moved_vertex
 
 
 def group_rows(Q: NDArray[Any]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -478,9 +504,12 @@ def facet_mask(A: FloatArray, b: FloatArray, V: FloatArray, T: Incidence | None 
 def facet_enumeration(V: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(A, b, vertices)`` of conv(V), unit rows, for a full-dimensional point set in 2 to 10 dimensions.
 
-    The polar ``{y : (v_i - c)' y <= 1}`` about the centroid c is enumerated by :func:`vertex_enumeration`;
-    its vertices y_k are the facets ``y_k' (x - c) <= 1``, and the points tight at a polar vertex are the
-    points on that facet. Raises SolverError when no route passes the checks.
+    The polar ``{y : (v_i - c)' y <= 1}`` about the centroid c is enumerated by :func:`vertex_enumeration`
+    (Qhull's default merging: joggling the polar of a point cloud only makes slivers); its vertices y_k
+    are the facets ``y_k' (x - c) <= 1``, and the points tight at a polar vertex are the points on that
+    facet. The answer is then certified both ways: every point satisfies every facet (the polar
+    enumeration's feasibility check), and every vertex of the facets' polytope (enumerated again) is one
+    of the points, so no facet is missing. Raises SolverError otherwise.
     """
     n = V.shape[1]
     c = V.mean(axis=0)
@@ -489,15 +518,15 @@ def facet_enumeration(V: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray
     scale = float(norms.max(initial=0.0))
     keep = norms > GEOMETRY_TOL * max(scale, 1e-300)
     P, norms = P[keep], norms[keep]
-    polar = vertex_enumeration(P / norms[:, None], 1.0 / norms, np.zeros(n))
+    polar = vertex_enumeration(P / norms[:, None], 1.0 / norms, np.zeros(n), joggle=False)
     Y = polar.vertices
     ny = np.linalg.norm(Y, axis=1)
     A = Y / ny[:, None]
     b = 1.0 / ny + A @ c
     Q = V[keep]
-    on = csr_matrix(polar.tight).T.tocsr()              # on[p, f]: point p lies on facet f
-    counts = np.diff(on.indptr)
-    extreme = np.zeros(Q.shape[0], dtype=bool)
-    for p in np.flatnonzero(counts >= n):
-        extreme[p] = np.linalg.matrix_rank(A[on.indices[on.indptr[p]:on.indptr[p + 1]]]) == n
-    return A, b, Q[extreme]
+    back = vertex_enumeration(A, b, c).vertices       # the facets' own vertices must all be points of V
+    dist, nearest = cKDTree(Q).query(back, p=np.inf)
+    if float(np.max(dist, initial=0.0)) > 1e3 * GEOMETRY_TOL * max(scale, 1e-300):
+        raise SolverError(f"facet enumeration of {V.shape[0]} points in {n}-D missed a facet (a vertex of the "
+                          f"facets found lies {float(np.max(dist)):.2e} from every point).")
+    return A, b, Q[np.unique(nearest)]

@@ -5,11 +5,16 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from ..errors import InvalidParameterError
+from ..errors import InvalidParameterError, SolverError
 from . import _polytope_ops as ops
+from ._enumeration import facet_enumeration
 from ._polytope import MAX_VERTEX_DIM, Polytope, _as_set
 from ._polytope_box import Box
+from ._tolerance import GEOMETRY_TOL
+
+FloatArray = NDArray[np.float64]
 
 __all__ = ["hull"]
 
@@ -22,6 +27,8 @@ def _minkowski(P: Polytope, Q: Polytope) -> Polytope:
         return Box(P.lo + Q.lo, P.hi + Q.hi)
     if dim <= MAX_VERTEX_DIM and P.is_bounded() and Q.is_bounded():
         VP, VQ = P.vertices(), Q.vertices()
+        if dim > ops.QHULL_HULL_DIM and VP.shape[0] > dim and VQ.shape[0] > dim:
+            return _minkowski_by_refinement(VP, VQ)
         sums = (VP[:, None, :] + VQ[None, :, :]).reshape(-1, dim)
         return Polytope.from_vertices(sums)
     # {x : x = y + z, A_P y <= b_P, A_Q z <= b_Q}: project (x, y) onto x
@@ -30,6 +37,37 @@ def _minkowski(P: Polytope, Q: Polytope) -> Polytope:
     b = np.concatenate([P.b, Q.b])
     red = ops.fourier_motzkin(A, b, list(range(dim)))
     return Polytope._empty(dim) if red is None else Polytope(*red)
+
+
+def _minkowski_by_refinement(VP: FloatArray, VQ: FloatArray, rounds: int = 50) -> Polytope:
+    """conv(VP) + conv(VQ) from 5-D on, without the hull of all ``|VP| |VQ|`` pairwise sums.
+
+    The sums of the two maximisers of random directions are vertices of the sum; their hull's facets are
+    checked with support functions (``h_P(a) + h_Q(a) <= b``) and each violated one adds the vertex that
+    maximises along it (a slightly perturbed normal, so that the maximiser is a vertex). When no facet is
+    violated the hull, whose points all lie in P + Q, is P + Q.
+    """
+    n = VP.shape[1]
+    rng = np.random.default_rng(0)
+    D = rng.normal(size=(min(20_000, 50 * VP.shape[0] * VQ.shape[0]), n))
+    pairs = np.unique(np.column_stack([np.argmax(D @ VP.T, axis=1), np.argmax(D @ VQ.T, axis=1)]), axis=0)
+    S = VP[pairs[:, 0]] + VQ[pairs[:, 1]]
+    for _ in range(rounds):
+        try:
+            A, b, _ = facet_enumeration(S)
+        except SolverError as exc:
+            raise SolverError(
+                f"The Minkowski sum of two {n}-dimensional polytopes ({VP.shape[0]} and {VQ.shape[0]} vertices) "
+                f"could not be written in halfspace form: its {S.shape[0]} vertices found so far are too "
+                f"degenerate for a checked facet enumeration ({exc}). Its support function is exact without "
+                "it (h_P + h_Q); a Box or Zonotope summand can stay a recede.sets.Zonotope.") from exc
+        h = np.max(A @ VP.T, axis=1) + np.max(A @ VQ.T, axis=1)
+        bad = h > b + GEOMETRY_TOL * max(1.0, float(np.max(np.abs(b))))
+        if not bad.any():
+            return Polytope._irredundant(A, b)
+        E = A[bad] + 1e-6 * rng.normal(size=(int(bad.sum()), n))
+        S = np.unique(np.vstack([S, VP[np.argmax(E @ VP.T, axis=1)] + VQ[np.argmax(E @ VQ.T, axis=1)]]), axis=0)
+    raise SolverError(f"the Minkowski sum of two {n}-dimensional polytopes did not settle in {rounds} refinements.")
 
 
 def hull(*sets: Any) -> Polytope:

@@ -28,7 +28,7 @@ __all__: list[str] = []
 
 TOL = 1e-9
 #: Up to this dimension conv(V) is Qhull's ConvexHull as it comes; above, ``facet_enumeration`` (checked).
-QHULL_HULL_DIM = 3
+QHULL_HULL_DIM = 4
 
 
 class EmptySetError(Exception):
@@ -356,7 +356,7 @@ def hull_hrep(V: FloatArray) -> tuple[FloatArray, FloatArray]:
         key = np.round(np.column_stack([G, g]) / scale, 10)
         _, idx = np.unique(key, axis=0, return_index=True)
         G, g = G[np.sort(idx)], g[np.sort(idx)]
-    else:  # 4-D and up: Qhull's merged facets are proposals, refitted and checked (``_enumeration``)
+    else:  # 5-D and up: Qhull's merged facets are proposals, refitted and checked (``_enumeration``)
         G, g, _ = facet_enumeration(Z)
     A_out = G @ basis.T if r else np.zeros((0, n))
     b_out = g + A_out @ c

@@ -14,7 +14,8 @@ support_function    ``h_W`` of a disturbance set as a plain function of a direct
                     boxes and zonotopes, vertices for bounded polytopes, LPs otherwise)
 support_of          the set's support values for many directions (``S.support``)
 vertices_of         the set's vertices (``S.vertices()``)
-hull_hrep           H-representation of the convex hull of points (Qhull; coplanar facets merged)
+hull_hrep           H-representation of the convex hull of points (Qhull up to 4-D, coplanar facets merged;
+                    from 5-D the checked ``_enumeration.facet_enumeration``)
 minkowski_vertices  vertices of the Minkowski sum of two vertex lists
 project             exact projection of a bounded polytope onto its leading coordinates (convex-hull method)
 minimal_rows        ``Polytope(A, b).minimal()`` as arrays
@@ -34,8 +35,9 @@ from scipy.spatial import ConvexHull, QhullError
 from .._validate import as_choice, as_float, as_int, as_matrix, checked_keywords
 from ..errors import DimensionError, InvalidParameterError, SolverError
 from ..qp import LinearProgram, Status
+from ._enumeration import facet_enumeration
 from ._polytope import MAX_VERTEX_DIM, Box, Polytope
-from ._polytope_ops import EmptySetError
+from ._polytope_ops import QHULL_HULL_DIM, EmptySetError
 
 FloatArray = NDArray[np.float64]
 SupportFunction = Callable[[FloatArray], FloatArray]
@@ -122,6 +124,10 @@ def hull_hrep(V: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     if n == 1:
         lo, hi = float(V.min()), float(V.max())
         return np.array([[1.0], [-1.0]]), np.array([hi, -lo]), np.array([[lo], [hi]])
+    if n > QHULL_HULL_DIM:  # 5-D and up: Qhull's merged facets are proposals, refitted and checked
+        if np.linalg.matrix_rank(V - V.mean(axis=0)) < n:
+            raise InvalidParameterError("The point set is lower-dimensional; its hull has no interior.")
+        return facet_enumeration(V)
     try:
         hull = ConvexHull(V)
     except QhullError as exc:
