@@ -418,16 +418,16 @@ def _walk(A: FloatArray, s: FloatArray, V: FloatArray, T: Incidence, size: float
     ends = np.empty((vk.size, n))
     step = max(1, _CHUNK // max(A.shape[0], 1))
     for start in range(0, vk.size, step):
-        part = slice(start, start + step)
-        rate = d[part] @ A.T                                             # (e, m)
-        gap = s[None, :] - start_points[part] @ A.T
+        block = slice(start, start + step)
+        rate = d[block] @ A.T                                            # (e, m)
+        gap = s[None, :] - start_points[block] @ A.T
         with np.errstate(divide="ignore", invalid="ignore"):
             # rows tight within tolerance but not listed block the edge at once (t = 0): a degenerate vertex
             ratio = np.where(rate > 1e-12, np.maximum(gap, 0.0) / rate, np.inf)
         t = ratio.min(axis=1)
         if not np.all(np.isfinite(t)):
             raise EnumerationError("an edge of a simple vertex is unbounded")
-        ends[part] = start_points[part] + t[:, None] * d[part]
+        ends[block] = start_points[block] + t[:, None] * d[block]
     dist, _ = cKDTree(V).query(ends, p=np.inf)
     if float(dist.max()) > 1e3 * GEOMETRY_TOL * size:
         raise EnumerationError(f"an edge ends {float(dist.max()):.2e} away from every vertex found")

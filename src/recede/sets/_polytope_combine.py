@@ -18,6 +18,8 @@ FloatArray = NDArray[np.float64]
 
 __all__ = ["hull"]
 
+_DIRECT_SUMS = 5000  # from 5-D, up to this many pairwise vertex sums are hulled directly before refining
+
 
 def _minkowski(P: Polytope, Q: Polytope) -> Polytope:
     dim = P.dim
@@ -27,9 +29,14 @@ def _minkowski(P: Polytope, Q: Polytope) -> Polytope:
         return Box(P.lo + Q.lo, P.hi + Q.hi)
     if dim <= MAX_VERTEX_DIM and P.is_bounded() and Q.is_bounded():
         VP, VQ = P.vertices(), Q.vertices()
-        if dim > ops.QHULL_HULL_DIM and VP.shape[0] > dim and VQ.shape[0] > dim:
-            return _minkowski_by_refinement(VP, VQ)
         sums = (VP[:, None, :] + VQ[None, :, :]).reshape(-1, dim)
+        if dim > ops.QHULL_HULL_DIM and VP.shape[0] > dim and VQ.shape[0] > dim:
+            if sums.shape[0] <= _DIRECT_SUMS:  # the hull of every pairwise sum, checked, when it goes through
+                try:
+                    return Polytope.from_vertices(sums)
+                except SolverError:
+                    pass
+            return _minkowski_by_refinement(VP, VQ)
         return Polytope.from_vertices(sums)
     # {x : x = y + z, A_P y <= b_P, A_Q z <= b_Q}: project (x, y) onto x
     mp = P.n_constraints
