@@ -15,6 +15,11 @@ disturbance_reachable_sets   E_0..E_k of an autonomous loop driven by W
 is_invariant                 LP certificate of (robust) invariance
 InvarianceCertificate        what ``is_invariant`` returns
 feasible_set                 states where a regulation LinearMPC's QP is feasible
+
+Tolerances: every yes/no check (``x in P``, ``contains``, ``P <= Q``, ``is_subset``, ``is_empty``,
+``is_invariant``) compares unit-normal margins with ``-tol * scale``, ``scale`` the size of the data it
+reads and ``tol`` relative (default 1e-7); ``InvarianceCertificate`` reports the margins, the scale and the
+relative margin found (``recede.sets._tolerance``).
 """
 
 from ._ellipsoid import Ellipsoid

@@ -152,6 +152,11 @@ def _distinct_rows(A: FloatArray, s: FloatArray) -> NDArray[np.intp]:
     everything = np.arange(A.shape[0])
     if A.shape[0] <= 1:
         return everything
+    if A.shape[0] <= 500:                            # no two normals within 1e-6 of each other: nothing to do
+        gram = A @ A.T
+        np.fill_diagonal(gram, -1.0)
+        if float(gram.max()) < 1.0 - 1e-12:
+            return everything
     label, first = group_rows(np.round(A * _ILL))    # a grid of 1 / _ILL (pairs split by it stay: harmless)
     if first.size == A.shape[0]:
         return everything

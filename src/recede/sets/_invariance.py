@@ -10,8 +10,8 @@ is_invariant            LP certificate that A_cl S + W is inside S (and K S insi
 feasible_set            the states where a regulation LinearMPC's QP is feasible
 
 Every LP goes through one reused HiGHS model per set (a :class:`recede.qp.LinearProgram`, see
-``._reachability.support_program``). In 2-D to 4-D the invariant-set iteration keeps the vertices of the
-current set instead (``._vertex_sets``), so that its redundancy tests are matrix products. Plants and
+``._reachability.support_program``). In 2-D to 8-D the invariant-set iteration keeps the (checked) vertices
+of the current set instead (``._vertex_sets``), so that its redundancy tests are matrix products. Plants and
 controllers are taken by duck typing (``plant.A``, ``plant.B``; ``mpc.qp.one_sided()``, ``mpc.layout``).
 """
 
@@ -193,8 +193,10 @@ def maximal_invariant_set(A_cl: Any, X: Any, W: Any = None, *, max_iterations: i
 
     Gilbert & Tan (1991) with the robust tightening of Kolmanovsky & Gilbert: with X = ``{x : H x <= h}``,
     the set is ``{x : H A_cl^t x <= h - sum_{j<t} h_W((A_cl^j)' H') for all t >= 0}``. Rows are added for
-    ``t = 1, 2, ...``; a new row is kept only if it is not redundant over the current set (one LP each, on
-    one reused HiGHS model). When every new row of a step is redundant the set is finitely determined and
+    ``t = 1, 2, ...``; a new row is kept only if it cuts the current set: for bounded X in 2-D to 8-D,
+    ``max_v a' v`` over the current set's verified vertices (rebuilt by one Qhull call every two steps in
+    3-D and up, the facet rows read off the vertex-row incidence at the end); otherwise one LP per row on
+    one reused HiGHS model. When every new row of a step is redundant the set is finitely determined and
     equals the limit (the notes' iteration ``X_{k+1} = pre(X_k; W) & X_k`` stopping at ``X_{k+1} = X_k``).
     Finite determination holds when A_cl is strictly stable, X is bounded and ``X - F_inf`` contains the
     origin in its interior; otherwise the iteration may run on and raises.

@@ -60,8 +60,10 @@ class Polytope:
     (``P - t`` translation), ``M @ P`` linear map (a scalar too), ``P & Q`` intersection,
     ``x in P``, ``P <= Q`` / ``P >= Q`` inclusion. Empty results are represented by the
     canonical empty polytope ``{x : 0 x <= -1}``. Vertex-based operations (vertices, volume,
-    bounded Minkowski sums, hulls, non-invertible maps, vertex projection, plots) use Qhull and
-    are limited to ``dim <= 10`` (practical up to about 6).
+    bounded Minkowski sums, hulls, non-invertible maps, vertex projection, plots) use Qhull's
+    proposals, re-solved and checked (``recede.sets._enumeration``), and are limited to
+    ``dim <= 10``; they are exercised up to 8-D. Membership, inclusion and emptiness use the
+    relative tolerance policy of ``recede.sets._tolerance`` (default ``1e-7`` of the data's size).
     """
 
     __slots__ = ("_A", "_b", "_cache")
