@@ -1,5 +1,6 @@
 """Shared problems for the tests of recede.sets at 4 to 8 states: chains of double integrators, references."""
 
+import functools
 import itertools
 
 import numpy as np
@@ -29,6 +30,18 @@ def chain_mrpi(blocks: int, both: bool = False, v_max: float = 5.0) -> Polytope:
     A_cl, X, W = chain_loop(blocks, both, v_max)
     S = maximal_invariant_set(A_cl, X, W)
     return Polytope(S.A, S.b)  # a fresh set: nothing cached from the iteration
+
+
+@functools.lru_cache(maxsize=None)
+def two_way_six_state() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, b, V)`` of the 6-state two-way chain's MRPI (|velocity| <= 2) and its exhaustive vertex list,
+    computed once per test session (read-only arrays); build a fresh ``Polytope(A, b)`` from them."""
+    P = chain_mrpi(3, both=True, v_max=2.0)
+    A, b = np.array(P.A), np.array(P.b)
+    V = exhaustive_vertices(A, b)
+    for arr in (A, b, V):
+        arr.flags.writeable = False
+    return A, b, V
 
 
 def exhaustive_vertices(A: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -20,17 +20,18 @@ import recede as rc
 from recede.errors import RecedeWarning
 from recede.sets import Polytope, maximal_invariant_set
 from recede.sets import _enumeration as en
-from sets.chain_cases import chain_loop, chain_mrpi, exhaustive_vertices, hausdorff, lp_support, unit_directions
+from sets.chain_cases import chain_loop, chain_mrpi, hausdorff, lp_support, two_way_six_state, unit_directions
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def both6() -> Polytope:
-    return chain_mrpi(3, both=True, v_max=2.0)
+    A, b, _ = two_way_six_state()
+    return Polytope(A, b)  # fresh: nothing cached from an earlier test
 
 
-@pytest.fixture(scope="module")
-def both6_reference(both6) -> np.ndarray:
-    return exhaustive_vertices(np.asarray(both6.A), np.asarray(both6.b))
+@pytest.fixture
+def both6_reference() -> np.ndarray:
+    return two_way_six_state()[2]
 
 
 # ------------------------------------------------------------------------------- the failing family

@@ -14,7 +14,7 @@ from scipy.spatial import ConvexHull
 import recede as rc
 from recede.sets import Polytope
 
-from sets.chain_cases import chain_mrpi, exhaustive_vertices
+from sets.chain_cases import chain_mrpi, two_way_six_state
 
 
 def rotation(n: int, seed: int) -> np.ndarray:
@@ -49,9 +49,10 @@ def monte_carlo_volume(P: Polytope, samples: int, seed: int) -> tuple[float, flo
 def test_six_state_two_way_chain_volume():
     """Used to raise SolverError (QH6271). Checked against Qhull's ConvexHull of the exhaustive vertex list
     (which goes through on that list) and a Monte Carlo estimate within 5 standard deviations."""
-    P = chain_mrpi(3, both=True, v_max=2.0)
+    A, b, V = two_way_six_state()
+    P = Polytope(A, b)
     vol = P.volume()
-    reference = ConvexHull(exhaustive_vertices(np.asarray(P.A), np.asarray(P.b))).volume
+    reference = ConvexHull(V).volume
     assert vol == pytest.approx(reference, rel=1e-9)
     estimate, sigma = monte_carlo_volume(P, 200_000, 0)
     assert abs(vol - estimate) <= 5 * sigma
