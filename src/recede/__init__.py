@@ -19,19 +19,39 @@ Codegen     generate_c, compile (library-free C99 of a LinearMPC, an OffsetFreeM
 Errors      RecedeError and its subclasses (``recede.errors``)
 """
 
-from . import errors, estimation, examples, sets
-from .codegen import compile, generate_c
-from .control import dare, dlqr
+from typing import TYPE_CHECKING
+
+from . import errors
+from ._lazy import attach
 from .errors import RecedeError
-from .mpc import (LPMPC, AdaptiveRobustMPC, AdaptiveTighteningMPC, Constraints, ConstraintTighteningMPC,
-                  DCTubeMPC, DisturbanceFeedbackMPC, Empirical, ExplicitMPC, Gaussian, HybridMPC, IntegralMPC,
-                  LinearMPC, NonlinearMPC, OffsetFreeMPC, OutputFeedbackTubeMPC, RobustMPC, ScenarioMPC, Solution,
-                  Status, StochasticMPC, TubeMPC, Weights)
-from .sets import Box, Polytope
-from .sim import SimulationResult, monte_carlo, simulate
-from .systems import LinearSystem, MLDSystem, NonlinearSystem, PWASystem
 
 __version__ = "0.1.0"
+
+_EXPORTS = {
+    ".codegen": ("compile", "generate_c"),
+    ".control": ("dare", "dlqr"),
+    ".mpc": ("LPMPC", "AdaptiveRobustMPC", "AdaptiveTighteningMPC", "Constraints", "ConstraintTighteningMPC",
+             "DCTubeMPC", "DisturbanceFeedbackMPC", "Empirical", "ExplicitMPC", "Gaussian", "HybridMPC",
+             "IntegralMPC", "LinearMPC", "NonlinearMPC", "OffsetFreeMPC", "OutputFeedbackTubeMPC", "RobustMPC",
+             "ScenarioMPC", "Solution", "Status", "StochasticMPC", "TubeMPC", "Weights"),
+    ".sets": ("Box", "Polytope"),
+    ".sim": ("SimulationResult", "monte_carlo", "simulate"),
+    ".systems": ("LinearSystem", "MLDSystem", "NonlinearSystem", "PWASystem"),
+}
+__getattr__, __dir__ = attach(__name__, _EXPORTS, submodules=(
+    "sets", "estimation", "examples", "mpc", "sim", "systems", "control", "codegen", "qp", "plot", "cli"))
+
+if TYPE_CHECKING:  # the names as mypy and editors see them; at run time they load on first use
+    from . import estimation, examples, sets
+    from .codegen import compile, generate_c
+    from .control import dare, dlqr
+    from .mpc import (LPMPC, AdaptiveRobustMPC, AdaptiveTighteningMPC, Constraints, ConstraintTighteningMPC,
+                      DCTubeMPC, DisturbanceFeedbackMPC, Empirical, ExplicitMPC, Gaussian, HybridMPC,
+                      IntegralMPC, LinearMPC, NonlinearMPC, OffsetFreeMPC, OutputFeedbackTubeMPC, RobustMPC,
+                      ScenarioMPC, Solution, Status, StochasticMPC, TubeMPC, Weights)
+    from .sets import Box, Polytope
+    from .sim import SimulationResult, monte_carlo, simulate
+    from .systems import LinearSystem, MLDSystem, NonlinearSystem, PWASystem
 
 __all__ = [
     "LinearSystem", "NonlinearSystem", "PWASystem", "MLDSystem", "dlqr", "dare", "Polytope", "Box",

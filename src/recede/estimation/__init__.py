@@ -25,11 +25,24 @@ Every observer has ``initial_state()``, ``update(state, y, u=None, v=None)``,
 ``predict(state, u, v=None)`` and ``step(state, y, u, v=None) -> (x_filtered, next_state)``.
 """
 
-from ._disturbance import DisturbanceModel, augment, input_disturbance_model, output_disturbance_model
-from ._kalman import KalmanFilter, SteadyStateKalmanFilter
-from ._observer import EstimatorState, LuenbergerObserver
-from ._rls import RLS, BayesianRLS
-from ._set_membership import SetMembershipEstimator, SetMembershipState
+from typing import TYPE_CHECKING
+
+from .._lazy import attach
+
+__getattr__, __dir__ = attach(__name__, {
+    "._disturbance": ("DisturbanceModel", "augment", "input_disturbance_model", "output_disturbance_model"),
+    "._kalman": ("KalmanFilter", "SteadyStateKalmanFilter"),
+    "._observer": ("EstimatorState", "LuenbergerObserver"),
+    "._rls": ("RLS", "BayesianRLS"),
+    "._set_membership": ("SetMembershipEstimator", "SetMembershipState"),
+})
+
+if TYPE_CHECKING:  # what mypy and editors see; at run time each name loads on first use
+    from ._disturbance import DisturbanceModel, augment, input_disturbance_model, output_disturbance_model
+    from ._kalman import KalmanFilter, SteadyStateKalmanFilter
+    from ._observer import EstimatorState, LuenbergerObserver
+    from ._rls import RLS, BayesianRLS
+    from ._set_membership import SetMembershipEstimator, SetMembershipState
 
 __all__ = [
     "EstimatorState",

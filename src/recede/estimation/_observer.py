@@ -7,7 +7,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.signal
 from numpy.typing import NDArray
 
 from .._validate import as_matrix, as_vector, checked_keywords, describe
@@ -446,6 +445,8 @@ class LuenbergerObserver(_LinearObserver):
                 f"error); got {describe(poles)}."
             )
         target = wanted.real if np.all(wanted.imag == 0) else wanted
+
+        import scipy.signal  # on first use: it takes about 1 s to import
 
         def placed(pair_b: FloatArray) -> FloatArray:
             try:

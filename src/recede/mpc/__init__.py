@@ -42,19 +42,40 @@ Solution     the frozen result of ``ctrl.solve(x)``
 Status       the outcome enum (re-exported from recede.qp)
 """
 
-from ..qp import Status
-from ._constraints import Constraints
-from ._solution import Solution
-from ._weights import Weights
-from .analysis import (CHECKS, Finding, FrequencyResponse, LinearLaw, closed_loop, closed_loop_poles,
-                       complementary_sensitivity, frequency_response, linear_controller, linear_law, review,
-                       sensitivity)
-from .explicit import ExplicitMPC, PartialEnumerationMPC
-from .linear import LPMPC, IntegralMPC, LinearMPC, OffsetFreeMPC, ScaledMPC, scaled_mpc
-from .nonlinear import DCTubeMPC, DCTubeResult, HybridMPC, HybridSolution, NonlinearMPC, NonlinearSolution
-from .robust import (AdaptiveRobustMPC, AdaptiveTighteningMPC, Check, ConstraintTighteningMPC,
-                     DisturbanceFeedbackMPC, OutputFeedbackTubeMPC, RobustCertificate, RobustMPC, TubeMPC)
-from .stochastic import Empirical, Gaussian, ScenarioMPC, StochasticMPC, scenario_count
+from typing import TYPE_CHECKING
+
+from .._lazy import attach
+
+__getattr__, __dir__ = attach(__name__, {
+    "..qp": ("Status",),
+    "._constraints": ("Constraints",),
+    "._solution": ("Solution",),
+    "._weights": ("Weights",),
+    ".analysis": ("CHECKS", "Finding", "FrequencyResponse", "LinearLaw", "closed_loop", "closed_loop_poles",
+                  "complementary_sensitivity", "frequency_response", "linear_controller", "linear_law", "review",
+                  "sensitivity"),
+    ".explicit": ("ExplicitMPC", "PartialEnumerationMPC"),
+    ".linear": ("LPMPC", "IntegralMPC", "LinearMPC", "OffsetFreeMPC", "ScaledMPC", "scaled_mpc"),
+    ".nonlinear": ("DCTubeMPC", "DCTubeResult", "HybridMPC", "HybridSolution", "NonlinearMPC", "NonlinearSolution"),
+    ".robust": ("AdaptiveRobustMPC", "AdaptiveTighteningMPC", "Check", "ConstraintTighteningMPC",
+                "DisturbanceFeedbackMPC", "OutputFeedbackTubeMPC", "RobustCertificate", "RobustMPC", "TubeMPC"),
+    ".stochastic": ("Empirical", "Gaussian", "ScenarioMPC", "StochasticMPC", "scenario_count"),
+})
+
+if TYPE_CHECKING:  # what mypy and editors see; at run time each name loads on first use
+    from ..qp import Status
+    from ._constraints import Constraints
+    from ._solution import Solution
+    from ._weights import Weights
+    from .analysis import (CHECKS, Finding, FrequencyResponse, LinearLaw, closed_loop, closed_loop_poles,
+                           complementary_sensitivity, frequency_response, linear_controller, linear_law, review,
+                           sensitivity)
+    from .explicit import ExplicitMPC, PartialEnumerationMPC
+    from .linear import LPMPC, IntegralMPC, LinearMPC, OffsetFreeMPC, ScaledMPC, scaled_mpc
+    from .nonlinear import DCTubeMPC, DCTubeResult, HybridMPC, HybridSolution, NonlinearMPC, NonlinearSolution
+    from .robust import (AdaptiveRobustMPC, AdaptiveTighteningMPC, Check, ConstraintTighteningMPC,
+                         DisturbanceFeedbackMPC, OutputFeedbackTubeMPC, RobustCertificate, RobustMPC, TubeMPC)
+    from .stochastic import Empirical, Gaussian, ScenarioMPC, StochasticMPC, scenario_count
 
 __all__ = [
     "LinearMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC", "ExplicitMPC", "PartialEnumerationMPC",

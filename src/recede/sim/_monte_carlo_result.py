@@ -12,7 +12,6 @@ from numpy.typing import NDArray
 
 from .._validate import as_int, describe
 from ..errors import InvalidParameterError
-from ..plot import plot_monte_carlo
 from ..sets import Box, Polytope
 from ._constraint_rows import ConstraintRows
 from ._mc_runner import FAILED, FALLBACK, OK, STATUS_NAMES
@@ -344,6 +343,8 @@ class MonteCarloResult:
             polygon = _projected_polygon(rows, dims_t, self.x[chosen])
         if rows is not None and not phase:
             bands = _box_bands(rows, nx)
+        from ..plot import plot_monte_carlo  # matplotlib loads on the first plot
+
         return plot_monte_carlo(
             self.x[chosen], t=np.arange(self.steps + 1, dtype=np.float64) * self.dt, violating=flagged[chosen], marks=marks,
             polygon=polygon, bands=bands, dims=dims_t if phase else None, names=self.names["x"], title=title,

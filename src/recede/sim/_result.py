@@ -11,7 +11,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..plot import plot_trajectories
 from ..qp import Status
 from . import _metrics
 
@@ -256,6 +255,8 @@ class SimulationResult:
         if Qy is not None and Qy.shape == (reference.shape[1],) * 2:
             reference[:, np.diag(Qy) <= 0] = np.nan  # an unweighted output tracks nothing
         du_units = {"du": units["u"]} if units and "u" in units else {}
+        from ..plot import plot_trajectories  # matplotlib loads on the first plot
+
         return plot_trajectories(
             self.t, series, {k: v for k, v in bands.items() if v is not None}, names,
             references={"y": reference}, overlays=overlays, units={**(units or {}), **du_units},

@@ -18,13 +18,28 @@ PolynomialDC   a fitted polynomial split into convex parts by SDP (fit_dc_polyno
 DCNetwork      a difference-of-convex ReLU network trained by L-BFGS-B (fit_dc_network)
 """
 
-from ._dc import DCCombination, DCDynamics, DCModel, DCStack, ParametricDC, QuadraticOverLinear
-from ._dc_fit import DCNetwork, PolynomialDC, dc_split, fit_dc_network, fit_dc_polynomial, monomials
-from ._hybrid import MLDSystem, PWASystem
-from ._linear import LinearSystem
-from ._logic import LogicRows, domain_rows, equivalence, exactly_one, implication, product
-from ._nonlinear import NonlinearSystem
-from ._scaling import Scaling, scale
+from typing import TYPE_CHECKING
+
+from .._lazy import attach
+
+__getattr__, __dir__ = attach(__name__, {
+    "._dc": ("DCCombination", "DCDynamics", "DCModel", "DCStack", "ParametricDC", "QuadraticOverLinear"),
+    "._dc_fit": ("DCNetwork", "PolynomialDC", "dc_split", "fit_dc_network", "fit_dc_polynomial", "monomials"),
+    "._hybrid": ("MLDSystem", "PWASystem"),
+    "._linear": ("LinearSystem",),
+    "._logic": ("LogicRows", "domain_rows", "equivalence", "exactly_one", "implication", "product"),
+    "._nonlinear": ("NonlinearSystem",),
+    "._scaling": ("Scaling", "scale"),
+})
+
+if TYPE_CHECKING:  # what mypy and editors see; at run time each name loads on first use
+    from ._dc import DCCombination, DCDynamics, DCModel, DCStack, ParametricDC, QuadraticOverLinear
+    from ._dc_fit import DCNetwork, PolynomialDC, dc_split, fit_dc_network, fit_dc_polynomial, monomials
+    from ._hybrid import MLDSystem, PWASystem
+    from ._linear import LinearSystem
+    from ._logic import LogicRows, domain_rows, equivalence, exactly_one, implication, product
+    from ._nonlinear import NonlinearSystem
+    from ._scaling import Scaling, scale
 
 __all__ = [
     "LinearSystem", "scale", "Scaling", "NonlinearSystem",

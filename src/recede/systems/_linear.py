@@ -7,7 +7,6 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 from numpy.typing import NDArray
 
 from .._validate import as_choice, as_float, as_int, as_matrix, as_vector, checked_keywords, describe
@@ -263,6 +262,8 @@ class LinearSystem:
                 f"The transfer function given to {owner} is a static gain (den has degree 0); "
                 "LinearSystem needs at least one state."
             )
+        import scipy.signal  # on first use: it takes about 1 s to import
+
         A, B, C, D = scipy.signal.tf2ss(num_c if num_c.size else [1.0], den_c)
         if num_c.size == 0:  # the zero transfer function: realise 1/den and zero the output
             C, D = np.zeros_like(C), np.zeros_like(D)
