@@ -5,6 +5,8 @@ Polytope                     ``{x : A x <= b}``: Minkowski sum ``+``, Pontryagin
 Box                          axis-aligned box (a Polytope with closed forms)
 Zonotope                     ``c + G [-1, 1]^ng``: exact sums and linear maps
 Ellipsoid                    ``{x : (x-c)' S^-1 (x-c) <= 1}``
+ConvexSet                    the protocol all four follow (dim, support, contains, affine_map, volume, plot);
+                             a Pontryagin difference or an inclusion needs only ``dim`` and ``support``
 hull                         convex hull of several bounded polytopes
 pre_set                      (robust) pre-set, closed loop or with inputs
 maximal_invariant_set        maximal (robust) positively invariant set (pre-set iteration)
@@ -22,6 +24,7 @@ reads and ``tol`` relative (default 1e-7); ``InvarianceCertificate`` reports the
 relative margin found (``recede.sets._tolerance``).
 """
 
+from ._convex import ConvexSet
 from ._ellipsoid import Ellipsoid
 from ._invariance import (
     InvarianceCertificate,
@@ -38,7 +41,7 @@ from ._polytope import Box, Polytope, hull
 from ._zonotope import Zonotope
 
 __all__ = [
-    "Polytope", "Box", "Zonotope", "Ellipsoid", "hull", "pre_set", "maximal_invariant_set",
+    "Polytope", "Box", "Zonotope", "Ellipsoid", "ConvexSet", "hull", "pre_set", "maximal_invariant_set",
     "minimal_invariant_set", "control_invariant_set", "controllable_set", "disturbance_reachable_sets",
     "is_invariant", "InvarianceCertificate", "feasible_set",
 ]

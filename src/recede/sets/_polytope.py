@@ -509,17 +509,19 @@ class Polytope:
         red = ops.fourier_motzkin(lifted_A, lifted_b, list(range(k)))
         return Polytope._empty(k) if red is None else Polytope(*red)
 
-    def affine_map(self, M: Any, t: Any) -> Polytope:
+    def affine_map(self, M: Any, t: Any = None) -> Polytope:
         """The image ``{M x + t : x in P}``.
 
         Parameters
         ----------
         M : float or array_like, shape (k, dim)
             Linear part (see :meth:`linear_map`).
-        t : array_like, shape (k,)
-            Offset.
+        t : array_like, shape (k,), optional
+            Offset (none: the linear map alone).
         """
         image = self.linear_map(M)
+        if t is None:
+            return image
         return image + as_vector(t, "t", owner="Polytope.affine_map", size=image.dim, label="k")
 
     def preimage(self, M: Any) -> Polytope:
