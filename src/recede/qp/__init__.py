@@ -15,9 +15,10 @@ daqp_outcome, osqp_outcome, highs_outcome
                a solver's own flag read as (Status, message), from one table per solver
                (DAQP_FLAGS, OSQP_FLAGS); OSQP_DEFAULTS, the OSQP settings the backends use
 quiet_stdout   a context that discards what is printed on sys.stdout (OSQP prints there)
+shared_program a LinearProgram on the thread's shared HiGHS object, for batches of LPs (recede.sets)
 """
 
-from ._lp import LinearProgram, LPResult, solve_lp
+from ._lp import LinearProgram, LPResult, shared_program, solve_lp
 from ._miqp import MIQP, MIQPResult, MIQPSolver, solve_miqp
 from ._backends import BACKENDS, DaqpBackend, OsqpBackend, QPBackend, make_backend
 from ._daqp import DAQP_FLAGS, DAQP_INF, daqp_outcome
@@ -31,5 +32,5 @@ __all__ = [
     "make_backend", "BACKENDS", "solve_lp", "LinearProgram", "LPResult",
     "MIQP", "MIQPResult", "MIQPSolver", "solve_miqp",
     "DAQP_FLAGS", "DAQP_INF", "daqp_outcome", "OSQP_FLAGS", "OSQP_DEFAULTS", "osqp_outcome", "highs_outcome",
-    "quiet_stdout",
+    "quiet_stdout", "shared_program",
 ]

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 from .._validate import as_float, as_int, as_matrix, checked_keywords
 from ..errors import DimensionError, InvalidParameterError, RecedeWarning, SolverError
 from ._polytope import Polytope
+from ._polytope_ops import tightened_offsets
 from ._reachability import (
     MAX_PROJECTION_DIM,
     EmptySetError,
@@ -66,13 +67,6 @@ def _empty(n: int) -> Polytope:
 def _polytope(A: FloatArray, b: FloatArray, n: int) -> Polytope:
     """``Polytope(A, b).minimal()`` (the canonical empty polytope if the rows are infeasible)."""
     return Polytope(A, b).minimal()
-
-
-def _tighten(A: FloatArray, b: FloatArray, W: Any) -> FloatArray:
-    """Offsets of ``{x : A x <= b} - W``: ``b_i - h_W(a_i)``."""
-    if W is None or A.shape[0] == 0:
-        return b
-    return b - support_of(W, A)
 
 
 def _plant_AB(plant: Any, owner: str) -> tuple[FloatArray, FloatArray]:
@@ -160,7 +154,7 @@ def pre_set(A: Any, X: Any, B: Any = None, U: Any = None, W: Any = None, K: Any 
     n = A_.shape[0]
     A_ = as_matrix(A, "A", owner=owner, shape=(n, n), labels=("n", "n"))
     C, d = hrep(X, "X", owner, n)
-    d = _tighten(C, d, W)
+    d = tightened_offsets(C, d, W)
     if W is not None and set_dim(W) != n:
         raise DimensionError(f"W has dimension {set_dim(W)} but the system has n={n} states.")
     if B is None:
@@ -411,7 +405,7 @@ def control_invariant_set(plant: Any, X: Any, U: Any, W: Any = None, *, max_iter
     try:
         Ck, ck = minimal_rows(H, h)
         for _ in range(iters):
-            An, bn = _pre_rows(A, B, Ck, _tighten(Ck, ck, W), G, g, Ck, ck)
+            An, bn = _pre_rows(A, B, Ck, tightened_offsets(Ck, ck, W), G, g, Ck, ck)
             if _inside(Ck, ck, An, bn, tol_):
                 return Polytope(An, bn)
             Ck, ck = An, bn
@@ -457,7 +451,7 @@ def controllable_set(plant: Any, X: Any, U: Any, target: Any, steps: int, W: Any
     try:
         Kk, kk = minimal_rows(T, t)
         for _ in range(N):
-            Kk, kk = _pre_rows(A, B, Kk, _tighten(Kk, kk, W), G, g, H, h)
+            Kk, kk = _pre_rows(A, B, Kk, tightened_offsets(Kk, kk, W), G, g, H, h)
     except EmptySetError:
         return _empty(n)
     return Polytope(Kk, kk)

@@ -455,10 +455,9 @@ class Polytope:
         A, b = self._A[keep], self._b[keep]
         if A.shape[0] == 0:
             return Polytope(self._A, self._b)
-        h = np.asarray(other.support(A), dtype=np.float64).reshape(-1)
-        if np.any(h == -np.inf):  # Q empty: every x qualifies
+        new_b = ops.tightened_offsets(A, b, other)
+        if np.any(new_b == np.inf):  # Q empty (a support value -inf): every x qualifies
             return Polytope(np.zeros((0, self.dim)), np.zeros(0))
-        new_b = b - h
         if np.any(new_b == -np.inf):
             return Polytope._empty(self.dim)
         return Polytope(A, new_b)

@@ -14,8 +14,7 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull, QhullError
 
 from ..errors import SolverError
-from ..qp import LinearProgram, Status
-from ..qp._lp import shared_program
+from ..qp import LinearProgram, Status, shared_program
 from ._enumeration import facet_enumeration, facet_mask, tight_matrix, vertex_enumeration
 from ._tolerance import GEOMETRY_TOL, offset_scale, row_norms
 from ._tolerance import TOL as CHECK_TOL
@@ -43,6 +42,16 @@ def scale_of(b: FloatArray) -> float:
 def finite_rows(A: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
     keep = np.isfinite(b)
     return A[keep], b[keep]
+
+
+def tightened_offsets(A: FloatArray, b: FloatArray, W: Any, M: FloatArray | None = None) -> FloatArray:
+    """Offsets of the Pontryagin difference ``{x : A x <= b} - M W`` (``M`` the identity when None):
+    ``b_i - h_W(M' a_i)``, one support value of W per row; ``b`` itself when W is None or there are no rows.
+    The one place recede tightens rows by a set (Polytope.__sub__, pre-sets, robust designs)."""
+    if W is None or A.shape[0] == 0:
+        return b
+    D = A if M is None else A @ M
+    return b - np.asarray(W.support(np.atleast_2d(D)), dtype=np.float64).reshape(-1)
 
 
 def empty_hrep(dim: int) -> tuple[FloatArray, FloatArray]:
