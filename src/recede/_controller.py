@@ -25,7 +25,7 @@ from typing import Any, ClassVar, NamedTuple, Self
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validate import _reject_missing, as_choice, reject_unknown_keywords
+from ._validate import reject_missing, as_choice, reject_unknown_keywords
 from .errors import InfeasibleError, InvalidParameterError, SolverError
 from .qp import Status
 
@@ -304,7 +304,7 @@ def _recording(cls: type, init: Callable[..., None]) -> Callable[..., None]:
         try:
             bound = signature.bind(self, *args, **kwargs)
         except TypeError:
-            _reject_missing(owner, signature, (self, *args), kwargs)
+            reject_missing(owner, signature, (self, *args), kwargs)
             raise
         bound.apply_defaults()
         params = {name: bound.arguments[name] for name in names if name in bound.arguments}

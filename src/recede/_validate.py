@@ -29,6 +29,7 @@ __all__ = [
     "check_psd",
     "checked_keywords",
     "reject_unknown_keywords",
+    "reject_missing",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -332,7 +333,7 @@ def checked_keywords(func: Callable[P, R]) -> Callable[P, R]:
         try:
             return func(*args, **kwargs)
         except TypeError:
-            _reject_missing(owner, signature, args, kwargs)  # a binding error becomes a RecedeError
+            reject_missing(owner, signature, args, kwargs)  # a binding error becomes a RecedeError
             raise
 
     return wrapper
@@ -343,7 +344,7 @@ _MEANINGS = {"dt": "the sample time in seconds", "horizon": "the prediction hori
              "model": "the prediction model", "x0": "the initial state"}
 
 
-def _reject_missing(owner: str, signature: inspect.Signature, args: Any, kwargs: Any) -> None:
+def reject_missing(owner: str, signature: inspect.Signature, args: Any, kwargs: Any) -> None:
     """Raise MissingParameterError when ``args, kwargs`` leave a required parameter unbound; else return."""
     try:
         signature.bind(*args, **kwargs)
