@@ -30,6 +30,8 @@ __all__ = [
     "checked_keywords",
     "reject_unknown_keywords",
     "reject_missing",
+    "check_measured",
+    "format_mode",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -370,3 +372,42 @@ def reject_unknown_keywords(owner: str, unknown: Mapping[str, Any], allowed: Ite
         f"{owner} got unknown keyword argument(s) {', '.join(repr(u) for u in names)}; "
         f"it takes {', '.join(options)}.{hint}"
     )
+
+
+def check_measured(measured: Any, ny: int, owner: str) -> tuple[int, ...]:
+    """Indices of the measured outputs: distinct ints in 0..ny-1 (all outputs when None)."""
+    if measured is None:
+        return tuple(range(ny))
+    if isinstance(measured, (int, np.integer)) and not isinstance(measured, bool):
+        measured = [measured]
+    if isinstance(measured, (str, bytes)) or not isinstance(measured, (Sequence, np.ndarray)):
+        raise InvalidParameterError(
+            f"The 'measured' parameter of {owner} must be a sequence of output indices in 0..{ny - 1}. "
+            f"Got {describe(measured)} instead."
+        )
+    indices: list[int] = []
+    for item in measured:
+        if not isinstance(item, (int, np.integer)) or isinstance(item, (bool, np.bool_)):
+            raise InvalidParameterError(
+                f"The 'measured' parameter of {owner} must contain int output indices; got {describe(item)}."
+            )
+        if not 0 <= int(item) < ny:
+            raise InvalidParameterError(
+                f"The 'measured' parameter of {owner} has index {int(item)}, but the system has ny={ny} "
+                f"outputs (indices 0..{ny - 1})."
+            )
+        if int(item) in indices:
+            raise InvalidParameterError(
+                f"The 'measured' parameter of {owner} lists output {int(item)} twice; give each index once."
+            )
+        indices.append(int(item))
+    if not indices:
+        raise InvalidParameterError(f"The 'measured' parameter of {owner} must name at least one output; got none.")
+    return tuple(indices)
+
+
+def format_mode(lam: complex) -> str:
+    """An eigenvalue as text for messages: real part only when it is real."""
+    if abs(lam.imag) < 1e-12:
+        return f"{lam.real:.4g}"
+    return f"{lam.real:.4g}{lam.imag:+.4g}j"

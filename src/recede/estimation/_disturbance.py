@@ -8,10 +8,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import as_matrix, checked_keywords, describe
+from .._validate import as_matrix, check_measured, checked_keywords, describe, format_mode
 from ..errors import DimensionError, InvalidParameterError
 from ..systems import LinearSystem
-from ._observer import _frozen, check_measured, check_system, format_mode, undetectable_mode
+from ._observer import _frozen, check_system, undetectable_mode
 
 __all__ = ["DisturbanceModel", "augment", "output_disturbance_model", "input_disturbance_model"]
 

@@ -8,10 +8,10 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from .._validate import as_weight, checked_keywords
+from .._validate import as_weight, checked_keywords, format_mode
 from ..errors import InvalidParameterError
 from ..systems import LinearSystem
-from ._observer import EstimatorState, _frozen, _LinearObserver, format_mode, undetectable_mode
+from ._observer import EstimatorState, _frozen, _LinearObserver, undetectable_mode
 
 __all__ = ["KalmanFilter", "SteadyStateKalmanFilter"]
 

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import as_matrix, as_vector, checked_keywords, describe
+from .._validate import as_matrix, as_vector, check_measured, checked_keywords, describe, format_mode
 from ..errors import DimensionError, InvalidParameterError
 from ..systems import LinearSystem
 
@@ -60,13 +59,6 @@ class EstimatorState:
         return f"EstimatorState(nx={self.x.size}, x={np.array2string(self.x, precision=4)}, P={cov})"
 
 
-def format_mode(lam: complex) -> str:
-    """An eigenvalue as text for messages: real part only when it is real."""
-    if abs(lam.imag) < 1e-12:
-        return f"{lam.real:.4g}"
-    return f"{lam.real:.4g}{lam.imag:+.4g}j"
-
-
 def _candidate_modes(A: FloatArray) -> list[complex]:
     """Eigenvalues of A with |lambda| >= 1, clusters averaged and values near +-1 snapped."""
     modes: list[complex] = []
@@ -92,38 +84,6 @@ def undetectable_mode(A: FloatArray, C: FloatArray) -> complex | None:
         if sigma[nx - 1] < _PBH_TOL * scale:
             return lam
     return None
-
-
-def check_measured(measured: Any, ny: int, owner: str) -> tuple[int, ...]:
-    """Indices of the measured outputs: distinct ints in 0..ny-1 (all outputs when None)."""
-    if measured is None:
-        return tuple(range(ny))
-    if isinstance(measured, (int, np.integer)) and not isinstance(measured, bool):
-        measured = [measured]
-    if isinstance(measured, (str, bytes)) or not isinstance(measured, (Sequence, np.ndarray)):
-        raise InvalidParameterError(
-            f"The 'measured' parameter of {owner} must be a sequence of output indices in 0..{ny - 1}. "
-            f"Got {describe(measured)} instead."
-        )
-    indices: list[int] = []
-    for item in measured:
-        if not isinstance(item, (int, np.integer)) or isinstance(item, (bool, np.bool_)):
-            raise InvalidParameterError(
-                f"The 'measured' parameter of {owner} must contain int output indices; got {describe(item)}."
-            )
-        if not 0 <= int(item) < ny:
-            raise InvalidParameterError(
-                f"The 'measured' parameter of {owner} has index {int(item)}, but the system has ny={ny} "
-                f"outputs (indices 0..{ny - 1})."
-            )
-        if int(item) in indices:
-            raise InvalidParameterError(
-                f"The 'measured' parameter of {owner} lists output {int(item)} twice; give each index once."
-            )
-        indices.append(int(item))
-    if not indices:
-        raise InvalidParameterError(f"The 'measured' parameter of {owner} must name at least one output; got none.")
-    return tuple(indices)
 
 
 def check_system(system: Any, owner: str) -> LinearSystem:

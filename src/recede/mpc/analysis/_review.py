@@ -9,9 +9,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_float, checked_keywords, describe
+from ..._validate import as_float, checked_keywords, describe, format_mode
 from ...errors import InvalidParameterError, RecedeError, RecedeWarning
-from ...estimation._observer import format_mode
 from ...sets import Polytope, controllable_set
 from .._constraints import ResolvedConstraints
 from ..linear._integral import IntegralMPC

@@ -7,10 +7,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, as_vector, as_weight, checked_keywords, describe
+from ..._validate import as_choice, as_vector, as_weight, check_measured, checked_keywords, describe
 from ...errors import DimensionError, InvalidParameterError
 from ...estimation import EstimatorState, KalmanFilter, LuenbergerObserver, SteadyStateKalmanFilter
-from ...estimation._observer import check_measured
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._design import resolve_design
