@@ -562,7 +562,9 @@ def _frozen(a: FloatArray) -> FloatArray:
 def feasible_set(mpc: Any, region: Any = None) -> Polytope:
     """The states where a regulation LinearMPC's QP is feasible: the projection of ``{(x, z) : G z <= W + S x}``.
 
-    Uses ``mpc.qp.one_sided()`` (``G z <= W + S theta``) and ``mpc.layout``; theta must be the state alone
+    Reads the controller's ``export()`` (its ParametricQP ``qp``, ``qp.one_sided()`` = ``G z <= W + S theta``,
+    and its parameter ``layout``; an object with ``.qp`` and ``.layout`` itself is read directly); theta must be
+    the state alone
     (no reference, previous-input or measured-disturbance parameters). The projection onto x is exact
     (convex-hull method: one LP per vertex and per facet of the result), for at most 4 states (theta
     includes delayed inputs when the plant has an input delay). With soft constraints or without state
@@ -570,8 +572,8 @@ def feasible_set(mpc: Any, region: Any = None) -> Polytope:
 
     Parameters
     ----------
-    mpc : LinearMPC
-        The controller (duck-typed: ``.qp.one_sided()`` and ``.layout``).
+    mpc : controller
+        A controller whose step is one parametric QP (``export()``: LinearMPC, the robust designs, ...).
     region : Polytope, optional
         Bounded set of states to intersect the feasible set with.
 
@@ -587,12 +589,13 @@ def feasible_set(mpc: Any, region: Any = None) -> Polytope:
         region was given.
     """
     owner = "feasible_set"
+    source = mpc.export() if callable(getattr(mpc, "export", None)) else mpc
     try:
-        lay = mpc.layout
-        G, Wv, S = mpc.qp.one_sided()
+        lay = source.layout
+        G, Wv, S = source.qp.one_sided()
     except AttributeError as exc:
-        raise InvalidParameterError(f"mpc of {owner} must be a LinearMPC (with .qp and .layout); got "
-                                    f"{type(mpc).__name__}.") from exc
+        raise InvalidParameterError(f"mpc of {owner} must be a controller that exports a parametric QP (such as a "
+                                    f"LinearMPC); got {type(mpc).__name__}.") from exc
     extra = [name for name in ("r", "u_prev", "v") if getattr(lay, name, None) is not None]
     if extra or lay.x != slice(0, lay.size):
         raise InvalidParameterError(
