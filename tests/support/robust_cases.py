@@ -85,7 +85,7 @@ def _solve(problem: cp.Problem) -> None:
 
 def tube_reference(ctrl: Any, x: np.ndarray) -> tuple[np.ndarray, float]:
     """TubeMPC's problem in cvxpy, from its sets: returns ``(u, cost)``."""
-    s = ctrl._setup
+    s = ctrl._core.setup
     A, B, K, N = s.A, s.B, s.K, ctrl.horizon
     nx, nu = B.shape
     xb, ub = cp.Variable((N + 1, nx)), cp.Variable((N, nu))
@@ -109,7 +109,7 @@ def tube_reference(ctrl: Any, x: np.ndarray) -> tuple[np.ndarray, float]:
 def stagewise_reference(ctrl: Any, x: np.ndarray, state_sets: list[Any], input_sets: list[Any],
                         terminal: Any) -> tuple[np.ndarray, float]:
     """A nominal-prediction QP with per-stage sets (RobustMPC, ConstraintTighteningMPC): ``(u, cost)``."""
-    s = ctrl._setup
+    s = ctrl._core.setup
     A, B, N = s.A, s.B, ctrl.horizon
     nx, nu = B.shape
     xb, ub = cp.Variable((N + 1, nx)), cp.Variable((N, nu))
@@ -126,7 +126,7 @@ def stagewise_reference(ctrl: Any, x: np.ndarray, state_sets: list[Any], input_s
 
 def disturbance_feedback_reference(ctrl: Any, x: np.ndarray) -> tuple[np.ndarray, float]:
     """Disturbance-feedback MPC in cvxpy, robust rows enforced at every vertex sequence of W^N (no duality)."""
-    s = ctrl._setup
+    s = ctrl._core.setup
     A, B, N = s.A, s.B, ctrl.horizon
     nx, nu = B.shape
     HX, hX = _rows(s.X)

@@ -8,17 +8,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_float, as_matrix, as_vector, checked_keywords
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Solution, Step
+from ..._validate import as_float, as_matrix, as_vector
 from ...control import dlqr
 from ...errors import InvalidParameterError
+from ...qp import Status
 from ...sets import Box, Polytope, Zonotope, minimal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from ._base import RobustController
-from ._design import (Check, RobustCertificate, admissible, check_disturbance, inclusion_check,
-                             invariance_check, invariant_set, nonempty, resolve_robust, tighten)
-from .._solution import Solution
-from ._tube import tube_move, tube_nominal, tube_qp
+from ._core import Call, RobustCore, robust_views, tightened_spec
+from ._design import (Check, RobustCertificate, admissible, check_disturbance, inclusion_check, invariance_check,
+                      invariant_set, nonempty, resolve_robust, tighten)
+from ._tube import tube_qp
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
@@ -64,18 +65,21 @@ def _full(S: Any, n: int) -> Any:
     return _sum(S, thin)
 
 
-class _Observer:
-    """Mutable per-loop state: the estimate and what the next update needs."""
+class ObserverMemory(Memory):
+    """Per-loop memory: the last optimal plan (``plan``, ``age``) and the observer's estimate with what its next
+    update needs (the last measurement and the last move)."""
 
     __slots__ = ("x_hat", "y_last", "u_last")
 
-    def __init__(self) -> None:
+    def reset(self) -> None:
+        """Forget the plan and the estimate (the next call starts from ``x_hat0``)."""
+        super().reset()
         self.x_hat: FloatArray | None = None
         self.y_last: FloatArray | None = None
         self.u_last: FloatArray | None = None
 
 
-class OutputFeedbackTubeMPC(RobustController):
+class OutputFeedbackTubeMPC(Controller):
     """Tube MPC on a Luenberger estimate, for ``x+ = A x + B u + w``, ``y = C x + v`` (Mayne et al. 2006).
 
     The observer ``xhat+ = A xhat + B u + L (y - C xhat)`` has the estimation error ``xt = x - xhat`` with
@@ -112,13 +116,20 @@ class OutputFeedbackTubeMPC(RobustController):
     ``solve(y, u_prev=None)`` is one step of the loop: it first updates the estimate with the previous
     measurement and the previous input (``u_prev`` if given, else the controller's own last move), then plans
     at the new estimate. ``measures_outputs`` is True, so :func:`recede.simulate` passes measurements.
+
+    The observer is written out here in predictor form rather than as a
+    :class:`recede.estimation.LuenbergerObserver` (measurement-update form with ``M``, ``L = A M``): that one
+    needs ``L = A M`` for some M (it fails for a singular A) and rounds differently (1 ulp per step).
     """
 
     measures_outputs = True
-    _loop_state = ("_plan", "_observer")
+    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
 
-    __slots__ = ("L", "x_hat0", "estimation_error_set", "control_error_set", "tightened_state_set",
-                 "tightened_input_set", "terminal_set", "_observer", "_noise", "_D_c")
+    __slots__ = ("_core", "L", "x_hat0", "estimation_error_set", "control_error_set", "tightened_state_set",
+                 "tightened_input_set", "terminal_set", "_noise", "_D_c")
+    _core: RobustCore
+    _memory: ObserverMemory
+    model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     L: FloatArray
     x_hat0: FloatArray
     estimation_error_set: Polytope
@@ -126,18 +137,13 @@ class OutputFeedbackTubeMPC(RobustController):
     tightened_state_set: Polytope
     tightened_input_set: Polytope
     terminal_set: Polytope
-    _observer: _Observer
     _noise: Any
     _D_c: Any
 
-    @checked_keywords
     def __init__(self, model: LinearSystem, disturbance: Any, noise: Any, horizon: int, *,
                  weights: Weights | None = None, constraints: Constraints | None = None, K: Any = None, L: Any = None,
                  x_hat0: Any = None, epsilon: float = 1e-4, on_failure: str = "raise",
                  solver_options: Mapping[str, Any] | None = None) -> None:
-        args = dict(model=model, disturbance=disturbance, noise=noise, horizon=horizon, weights=weights,
-                    constraints=constraints, K=K, L=L, x_hat0=x_hat0, epsilon=epsilon, on_failure=on_failure,
-                    solver_options=solver_options)
         setup = resolve_robust(_OWNER, model, disturbance, horizon, weights, constraints, K, interior=True)
         A, C = setup.A, setup.C
         nx, ny = A.shape[0], C.shape[0]
@@ -162,10 +168,13 @@ class OutputFeedbackTubeMPC(RobustController):
             Xf = invariant_set(setup.A_K, admissible(Xbar, Ubar, setup.K), None, "terminal set", _OWNER)
         else:
             Xf = setup.terminal_set
-        qp = tube_qp(setup, S_c, Xbar, Ubar, Xf)
-        self._settle(args, setup, qp, on_failure, solver_options, _OWNER, L=L_, x_hat0=x0,
-                     estimation_error_set=S_e, control_error_set=S_c, tightened_state_set=Xbar,
-                     tightened_input_set=Ubar, terminal_set=Xf, _observer=_Observer(), _noise=V, _D_c=D_c)
+        core = RobustCore(setup, tube_qp(setup, S_c, Xbar, Ubar, Xf), type(self).__name__,
+                          keep_inaccurate=self.on_failure == "raise", solver_options=solver_options, free_initial=True)
+        self._set(_core=core, L=L_, x_hat0=x0, estimation_error_set=S_e, control_error_set=S_c,
+                  tightened_state_set=Xbar, tightened_input_set=Ubar, terminal_set=Xf, _noise=V, _D_c=D_c)
+
+    def _new_memory(self) -> ObserverMemory:
+        return ObserverMemory()
 
     @property
     def noise(self) -> Any:
@@ -175,7 +184,7 @@ class OutputFeedbackTubeMPC(RobustController):
     @property
     def estimate(self) -> FloatArray | None:
         """The estimate used at the last call (None before the first)."""
-        x_hat = self._observer.x_hat
+        x_hat = self._memory.x_hat
         return None if x_hat is None else x_hat.copy()
 
     @property
@@ -185,12 +194,7 @@ class OutputFeedbackTubeMPC(RobustController):
         return {"x": self.tightened_state_set, "u": self.tightened_input_set, "terminal": self.terminal_set,
                 "estimation_error": self.estimation_error_set, "control_error": self.control_error_set}
 
-    def _move(self, z: FloatArray, x: FloatArray) -> FloatArray:
-        return tube_move(self._setup, z, x)
-
-    def _nominal(self, z: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return tube_nominal(self._setup, z)
-
+    # -- the per-step path ----------------------------------------------------------------------
     def solve(self, y: Any, *, r: Any = None, u_prev: Any = None, v: Any = None,  # type: ignore[override]
               **unknown: Any) -> Solution:
         """One loop step: update the estimate with the last measurement and input, then plan at it.
@@ -209,25 +213,35 @@ class OutputFeedbackTubeMPC(RobustController):
         Solution
             The plan at the new estimate (``X`` is the nominal plan ``xbar``).
         """
-        owner = f"{_OWNER}.solve"
-        self._check_call(owner, r, v, unknown, u_prev)
-        x_hat = self._advance(y, u_prev, owner)
-        sol = RobustController.solve(self, x_hat)
-        self._observer.u_last = sol.u.copy() if sol.usable else self._observer.u_last
-        return sol
+        return Controller.solve(self, y, r=r, u_prev=u_prev, v=v, **unknown)
 
     def __call__(self, y: Any, *, r: Any = None, u_prev: Any = None, v: Any = None,  # type: ignore[override]
                  **unknown: Any) -> FloatArray:
         """The move after measuring ``y`` (``solve(y, ...).u`` without building the Solution), checked."""
-        owner = f"{_OWNER}.__call__"
-        self._check_call(owner, r, v, unknown, u_prev)
-        u = RobustController.__call__(self, self._advance(y, u_prev, owner))
-        self._observer.u_last = u.copy()
-        return u
+        return Controller.__call__(self, y, r=r, u_prev=u_prev, v=v, **unknown)
+
+    def _step(self, y: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        core = self._core
+        owner = core.call_owner(detail)
+        core.check_call(owner, r, v, u_prev)
+        x_hat = core.state(self._advance(y, u_prev, owner), owner)
+        step = core.report(core.backend.solve(x_hat, detail), Call(x_hat, x_hat, detail))
+        if step.status is Status.OPTIMAL:
+            self._memory.u_last = step.u.copy()
+        return step
+
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        step = self._core.fallback(failed, self._memory)
+        if step.status is Status.FALLBACK:
+            self._memory.u_last = step.u.copy()
+        return step
+
+    def _summary(self) -> str:
+        return self._core.summary(self.on_failure)
 
     def _advance(self, y: Any, u_prev: Any, owner: str) -> FloatArray:
         """The estimate for this step: the observer update with the last measurement and input."""
-        obs, s = self._observer, self._setup
+        obs, s = self._memory, self._core.setup
         y_ = np.asarray(y, dtype=np.float64)
         if y_.shape != (self.ny,) or not np.isfinite(y_).all():
             y_ = as_vector(y, "y", owner=owner, size=self.ny, label="ny")
@@ -243,10 +257,32 @@ class OutputFeedbackTubeMPC(RobustController):
         obs.x_hat, obs.y_last = x_hat, y_.copy()
         return x_hat
 
+    # -- the protocol ----------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
+        return self._core.cost_terms()
+
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given ("hard"), ``X - (S_e + S_c)`` and ``U - K S_c`` ("tightened"), the terminal set."""
+        s = self._core.setup
+        return self._core.nominal_specs() + (
+            tightened_spec("x", self.tightened_state_set, s.X), tightened_spec("u", self.tightened_input_set, s.U),
+            ConstraintSpec("x_N", "hard", set=self.terminal_set))
+
+    def export(self) -> Export:
+        """The tube QP in theta = the estimate ``x_hat``; ``extra["move"]`` maps its solution z to
+        ``u = ubar_0 + K (x_hat - xbar_0)``; ``extra["observer"]`` holds the observer before it (``L``, ``x_hat0``:
+        ``x_hat+ = A x_hat + B u + L (y - C x_hat)``, updated at each call with the previous y and u)."""
+        return self._core.export({"controller": self, "observer": {"L": self.L, "x_hat0": self.x_hat0}})
+
+    def feasible_set(self, region: Any = None) -> Polytope:
+        """The estimates where the tube QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
+        return self._core.feasible_set(region)
+
     def certificate(self) -> RobustCertificate:
         """LP checks: ``S_e`` and ``S_c`` robustly invariant for their error dynamics, the tightenings, and the
         terminal set invariant inside the tightened sets."""
-        s, K, L = self._setup, self.K, self.L
+        s, K, L = self._core.setup, self.K, self.L
         S_e, S_c = self.estimation_error_set, self.control_error_set
         Xb, Ub, Xf = self.tightened_state_set, self.tightened_input_set, self.terminal_set
         checks: tuple[Check, ...] = (
@@ -260,7 +296,3 @@ class OutputFeedbackTubeMPC(RobustController):
             invariance_check("terminal set invariant for A + B K with K Xf inside U - K S_c", Xf, s.A_K, None, Ub, K),
         )
         return RobustCertificate(_OWNER, checks)
-
-    def replace(self, **changes: Any) -> OutputFeedbackTubeMPC:
-        """A new controller with some constructor arguments changed (fresh estimate and solver state)."""
-        return OutputFeedbackTubeMPC(**{**self._args, **changes})

@@ -8,29 +8,28 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_float, checked_keywords
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
+from ..._validate import as_float
 from ...errors import InvalidParameterError
 from ...qp import ParametricQP
 from ...sets import Box, Polytope, Zonotope, minimal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from ._base import RobustController
-from ._design import (RobustCertificate, RobustSetup, add_polytope, admissible, check_disturbance,
-                             inclusion_check,
-                             invariance_check, invariant_set, nominal_expressions, nominal_qp, nonempty,
-                             resolve_robust, rollout, tighten,
-                             zonotope_rpi_check)
+from ._core import RobustCore, robust_views, tightened_spec
+from ._design import (RobustCertificate, RobustSetup, add_polytope, admissible, check_disturbance, inclusion_check,
+                      invariance_check, invariant_set, nominal_expressions, nominal_qp, nonempty, resolve_robust,
+                      tighten, zonotope_rpi_check)
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["TubeMPC", "tube_qp", "tube_move", "tube_nominal"]
+__all__ = ["TubeMPC", "tube_qp"]
 
 _OWNER = "TubeMPC"
 
 
-class TubeMPC(RobustController):
+class TubeMPC(Controller):
     """Tube MPC for ``x+ = A x + B u + w``, ``w in W`` (Mayne, Seron, Rakovic 2005).
 
     The error ``e = x - xbar`` of the loop ``u = ubar + K (x - xbar)`` stays in an RPI set E of
@@ -74,19 +73,19 @@ class TubeMPC(RobustController):
         DAQP settings.
     """
 
-    __slots__ = ("error_set", "tightened_state_set", "tightened_input_set", "terminal_set")
+    __slots__ = ("_core", "error_set", "tightened_state_set", "tightened_input_set", "terminal_set")
+    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
+    _core: RobustCore
     error_set: Polytope | Zonotope
     tightened_state_set: Polytope
     tightened_input_set: Polytope
     terminal_set: Polytope
+    model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
 
-    @checked_keywords
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, error_set: Polytope | Zonotope | None = None,
                  epsilon: float = 1e-4, on_failure: str = "raise",
                  solver_options: Mapping[str, Any] | None = None) -> None:
-        args = dict(model=model, disturbance=disturbance, horizon=horizon, weights=weights, constraints=constraints,
-                    K=K, error_set=error_set, epsilon=epsilon, on_failure=on_failure, solver_options=solver_options)
         setup = resolve_robust(_OWNER, model, disturbance, horizon, weights, constraints, K,
                                interior=error_set is None)
         A_K = setup.A_K
@@ -108,9 +107,9 @@ class TubeMPC(RobustController):
             Xf = invariant_set(A_K, admissible(Xbar, Ubar, setup.K), None, "terminal set", _OWNER)
         else:
             Xf = setup.terminal_set
-        qp = tube_qp(setup, E, Xbar, Ubar, Xf)
-        self._settle(args, setup, qp, on_failure, solver_options, _OWNER, error_set=E, tightened_state_set=Xbar,
-                     tightened_input_set=Ubar, terminal_set=Xf)
+        core = RobustCore(setup, tube_qp(setup, E, Xbar, Ubar, Xf), type(self).__name__,
+                          keep_inaccurate=self.on_failure == "raise", solver_options=solver_options, free_initial=True)
+        self._set(_core=core, error_set=E, tightened_state_set=Xbar, tightened_input_set=Ubar, terminal_set=Xf)
 
     @property
     def tightened(self) -> dict[str, Any]:
@@ -118,16 +117,41 @@ class TubeMPC(RobustController):
         return {"x": self.tightened_state_set, "u": self.tightened_input_set, "terminal": self.terminal_set,
                 "error": self.error_set}
 
-    def _move(self, z: FloatArray, x: FloatArray) -> FloatArray:
-        return tube_move(self._setup, z, x)
+    # -- the per-step path ----------------------------------------------------------------------
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        return self._core.step(x, r, u_prev, v, detail)
 
-    def _nominal(self, z: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return tube_nominal(self._setup, z)
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        return self._core.fallback(failed, self._memory)
+
+    def _summary(self) -> str:
+        return self._core.summary(self.on_failure)
+
+    # -- the protocol ----------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
+        return self._core.cost_terms()
+
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given ("hard"), ``X - E`` and ``U - K E`` ("tightened"), the terminal set on xbar_N."""
+        s = self._core.setup
+        return self._core.nominal_specs() + (
+            tightened_spec("x", self.tightened_state_set, s.X), tightened_spec("u", self.tightened_input_set, s.U),
+            ConstraintSpec("x_N", "hard", set=self.terminal_set))
+
+    def export(self) -> Export:
+        """The tube QP in ``theta = x``; ``extra["move"]`` maps its solution z to ``u = ubar_0 + K (x - xbar_0)``."""
+        return self._core.export({"controller": self})
+
+    def feasible_set(self, region: Any = None) -> Polytope:
+        """The states where the tube QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
+        return self._core.feasible_set(region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: E robustly invariant, ``X - E + E`` inside X, ``U - K E + K E`` inside U, and Xf
         invariant for ``A + B K`` inside the tightened sets."""
-        s, E, K, A_K = self._setup, self.error_set, self.K, self._setup.A_K
+        s, E, K = self._core.setup, self.error_set, self.K
+        A_K = s.A_K
         Xb, Ub, Xf = self.tightened_state_set, self.tightened_input_set, self.terminal_set
         rpi = "E robustly invariant: (A + B K) E + W inside E"
         checks = (
@@ -167,16 +191,3 @@ def tube_qp(setup: RobustSetup, E: Any, Xbar: Polytope, Ubar: Polytope, Xf: Poly
     bounds[nx + N * nu:] = 1.0
     return nominal_qp(setup, nz, nx, X, [Xbar] * N, [Ubar] * N, Xf, initial, bounds)
 
-
-def tube_move(setup: RobustSetup, z: FloatArray, x: FloatArray) -> FloatArray:
-    """The applied move of a tube QP solution: ``u = ubar_0 + K (x - xbar_0)``."""
-    nx, nu = setup.B.shape
-    return np.asarray(z[nx:nx + nu] + setup.K @ (x - z[:nx]))
-
-
-def tube_nominal(setup: RobustSetup, z: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """``(Xbar, Ubar)`` of a tube QP solution."""
-    nx, nu = setup.B.shape
-    N = setup.horizon
-    Ubar = z[nx:nx + N * nu].reshape(N, nu).copy()
-    return rollout(setup, z[:nx], Ubar), Ubar
