@@ -226,13 +226,13 @@ class OutputFeedbackTubeMPC(Controller):
         core.check_call(owner, r, v, u_prev)
         x_hat = core.state(self._advance(y, u_prev, owner), owner)
         step = core.report(core.backend.solve(x_hat, detail), Call(x_hat, x_hat, detail))
-        if step.status is Status.OPTIMAL:
+        if step.status is Status.OPTIMAL and step.u is not None:
             self._memory.u_last = step.u.copy()
         return step
 
     def _fallback(self, failed: Step, u_prev: Any) -> Step:
         step = self._core.fallback(failed, self._memory)
-        if step.status is Status.FALLBACK:
+        if step.status is Status.FALLBACK and step.u is not None:
             self._memory.u_last = step.u.copy()
         return step
 
