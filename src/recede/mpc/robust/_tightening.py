@@ -13,26 +13,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, checked_keywords
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
+from ..._validate import as_choice
 from ...errors import RecedeWarning
 from ...sets import (Polytope, control_invariant_set, disturbance_reachable_sets, maximal_invariant_set,
                      pre_set)
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from ._base import RobustController, _Plan
+from ._core import RobustCore, robust_views, tightened_spec
 from ._design import (Check, RobustCertificate, RobustSetup, admissible, inclusion_check, invariance_check,
-                             invariant_set, linear_image, nominal_expressions, nominal_qp, nonempty, resolve_robust,
-                             rollout, tighten)
+                      invariant_set, linear_image, nominal_expressions, nominal_qp, nonempty, resolve_robust, tighten)
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["RobustMPC", "ConstraintTighteningMPC"]
-
-
-def _nominal_plan(setup: RobustSetup, z: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-    Ubar = z.reshape(setup.horizon, setup.B.shape[1]).copy()
-    return rollout(setup, x, Ubar), Ubar
 
 
 def _terminal_law(law: str, setup: RobustSetup, X_last: Polytope) -> str:
@@ -69,7 +64,7 @@ def _build(setup: RobustSetup, state_sets: list[Polytope], input_sets: list[Poly
     return nominal_qp(setup, nz, 0, X, state_sets, input_sets, terminal)
 
 
-class RobustMPC(RobustController):
+class RobustMPC(Controller):
     """Robust "open-loop" MPC (the notes' section 3): nominal predictions with tightened constraints.
 
     With ``E_0 = {0}``, ``E_{k+1} = A E_k + W`` the disturbance reachable sets of the open-loop model, the QP
@@ -115,19 +110,20 @@ class RobustMPC(RobustController):
         DAQP settings.
     """
 
-    __slots__ = ("reachable_sets", "tightened_state_sets", "terminal_set", "terminal_law")
+    __slots__ = ("_core", "reachable_sets", "tightened_state_sets", "terminal_set", "terminal_law")
+    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
+    _core: RobustCore
     reachable_sets: tuple[Any, ...]
     tightened_state_sets: tuple[Polytope, ...]
     terminal_set: Polytope
     terminal_law: str
 
-    @checked_keywords
+    model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
                  terminal_law: str = "auto", solver_options: Mapping[str, Any] | None = None) -> None:
         owner = "RobustMPC"
-        args = dict(model=model, disturbance=disturbance, horizon=horizon, weights=weights, constraints=constraints,
-                    K=K, on_failure=on_failure, terminal_law=terminal_law, solver_options=solver_options)
         setup = resolve_robust(owner, model, disturbance, horizon, weights, constraints, K, interior=False)
         N, A = setup.horizon, setup.A
         E = disturbance_reachable_sets(A, setup.W, N)
@@ -140,31 +136,53 @@ class RobustMPC(RobustController):
                          "terminal set (the shifted plans' invariant set)", owner)
         else:
             T = setup.terminal_set
-        qp = _build(setup, Xk, [setup.U] * N, T)
-        self._settle(args, setup, qp, on_failure, solver_options, owner, reachable_sets=tuple(E),
-                     tightened_state_sets=tuple(Xk), terminal_set=T, terminal_law=law)
+        # the plan is open loop: a fallback replays ubar_k as planned
+        core = RobustCore(setup, _build(setup, Xk, [setup.U] * N, T), owner,
+                          keep_inaccurate=self.on_failure == "raise", solver_options=solver_options, feedback=False)
+        self._set(_core=core, reachable_sets=tuple(E), tightened_state_sets=tuple(Xk), terminal_set=T,
+                  terminal_law=law)
 
     @property
     def tightened(self) -> dict[str, Any]:
         """``{"x": [X - E_k, k < N], "u": [U]*N, "terminal": T, "reachable": [E_0..E_N]}``."""
         N = self.horizon
-        return {"x": list(self.tightened_state_sets), "u": [self._setup.U] * N, "terminal": self.terminal_set,
+        return {"x": list(self.tightened_state_sets), "u": [self._core.setup.U] * N, "terminal": self.terminal_set,
                 "reachable": list(self.reachable_sets)}
 
-    def _move(self, z: FloatArray, x: FloatArray) -> FloatArray:
-        return z[:self.nu].copy()
+    # -- the per-step path (a fallback beyond the horizon plays K x: a heuristic tail, the plan is open loop) ----
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        return self._core.step(x, r, u_prev, v, detail)
 
-    def _nominal(self, z: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return _nominal_plan(self._setup, z, x)
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        return self._core.fallback(failed, self._memory)
 
-    def _planned_move(self, plan: _Plan, age: int, x: FloatArray) -> FloatArray:
-        if age >= self.horizon:
-            return np.asarray(self.K @ x)  # a heuristic tail: the plan is open loop
-        return self._plan_nominal(plan)[1][age].copy()
+    def _summary(self) -> str:
+        return self._core.summary(self.on_failure)
+
+    # -- the protocol ----------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
+        return self._core.cost_terms()
+
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given ("hard"), the most tightened state set ``X - E_{N-1}`` ("tightened"; stage k imposes
+        ``X - E_k``) and the terminal set T on xbar_N."""
+        s = self._core.setup
+        return self._core.nominal_specs() + (tightened_spec("x", self.tightened_state_sets[-1], s.X),
+                                             ConstraintSpec("x_N", "hard", set=self.terminal_set))
+
+    def export(self) -> Export:
+        """The QP in ``theta = x`` over ``ubar_0..ubar_{N-1}``; ``extra["move"]`` maps its solution z to
+        ``u = ubar_0``."""
+        return self._core.export({"controller": self})
+
+    def feasible_set(self, region: Any = None) -> Polytope:
+        """The states where the robust QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
+        return self._core.feasible_set(region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: each stage tightening, and the terminal conditions recursive feasibility needs."""
-        s, N, T = self._setup, self.horizon, self.terminal_set
+        s, N, T = self._core.setup, self.horizon, self.terminal_set
         E = self.reachable_sets
         D = linear_image(s.W, np.linalg.matrix_power(s.A, N - 1))
         checks: list[Check] = [
@@ -186,7 +204,7 @@ class RobustMPC(RobustController):
         return RobustCertificate("RobustMPC", tuple(checks))
 
 
-class ConstraintTighteningMPC(RobustController):
+class ConstraintTighteningMPC(Controller):
     """Constraint-tightening MPC (Chisci, Rossiter and Zappa 2001; the notes' "Constraint-tightening MPC").
 
     With ``E_0 = {0}``, ``E_{k+1} = (A + B K) E_k + W`` (stored, exact: zonotopes for box W), the QP over
@@ -220,21 +238,21 @@ class ConstraintTighteningMPC(RobustController):
         DAQP settings.
     """
 
-    __slots__ = ("reachable_sets", "tightened_state_sets", "tightened_input_sets", "terminal_set",
+    __slots__ = ("_core", "reachable_sets", "tightened_state_sets", "tightened_input_sets", "terminal_set",
                  "tightened_terminal_set")
+    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
+    _core: RobustCore
     reachable_sets: tuple[Any, ...]
     tightened_state_sets: tuple[Polytope, ...]
     tightened_input_sets: tuple[Polytope, ...]
     terminal_set: Polytope
     tightened_terminal_set: Polytope
+    model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
 
-    @checked_keywords
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
                  solver_options: Mapping[str, Any] | None = None) -> None:
         owner = "ConstraintTighteningMPC"
-        args = dict(model=model, disturbance=disturbance, horizon=horizon, weights=weights, constraints=constraints,
-                    K=K, on_failure=on_failure, solver_options=solver_options)
         setup = resolve_robust(owner, model, disturbance, horizon, weights, constraints, K, interior=False)
         N, A_K, K_ = setup.horizon, setup.A_K, setup.K
         E = disturbance_reachable_sets(A_K, setup.W, N)
@@ -245,10 +263,10 @@ class ConstraintTighteningMPC(RobustController):
         else:
             Xf = setup.terminal_set
         XfN = nonempty(tighten(Xf, E[N]), "tightened terminal set Xf - E_N", owner)
-        qp = _build(setup, Xk, Uk, XfN)
-        self._settle(args, setup, qp, on_failure, solver_options, owner, reachable_sets=tuple(E),
-                     tightened_state_sets=tuple(Xk), tightened_input_sets=tuple(Uk), terminal_set=Xf,
-                     tightened_terminal_set=XfN)
+        core = RobustCore(setup, _build(setup, Xk, Uk, XfN), owner, keep_inaccurate=self.on_failure == "raise",
+                          solver_options=solver_options)
+        self._set(_core=core, reachable_sets=tuple(E), tightened_state_sets=tuple(Xk), tightened_input_sets=tuple(Uk),
+                  terminal_set=Xf, tightened_terminal_set=XfN)
 
     @property
     def tightened(self) -> dict[str, Any]:
@@ -256,15 +274,42 @@ class ConstraintTighteningMPC(RobustController):
         return {"x": list(self.tightened_state_sets), "u": list(self.tightened_input_sets),
                 "terminal": self.tightened_terminal_set, "reachable": list(self.reachable_sets)}
 
-    def _move(self, z: FloatArray, x: FloatArray) -> FloatArray:
-        return z[:self.nu].copy()
+    # -- the per-step path (a fallback plays the plan's policy ubar_k + K (x - xbar_k)) -----------------------
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        return self._core.step(x, r, u_prev, v, detail)
 
-    def _nominal(self, z: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return _nominal_plan(self._setup, z, x)
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        return self._core.fallback(failed, self._memory)
+
+    def _summary(self) -> str:
+        return self._core.summary(self.on_failure)
+
+    # -- the protocol ----------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
+        return self._core.cost_terms()
+
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given ("hard"); the most tightened ``X - E_{N-1}``, ``U - K E_{N-1}`` ("tightened"; stage k
+        imposes ``X - E_k``, ``U - K E_k``) and ``Xf - E_N`` on xbar_N (tightened from Xf)."""
+        s = self._core.setup
+        return self._core.nominal_specs() + (
+            tightened_spec("x", self.tightened_state_sets[-1], s.X),
+            tightened_spec("u", self.tightened_input_sets[-1], s.U),
+            tightened_spec("x_N", self.tightened_terminal_set, self.terminal_set))
+
+    def export(self) -> Export:
+        """The QP in ``theta = x`` over ``ubar_0..ubar_{N-1}``; ``extra["move"]`` maps its solution z to
+        ``u = ubar_0``."""
+        return self._core.export({"controller": self})
+
+    def feasible_set(self, region: Any = None) -> Polytope:
+        """The states where the robust QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
+        return self._core.feasible_set(region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: Xf robustly invariant with K Xf inside U and Xf inside X, and each stage tightening."""
-        s, N, K = self._setup, self.horizon, self.K
+        s, N, K = self._core.setup, self.horizon, self.K
         E, Xf = self.reachable_sets, self.terminal_set
         checks: list[Check] = [
             invariance_check("Xf robustly invariant for A + B K with K Xf inside U", Xf, s.A_K, s.W, s.U, K),
