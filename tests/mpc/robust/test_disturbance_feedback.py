@@ -61,7 +61,7 @@ def test_fallback_uses_the_disturbances_seen() -> None:
     c = case("notes", horizon=4)
     ctrl = rc.DisturbanceFeedbackMPC(c.plant, c.W, c.horizon, on_failure="fallback", **c.kwargs())
     first = ctrl.solve(c.x0)
-    M = ctrl.feedback(ctrl._plan.z)
+    M = ctrl.feedback(ctrl._memory.plan.z)
     x1 = np.array([100.0, 0.0])  # outside X: the solve fails and the plan made at x0 is used
     moved = ctrl.solve(x1)
     assert moved.status is rc.Status.FALLBACK and moved.cause is rc.Status.INFEASIBLE

@@ -8,14 +8,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, checked_keywords
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
+from ..._validate import as_choice
 from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from ._base import RobustController, _Plan
+from ._core import Plan, RobustCore, robust_views
 from ._design import (Check, RobustCertificate, add_polytope, admissible, inclusion_check, invariance_check,
-                             invariant_set, nominal_expressions, resolve_robust, rollout)
+                      invariant_set, nominal_expressions, resolve_robust)
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
@@ -26,7 +27,7 @@ _OWNER = "DisturbanceFeedbackMPC"
 _BACKOFF = 1e-7  # relative back-off of the robust rows, above OSQP's polished accuracy (about 1e-8)
 
 
-class DisturbanceFeedbackMPC(RobustController):
+class DisturbanceFeedbackMPC(Controller):
     """Robust MPC over affine disturbance-feedback policies (Goulart, Kerrigan, Maciejowski 2006).
 
     The planned inputs are ``u_k = v_k + sum_{j<k} M_{k,j} w_j`` (the notes' "disturbance feedback", equivalent
@@ -68,17 +69,17 @@ class DisturbanceFeedbackMPC(RobustController):
         Backend settings.
     """
 
-    __slots__ = ("terminal_set", "_m_index", "_n_v")
+    __slots__ = ("_core", "terminal_set", "_m_index", "_n_v")
+    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
+    _core: RobustCore
     terminal_set: Polytope
     _m_index: dict[tuple[int, int], int]
     _n_v: int
+    model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
 
-    @checked_keywords
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
                  solver: str = "osqp", solver_options: Mapping[str, Any] | None = None) -> None:
-        args = dict(model=model, disturbance=disturbance, horizon=horizon, weights=weights, constraints=constraints,
-                    K=K, on_failure=on_failure, solver=solver, solver_options=solver_options)
         as_choice(solver, "solver", owner=_OWNER, choices=("osqp", "daqp"))
         setup = resolve_robust(_OWNER, model, disturbance, horizon, weights, constraints, K, interior=False)
         A, B, N = setup.A, setup.B, setup.horizon
@@ -161,8 +162,9 @@ class DisturbanceFeedbackMPC(RobustController):
         lb[lam_start:] = 0.0
         qp = b.finish(lb, np.full(nz, np.inf))
         options = {"eps_prox": 1e-6, "iter_limit": 20_000} if solver == "daqp" else {}
-        self._settle(args, setup, qp, on_failure, {**options, **(solver_options or {})}, _OWNER, solver=solver,
-                     terminal_set=Xf, _m_index=m_index, _n_v=n_v)
+        core = RobustCore(setup, qp, _OWNER, keep_inaccurate=self.on_failure == "raise", solver=solver,
+                          solver_options={**options, **(solver_options or {})})
+        self._set(_core=core, terminal_set=Xf, _m_index=m_index, _n_v=n_v)
 
     @property
     def tightened(self) -> dict[str, Any]:
@@ -177,28 +179,52 @@ class DisturbanceFeedbackMPC(RobustController):
             M[i, j] = z[start:start + nu * nx].reshape(nu, nx)
         return M
 
-    def _move(self, z: FloatArray, x: FloatArray) -> FloatArray:
-        return z[:self.nu].copy()
+    # -- the per-step path (the move is v_0; a fallback plays the plan's disturbance feedback) ------------------
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        return self._core.step(x, r, u_prev, v, detail)
 
-    def _nominal(self, z: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        Ubar = z[:self._n_v].reshape(self.horizon, self.nu).copy()
-        return rollout(self._setup, x, Ubar), Ubar
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        return self._core.fallback(failed, self._memory, self._planned_move)
 
-    def _planned_move(self, plan: _Plan, age: int, x: FloatArray) -> FloatArray:
+    def _planned_move(self, plan: Plan, age: int, x: FloatArray) -> FloatArray:
+        """``v_age + sum_j M_{age,j} w_j`` of the plan, with the disturbances seen since it was made; ``K x``
+        beyond its horizon."""
         if age >= self.horizon:
             return np.asarray(self.K @ x)
-        assert plan.z is not None
-        s = self._setup
-        u = self._plan_nominal(plan)[1][age].copy()
+        core = self._core
+        s = core.setup
+        u = core.plan_nominal(plan)[1][age].copy()
         for j in range(age):  # the disturbances seen since the plan, from the states and moves
             w = plan.states[j + 1] - s.A @ plan.states[j] - s.B @ plan.moves[j]
             start = self._m_index[(age, j)]
             u += plan.z[start:start + self.nu * self.nx].reshape(self.nu, self.nx) @ w
         return u
 
+    def _summary(self) -> str:
+        return self._core.summary(self.on_failure)
+
+    # -- the protocol ----------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The nominal cost (w = 0): ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, v)."""
+        return self._core.cost_terms()
+
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given ("hard", imposed on every disturbance sequence by the dualised rows) and Xf on x_N;
+        no fixed tightened set."""
+        return self._core.nominal_specs() + (ConstraintSpec("x_N", "hard", set=self.terminal_set),)
+
+    def export(self) -> Export:
+        """The QP in ``theta = x`` over ``(v, M, multipliers)``; ``extra["move"]`` maps its solution z to ``u = v_0``,
+        ``extra["m_index"]`` locates the blocks ``M_{i,j}`` in z (row-major (nu, nx) from that index)."""
+        return self._core.export({"controller": self, "m_index": dict(self._m_index)})
+
+    def feasible_set(self, region: Any = None) -> Polytope:
+        """The states where the robust QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
+        return self._core.feasible_set(region)
+
     def certificate(self) -> RobustCertificate:
         """LP checks: Xf robustly invariant for ``A + B K`` with ``K Xf`` inside U, and Xf inside X."""
-        s = self._setup
+        s = self._core.setup
         Xf = self.terminal_set
         checks: tuple[Check, ...] = (
             invariance_check("Xf robustly invariant for A + B K with K Xf inside U", Xf, s.A_K, s.W, s.U, s.K),
