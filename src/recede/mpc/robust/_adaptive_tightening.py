@@ -20,12 +20,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, as_int, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, Memory, Step
+from ..._validate import as_int, describe
 from ...errors import DimensionError, InfeasibleError, InvalidParameterError
 from ...estimation import RLS, BayesianRLS, SetMembershipEstimator
 from ...qp import ParametricQP, Status
@@ -33,31 +34,41 @@ from ...sets import Polytope, feasible_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from ._base import RobustController
+from ._core import Call, Plan, RobustCore, robust_views, tightened_spec
 from ._design import (Check, RobustCertificate, RobustSetup, admissible, inclusion_check, invariance_check,
-                             invariant_set, nominal_expressions, nonempty, resolve_robust, rollout)
+                      invariant_set, nominal_expressions, nonempty, resolve_robust)
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["AdaptiveTighteningMPC", "Learning", "AdaptiveQP", "adaptive_qp", "check_features", "check_estimator"]
+__all__ = ["AdaptiveTighteningMPC", "LearningMemory", "Learner", "Hooks", "point_estimate", "adaptive_views",
+           "AdaptiveQP", "adaptive_qp", "check_features", "check_estimator"]
 
 _OWNER = "AdaptiveTighteningMPC"
 
 
-class Learning:
-    """Mutable per-loop memory of an adaptive controller (reset between Monte Carlo runs)."""
+class LearningMemory(Memory):
+    """Per-loop memory of an adaptive controller: the last optimal plan (``plan``, ``age``) and the learning
+    (the estimator's state, the sample the next call takes in, the last learned prediction, the estimate and
+    the tightening scales); ``reset()`` restores the estimator's initial state."""
 
-    __slots__ = ("state", "x_prev", "u_prev", "Xhat", "Uhat", "estimate", "sigma", "samples")
+    __slots__ = ("initial", "n_params", "n_sigma", "state", "x_prev", "u_prev", "Xhat", "Uhat", "estimate", "sigma",
+                 "samples")
 
-    def __init__(self, state: Any, n_params: int, n_sigma: int) -> None:
-        self.state = state                            # the estimator's state
+    def __init__(self, initial: Any, n_params: int, n_sigma: int) -> None:
+        self.initial, self.n_params, self.n_sigma = initial, n_params, n_sigma
+        super().__init__()
+
+    def reset(self) -> None:
+        """Forget the plan and what was learned (the estimator's initial state again)."""
+        super().reset()
+        self.state = self.initial                     # the estimator's state (estimators return new ones)
         self.x_prev: FloatArray | None = None         # the last state a move was applied at
         self.u_prev: FloatArray | None = None         # that move
         self.Xhat: FloatArray | None = None           # the last learned prediction xhat_0..xhat_N
         self.Uhat: FloatArray | None = None           # its inputs ubar_0..ubar_{N-1}
-        self.estimate = np.zeros(n_params)            # a_hat used at the last solve
-        self.sigma = np.ones(n_sigma)                 # the tightening scales (never grow)
+        self.estimate = np.zeros(self.n_params)       # a_hat used at the last solve
+        self.sigma = np.ones(self.n_sigma)            # the tightening scales (never grow)
         self.samples = 0                              # measurements taken in
 
 
@@ -182,162 +193,190 @@ def adaptive_qp(setup: RobustSetup, fixed: Sequence[Any], scaled: Sequence[Any],
     return AdaptiveQP(b.finish(-ub, ub), ns, rows)
 
 
-class AdaptiveController(RobustController):
-    """What both adaptive controllers share: learning from the loop, the parameter vector, the moves."""
+class Hooks(NamedTuple):
+    """What differs between the adaptive controllers: the estimate ``a_hat`` of an estimator state, the
+    tightening scales ``sigma`` (given the previous ones), the learned term ``c(x, u, a_hat)`` of the cost model."""
 
-    __slots__ = ("features", "estimator", "refinements", "adaptive", "_learn", "_with_input", "terminal_set",
-                 "planned_input_set")
-    _loop_state: tuple[str, ...] = ("_plan", "_learn")
-    features: Callable[..., Any]
-    estimator: Any
-    refinements: int
-    adaptive: AdaptiveQP
-    _learn: Learning
-    _with_input: bool
-    terminal_set: Polytope          # Xf (untightened)
-    planned_input_set: Polytope     # U' that ubar_k + K e_k must meet (U, or U - B^+ G with cancellation)
+    estimate: Callable[[Any], FloatArray]
+    sigma: Callable[[Any, FloatArray], FloatArray]
+    learned: Callable[[FloatArray, FloatArray, FloatArray], FloatArray]
 
-    # -- hooks of the subclasses ------------------------------------------------------------------
-    def _estimate(self, state: Any) -> FloatArray:
-        """The parameter estimate ``a_hat`` from the estimator state."""
-        return np.asarray(state.x if hasattr(state, "P") else state.estimate, dtype=np.float64)
 
-    def _sigma(self, state: Any, previous: FloatArray) -> FloatArray:
-        """The tightening scales for the current estimator state (none here)."""
-        return previous
+def point_estimate(state: Any) -> FloatArray:
+    """The parameter estimate of an estimator state: its ``x`` (RLS, BayesianRLS) or its ``estimate``."""
+    return np.asarray(state.x if hasattr(state, "P") else state.estimate, dtype=np.float64)
 
-    def _learned(self, x: FloatArray, u: FloatArray, a: FloatArray) -> FloatArray:
-        """The learned term of the cost model at ``(x, u)``."""
-        return self._phi(x, u) @ a
 
-    # -- shared machinery -------------------------------------------------------------------------
-    def _phi(self, x: FloatArray, u: FloatArray) -> FloatArray:
-        value = self.features(x, u) if self._with_input else self.features(x)
+class Learner:
+    """The learning part of an adaptive controller (held as ``_learner`` beside its ``RobustCore``): the
+    features and estimator, the adaptive QP with its tightening tables, and the per-step pieces (taking in the
+    last measurement, the offsets of the learned cost model, the QP solves with their refinements)."""
+
+    __slots__ = ("core", "features", "estimator", "refinements", "adaptive", "with_input", "hooks")
+
+    def __init__(self, core: RobustCore, features: Callable[..., Any], estimator: Any, refinements: int,
+                 adaptive: AdaptiveQP, with_input: bool, hooks: Hooks) -> None:
+        self.core, self.features, self.estimator, self.refinements = core, features, estimator, refinements
+        self.adaptive, self.with_input, self.hooks = adaptive, with_input, hooks
+
+    def memory(self) -> LearningMemory:
+        """A fresh per-loop memory (the estimator's initial state)."""
+        return LearningMemory(self.estimator.initial_state(), int(self.estimator.n_params), self.adaptive.n_sigma)
+
+    def phi(self, x: FloatArray, u: FloatArray) -> FloatArray:
+        """The regressor ``Phi(x, u)`` (or ``Phi(x)``), checked finite and of shape (nx, n_params)."""
+        value = self.features(x, u) if self.with_input else self.features(x)
         Phi = np.asarray(value, dtype=np.float64)
-        if Phi.shape != (self.nx, self.estimator.n_params) or not np.isfinite(Phi).all():
+        nx = self.core.setup.A.shape[0]
+        if Phi.shape != (nx, self.estimator.n_params) or not np.isfinite(Phi).all():
             raise InvalidParameterError(
-                f"The 'features' of {type(self).__name__} must return a finite ({self.nx}, "
+                f"The 'features' of {self.core.owner} must return a finite ({nx}, "
                 f"{self.estimator.n_params}) matrix; got {describe(Phi)} at x={np.array2string(x, precision=4)}.")
         return Phi
 
-    def _learn_step(self, x: FloatArray) -> None:
-        L = self._learn
+    def take_in(self, L: LearningMemory, x: FloatArray) -> None:
+        """Update the estimator with the measurement the last move made: ``y = x - A x_prev - B u_prev``."""
         if L.x_prev is None or L.u_prev is None:
             return
         x0, u0 = L.x_prev, L.u_prev
         L.x_prev = L.u_prev = None  # each sample is taken in once
-        y = x - self._setup.A @ x0 - self._setup.B @ u0
+        s = self.core.setup
+        y = x - s.A @ x0 - s.B @ u0
         try:
-            L.state = self.estimator.update(L.state, self._phi(x0, u0), y)
+            L.state = self.estimator.update(L.state, self.phi(x0, u0), y)
         except InfeasibleError as exc:
             raise InfeasibleError(
-                f"{type(self).__name__}: the measurement x - A x_prev - B u_prev is explained by no parameter in "
+                f"{self.core.owner}: the measurement x - A x_prev - B u_prev is explained by no parameter in "
                 f"the estimator's set ({exc}). Successive calls must be successive samples of one closed loop "
                 "(start a new loop with ctrl.replace()), and g must be Phi a + v with a in the initial set and "
                 "v in the noise set.") from exc
         L.samples += 1
 
-    def _rollout(self, x: FloatArray, Ubar: FloatArray, a: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def rollout(self, x: FloatArray, Ubar: FloatArray, a: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The learned prediction from x under Ubar and its offsets c_k, shapes (N+1, nx) and (N, nx)."""
-        A, B = self._setup.A, self._setup.B
+        s, learned = self.core.setup, self.hooks.learned
+        A, B = s.A, s.B
         N = Ubar.shape[0]
         X = np.empty((N + 1, x.size))
         c = np.empty((N, x.size))
         X[0] = x
         for k in range(N):
-            c[k] = self._learned(X[k], Ubar[k], a)
+            c[k] = learned(X[k], Ubar[k], a)
             X[k + 1] = A @ X[k] + B @ Ubar[k] + c[k]
         return X, c
 
-    def _solve_qp(self, x: FloatArray, full: bool) -> tuple[Any, FloatArray]:
-        self._learn_step(x)
-        L = self._learn
-        a = self._estimate(L.state)
-        sigma = np.minimum(self._sigma(L.state, L.sigma), L.sigma)
-        N, nu = self.horizon, self.nu
+    def solve(self, L: LearningMemory, x: FloatArray, full: bool) -> tuple[Any, FloatArray]:
+        """Take in the last measurement, then solve the QP at ``theta = (x, sigma, c)`` (and refine c):
+        the result and the theta it was solved at."""
+        self.take_in(L, x)
+        hooks, backend = self.hooks, self.core.backend
+        a = hooks.estimate(L.state)
+        sigma = np.minimum(hooks.sigma(L.state, L.sigma), L.sigma)
+        N, nu = self.core.setup.horizon, self.core.setup.B.shape[1]
         if L.Xhat is None or L.Uhat is None:
             Xr, Ur = np.tile(x, (N, 1)), np.zeros((N, nu))
         else:
             Xr = np.vstack([x, L.Xhat[2:], L.Xhat[-1:]])
             Ur = np.vstack([L.Uhat[1:], L.Uhat[-1:]])
-        c = np.array([self._learned(Xr[k], Ur[k], a) for k in range(N)])
+        c = np.array([hooks.learned(Xr[k], Ur[k], a) for k in range(N)])
         p = np.concatenate([x, sigma, c.ravel()])
-        res = self._backend.solve(p, full)
+        res = backend.solve(p, full)
         for _ in range(self.refinements):
             if res.status is not Status.OPTIMAL:
                 break
-            _, c = self._rollout(x, res.z.reshape(N, nu), a)
+            _, c = self.rollout(x, res.z.reshape(N, nu), a)
             p = np.concatenate([x, sigma, c.ravel()])
-            res = self._backend.solve(p, full)
+            res = backend.solve(p, full)
         L.estimate, L.sigma = a, sigma
         if res.status is Status.OPTIMAL:
             Ubar = res.z.reshape(N, nu).copy()
-            L.Xhat, _ = self._rollout(x, Ubar, a)
+            L.Xhat, _ = self.rollout(x, Ubar, a)
             L.Uhat = Ubar
         return res, p
 
-    def _remember(self, z: FloatArray, x: FloatArray, u: FloatArray) -> None:
-        super()._remember(z, x, u)
-        self._learn.x_prev, self._learn.u_prev = x.copy(), u.copy()
+    def step(self, L: LearningMemory, x: Any, r: Any, u_prev: Any, v: Any, detail: bool,
+             move: Callable[[FloatArray, FloatArray], FloatArray] | None = None) -> Step:
+        """One step of an adaptive controller: check, learn, solve, report (an optimal move is remembered as
+        the sample the next call takes in)."""
+        core = self.core
+        owner = core.call_owner(detail)
+        core.check_call(owner, r, v, u_prev)
+        xa = core.state(x, owner)
+        res, p = self.solve(L, xa, detail)
+        step = core.report(res, Call(xa, p, detail), move)
+        if step.status is Status.OPTIMAL and step.u is not None:
+            L.x_prev, L.u_prev = xa.copy(), step.u.copy()
+        return step
 
-    def _fallback(self, x: FloatArray) -> FloatArray | None:
-        u = super()._fallback(x)
-        if u is not None:
-            self._learn.x_prev, self._learn.u_prev = x.copy(), u.copy()
-        return u
+    def fallback(self, failed: Step, L: LearningMemory,
+                 planned: Callable[[Plan, int, FloatArray], FloatArray] | None = None) -> Step:
+        """The core's fallback; its move is remembered as the sample the next call takes in."""
+        step = self.core.fallback(failed, L, planned)
+        if step.status is Status.FALLBACK and step.u is not None:
+            L.x_prev, L.u_prev = failed.context.x.copy(), step.u.copy()
+        return step
 
-    def _nominal(self, z: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        Ubar = z.reshape(self.horizon, self.nu).copy()
-        return rollout(self._setup, x, Ubar), Ubar
-
-    # -- views ------------------------------------------------------------------------------------
-    @property
-    def estimator_state(self) -> Any:
-        """The estimator's current state (an EstimatorState or a SetMembershipState)."""
-        return self._learn.state
-
-    @property
-    def estimate(self) -> FloatArray:
-        """The parameter estimate ``a_hat`` used at the last solve."""
-        return self._learn.estimate.copy()
-
-    @property
-    def samples(self) -> int:
-        """Measurements taken in so far in this loop."""
-        return self._learn.samples
-
-    @property
-    def learned_prediction(self) -> FloatArray | None:
-        """The last solve's learned-model prediction ``xhat_0..xhat_N`` (None before the first one)."""
-        return None if self._learn.Xhat is None else self._learn.Xhat.copy()
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """The states where the QP is feasible at the current tightening (exact projection; the learned
+    def feasible_set(self, sigma: FloatArray, region: Any = None) -> Polytope:
+        """The states where the QP is feasible at the tightening ``sigma`` (exact projection; the learned
         offsets enter the cost only)."""
-        G, Wv, S = self.qp.one_sided()
-        nx, ns = self.nx, self.adaptive.n_sigma
-        W_now = np.asarray(Wv) + np.asarray(S)[:, nx:nx + ns] @ self._learn.sigma
+        core = self.core
+        G, Wv, S = core.qp.one_sided()
+        nx, ns = core.setup.A.shape[0], self.adaptive.n_sigma
+        W_now = np.asarray(Wv) + np.asarray(S)[:, nx:nx + ns] @ sigma
         view = SimpleNamespace(qp=SimpleNamespace(one_sided=lambda: (G, W_now, np.asarray(S)[:, :nx])),
-                               layout=self.layout)
+                               layout=core.layout)
         return feasible_set(view, region)
 
-    @property
-    def tightened(self) -> dict[str, list[Any]]:
-        """The current tightened sets ``{"x": [X - E_k], "u": [U' - K E_k], "terminal": [Xf - E_N]}``."""
-        return self.adaptive.sets(self._learn.sigma)
+    def constraint_specs(self, sigma: FloatArray, terminal_set: Polytope) -> tuple[ConstraintSpec, ...]:
+        """X and U as given ("hard"), and at the tightening ``sigma`` the last stage's ``X - E_{N-1}``,
+        ``U' - K E_{N-1}`` and ``Xf - E_N`` on xbar_N ("tightened")."""
+        core, sets = self.core, self.adaptive.sets(sigma)
+        s = core.setup
+        return core.nominal_specs() + (tightened_spec("x", sets["x"][-1], s.X),
+                                       tightened_spec("u", sets["u"][-1], s.U),
+                                       tightened_spec("x_N", sets["terminal"][-1], terminal_set))
 
-    def certificate(self) -> RobustCertificate:
+    def certificate(self, terminal_set: Polytope, planned_input_set: Polytope) -> RobustCertificate:
         """LP checks at the largest disturbance set: Xf robustly invariant with K Xf in U' and Xf in X."""
-        s, Xf = self._setup, self.terminal_set
+        s, Xf = self.core.setup, terminal_set
         checks: tuple[Check, ...] = (
             invariance_check("Xf robustly invariant for A + B K under the largest D, with K Xf inside U'", Xf,
-                             s.A_K, s.W, self.planned_input_set, s.K),
+                             s.A_K, s.W, planned_input_set, s.K),
             inclusion_check("Xf inside X", [Xf], s.X),
         )
-        return RobustCertificate(type(self).__name__, checks)
+        return RobustCertificate(self.core.owner, checks)
 
 
-class AdaptiveTighteningMPC(AdaptiveController):
+#: The names ``adaptive_views()`` returns properties for, in order.
+ADAPTIVE_VIEW_NAMES = ("features", "estimator", "refinements", "adaptive", "estimator_state", "estimate", "samples",
+                       "learned_prediction", "tightened")
+
+_ADAPTIVE_VIEWS: dict[str, property] = {
+    "features": property(lambda self: self._learner.features, doc="The feature map Phi."),
+    "estimator": property(lambda self: self._learner.estimator, doc="The parameter estimator."),
+    "refinements": property(lambda self: self._learner.refinements,
+                            doc="Re-evaluations of the learned offsets per step (one QP solve each)."),
+    "adaptive": property(lambda self: self._learner.adaptive, doc="The adaptive QP and its tightening tables."),
+    "estimator_state": property(lambda self: self._memory.state,
+                                doc="The estimator's current state (an EstimatorState or a SetMembershipState)."),
+    "estimate": property(lambda self: self._memory.estimate.copy(),
+                         doc="The parameter estimate ``a_hat`` used at the last solve."),
+    "samples": property(lambda self: self._memory.samples, doc="Measurements taken in so far in this loop."),
+    "learned_prediction": property(
+        lambda self: None if self._memory.Xhat is None else self._memory.Xhat.copy(),
+        doc="The last solve's learned-model prediction ``xhat_0..xhat_N`` (None before the first one)."),
+    "tightened": property(lambda self: self._learner.adaptive.sets(self._memory.sigma),
+                          doc="The current tightened sets ``{\"x\": [X - E_k], \"u\": [U' - K E_k], "
+                              "\"terminal\": [Xf - E_N]}``."),
+}
+
+
+def adaptive_views() -> tuple[property, ...]:
+    """The shared read-only views of an adaptive controller holding ``_learner``, in ``ADAPTIVE_VIEW_NAMES``' order."""
+    return tuple(_ADAPTIVE_VIEWS[name] for name in ADAPTIVE_VIEW_NAMES)
+
+
+class AdaptiveTighteningMPC(Controller):
     """Adaptive constraint-tightening MPC (the notes' section 5): safe by tightening, learned cost.
 
     For ``x+ = A x + B u + g(x, u) + v`` with ``w = g + v`` in the set W for all ``x in X``, ``u in U``, the QP
@@ -385,35 +424,69 @@ class AdaptiveTighteningMPC(AdaptiveController):
     -----
     Successive calls are successive samples of one closed loop: each call first takes in the measurement
     made by the previous call's move. Use ``ctrl.replace()`` for a new loop (``rc.monte_carlo`` resets the
-    estimator between runs through ``_loop_state``).
+    estimator between runs with ``reset()``).
     """
 
-    __slots__ = ()
+    __slots__ = ("_core", "_learner", "terminal_set", "planned_input_set")
+    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
+    _core: RobustCore
+    _learner: Learner
+    _memory: LearningMemory
+    terminal_set: Polytope          # Xf (untightened)
+    planned_input_set: Polytope     # U, that ubar_k + K e_k must meet
+    model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    features, estimator, refinements, adaptive, estimator_state, estimate, samples, learned_prediction, tightened = (
+        adaptive_views())
 
-    @checked_keywords
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, features: Any, estimator: Any,
                  weights: Weights | None = None, constraints: Constraints | None = None, K: Any = None,
                  refinements: int = 1, on_failure: str = "raise",
                  solver_options: Mapping[str, Any] | None = None) -> None:
-        args = dict(model=model, disturbance=disturbance, horizon=horizon, features=features, estimator=estimator,
-                    weights=weights, constraints=constraints, K=K, refinements=refinements, on_failure=on_failure,
-                    solver_options=solver_options)
         setup = resolve_robust(_OWNER, model, disturbance, horizon, weights, constraints, K, interior=False)
         nx, nu = setup.B.shape
         n_params = check_features(features, nx, nu, _OWNER, with_input=True)
         check_estimator(estimator, n_params, nx, _OWNER, set_only=False)
         n_ref = as_int(refinements, "refinements", owner=_OWNER, minimum=0)
-        as_choice(on_failure, "on_failure", owner=_OWNER, choices=("raise", "fallback"))
         if setup.terminal_set is None:
             Xf = invariant_set(setup.A_K, admissible(setup.X, setup.U, setup.K), setup.W, "terminal set (MRPI)",
                                _OWNER)
         else:
             Xf = setup.terminal_set
         aqp = adaptive_qp(setup, [setup.W], [], setup.U, Xf, _OWNER)
-        self._settle(args, setup, aqp.qp, on_failure, solver_options, _OWNER, features=features,
-                     estimator=estimator, refinements=n_ref, adaptive=aqp,
-                     _learn=Learning(estimator.initial_state(), n_params, 0), _with_input=True, terminal_set=Xf,
-                     planned_input_set=setup.U)
+        # theta = (x, sigma, c); its layout names x only (what feasible_set projects onto)
+        core = RobustCore(setup, aqp.qp, _OWNER, keep_inaccurate=self.on_failure == "raise",
+                          solver_options=solver_options)
+        hooks = Hooks(point_estimate, lambda state, previous: previous, self._learned)
+        self._set(_core=core, _learner=Learner(core, features, estimator, n_ref, aqp, True, hooks), terminal_set=Xf,
+                  planned_input_set=setup.U)
 
-    def _move(self, z: FloatArray, x: FloatArray) -> FloatArray:
-        return z[:self.nu].copy()
+    def _new_memory(self) -> LearningMemory:
+        return self._learner.memory()
+
+    def _learned(self, x: FloatArray, u: FloatArray, a: FloatArray) -> FloatArray:
+        """The learned term of the cost model at ``(x, u)``: ``Phi(x, u) a_hat``."""
+        return self._learner.phi(x, u) @ a
+
+    # -- the per-step path: learn, solve, move ubar_0 (a fallback plays ubar_k + K (x - xbar_k)) ----------------
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        return self._learner.step(self._memory, x, r, u_prev, v, detail)
+
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        return self._learner.fallback(failed, self._memory)
+
+    def _summary(self) -> str:
+        return self._core.summary(self.on_failure)
+
+    # -- the protocol: no cost_terms (the cost follows the learned model) ---------------------------------------
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given ("hard"); the current last-stage tightened sets and ``Xf - E_N`` ("tightened")."""
+        return self._learner.constraint_specs(self._memory.sigma, self.terminal_set)
+
+    def feasible_set(self, region: Any = None) -> Polytope:
+        """The states where the QP is feasible at the current tightening (exact projection; the learned
+        offsets enter the cost only)."""
+        return self._learner.feasible_set(self._memory.sigma, region)
+
+    def certificate(self) -> RobustCertificate:
+        """LP checks at the largest disturbance set: Xf robustly invariant with K Xf in U' and Xf in X."""
+        return self._learner.certificate(self.terminal_set, self.planned_input_set)

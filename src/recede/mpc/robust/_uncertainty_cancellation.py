@@ -9,14 +9,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, as_int, as_matrix, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, CostTerms, Step
+from ..._validate import as_choice, as_int, as_matrix, describe
 from ...errors import InvalidParameterError
-from ...sets import Box, Zonotope
+from ...sets import Box, Polytope, Zonotope
 from ...systems import LinearSystem
-from ._adaptive_tightening import AdaptiveController, Learning, adaptive_qp, check_estimator, check_features
+from ._adaptive_tightening import (Hooks, Learner, LearningMemory, adaptive_qp, adaptive_views, check_estimator,
+                                   check_features)
 from .._constraints import Constraints
-from ._base import _Plan
-from ._design import admissible, invariant_set, nonempty, resolve_robust, tighten
+from ._core import Plan, RobustCore, robust_views
+from ._design import RobustCertificate, admissible, invariant_set, nonempty, resolve_robust, tighten
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
@@ -26,7 +28,7 @@ __all__ = ["AdaptiveRobustMPC"]
 _OWNER = "AdaptiveRobustMPC"
 
 
-class AdaptiveRobustMPC(AdaptiveController):
+class AdaptiveRobustMPC(Controller):
     """Adaptive robust MPC with matched-uncertainty cancellation (Sinha et al. 2022, 2023).
 
     The plant is ``x+ = A x + B u + g(x) + v`` with ``B`` of full column rank, ``g(x) = Phi(x) a`` for unknown
@@ -103,7 +105,17 @@ class AdaptiveRobustMPC(AdaptiveController):
     ``compound_disturbance()`` is D(t) as a Zonotope; ``scales`` is ``sigma``.
     """
 
-    __slots__ = ("B_pinv", "matched", "uncertainty", "cost_model", "_scaled_parts", "_fixed_parts", "_rho0")
+    __slots__ = ("_core", "_learner", "terminal_set", "planned_input_set", "B_pinv", "matched", "uncertainty",
+                 "cost_model", "_scaled_parts", "_fixed_parts", "_rho0")
+    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
+    _core: RobustCore
+    _learner: Learner
+    _memory: LearningMemory
+    terminal_set: Polytope          # Xf (untightened)
+    planned_input_set: Polytope     # U - B+ G, that ubar_k + K e_k must meet
+    model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    features, estimator, refinements, adaptive, estimator_state, estimate, samples, learned_prediction, tightened = (
+        adaptive_views())
     B_pinv: FloatArray
     matched: FloatArray
     uncertainty: Box
@@ -112,14 +124,10 @@ class AdaptiveRobustMPC(AdaptiveController):
     _fixed_parts: tuple[Zonotope, ...]
     _rho0: FloatArray
 
-    @checked_keywords
     def __init__(self, model: LinearSystem, horizon: int, *, features: Any, estimator: Any, feature_bound: Any,
                  weights: Weights | None = None, constraints: Constraints | None = None, K: Any = None,
                  cost_model: str = "learned", refinements: int = 1, on_failure: str = "raise",
                  solver_options: Mapping[str, Any] | None = None) -> None:
-        args = dict(model=model, horizon=horizon, features=features, estimator=estimator,
-                    feature_bound=feature_bound, weights=weights, constraints=constraints, K=K, cost_model=cost_model,
-                    refinements=refinements, on_failure=on_failure, solver_options=solver_options)
         if not isinstance(model, LinearSystem):
             raise InvalidParameterError(f"The 'model' parameter of {_OWNER} must be a LinearSystem; "
                                         f"got {describe(model)}.")
@@ -160,7 +168,6 @@ class AdaptiveRobustMPC(AdaptiveController):
         setup = resolve_robust(_OWNER, model, D_max, horizon, weights, constraints, K, interior=False)
         mode = as_choice(cost_model, "cost_model", owner=_OWNER, choices=("learned", "nominal"))
         n_ref = as_int(refinements, "refinements", owner=_OWNER, minimum=0)
-        as_choice(on_failure, "on_failure", owner=_OWNER, choices=("raise", "fallback"))
         U_plan = nonempty(tighten(setup.U, B_pinv @ Zonotope.from_box(G)),
                           "input set left after the cancellation term, U - B+ G", _OWNER)
         if setup.terminal_set is None:
@@ -169,11 +176,17 @@ class AdaptiveRobustMPC(AdaptiveController):
         else:
             Xf = setup.terminal_set
         aqp = adaptive_qp(setup, fixed, scaled, U_plan, Xf, _OWNER)
-        self._settle(args, setup, aqp.qp, on_failure, solver_options, _OWNER, features=features,
-                     estimator=estimator, refinements=n_ref if mode == "learned" else 0, adaptive=aqp,
-                     _learn=Learning(estimator.initial_state(), n_params, n_params), _with_input=False,
-                     terminal_set=Xf, planned_input_set=U_plan, B_pinv=B_pinv, matched=matched, uncertainty=G,
-                     cost_model=mode, _scaled_parts=scaled, _fixed_parts=fixed, _rho0=rho0)
+        # theta = (x, sigma, c); its layout names x only (what feasible_set projects onto)
+        core = RobustCore(setup, aqp.qp, _OWNER, keep_inaccurate=self.on_failure == "raise",
+                          solver_options=solver_options)
+        learner = Learner(core, features, estimator, n_ref if mode == "learned" else 0, aqp, False,
+                          Hooks(self._estimate, self._sigma, self._learned))
+        self._set(_core=core, _learner=learner, terminal_set=Xf, planned_input_set=U_plan, B_pinv=B_pinv,
+                  matched=matched, uncertainty=G, cost_model=mode, _scaled_parts=scaled, _fixed_parts=fixed,
+                  _rho0=rho0)
+
+    def _new_memory(self) -> LearningMemory:
+        return self._learner.memory()
 
     # -- the estimate, its error bound and the cancellation ----------------------------------------
     def _hull(self, state: Any) -> tuple[FloatArray, FloatArray]:
@@ -202,32 +215,60 @@ class AdaptiveRobustMPC(AdaptiveController):
     def _learned(self, x: FloatArray, u: FloatArray, a: FloatArray) -> FloatArray:
         if self.cost_model == "nominal":
             return np.zeros(self.nx)
-        g = self._phi(x, u) @ a
+        g = self._learner.phi(x, u) @ a
         return np.asarray(g - self.matched @ g)
 
     def _cancel(self, x: FloatArray) -> FloatArray:
-        return np.asarray(self.B_pinv @ (self._phi(x, np.zeros(self.nu)) @ self._learn.estimate))
+        return np.asarray(self.B_pinv @ (self._learner.phi(x, np.zeros(self.nu)) @ self._memory.estimate))
+
+    # -- the per-step path: learn, solve, move ubar_0 - B+ g_hat(x) --------------------------------------------
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        return self._learner.step(self._memory, x, r, u_prev, v, detail, self._move)
+
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        return self._learner.fallback(failed, self._memory, self._planned_move)
 
     def _move(self, z: FloatArray, x: FloatArray) -> FloatArray:
         return np.asarray(z[:self.nu] - self._cancel(x))
 
-    def _planned_move(self, plan: _Plan, age: int, x: FloatArray) -> FloatArray:
-        return np.asarray(super()._planned_move(plan, age, x) - self._cancel(x))
+    def _planned_move(self, plan: Plan, age: int, x: FloatArray) -> FloatArray:
+        return np.asarray(self._core.planned_move(plan, age, x) - self._cancel(x))
+
+    def _summary(self) -> str:
+        return self._core.summary(self.on_failure)
+
+    # -- the protocol ------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms | None:
+        """The nominal cost with ``cost_model="nominal"``; None with the learned one (it follows g_hat)."""
+        return self._core.cost_terms() if self.cost_model == "nominal" else None
+
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given ("hard"); the current last-stage tightened sets and ``Xf - E_N`` ("tightened")."""
+        return self._learner.constraint_specs(self._memory.sigma, self.terminal_set)
+
+    def feasible_set(self, region: Any = None) -> Polytope:
+        """The states where the QP is feasible at the current tightening (exact projection; the learned
+        offsets enter the cost only)."""
+        return self._learner.feasible_set(self._memory.sigma, region)
+
+    def certificate(self) -> RobustCertificate:
+        """LP checks at the largest disturbance set: Xf robustly invariant with K Xf in U' and Xf in X."""
+        return self._learner.certificate(self.terminal_set, self.planned_input_set)
 
     # -- views ------------------------------------------------------------------------------------
     @property
     def scales(self) -> FloatArray:
         """``sigma``: the current size of each parameter's estimation-error part of D (1 at the start)."""
-        return self._learn.sigma.copy()
+        return self._memory.sigma.copy()
 
     @property
     def error_bound(self) -> FloatArray:
         """``rho``: the half-widths bounding ``|a_j - a_hat_j|`` at the last solve."""
-        return np.asarray(self._learn.sigma * self._rho0)
+        return np.asarray(self._memory.sigma * self._rho0)
 
     def compound_disturbance(self, scales: Any = None) -> Zonotope:
         """``D = (I - B B+) G + sum_j sigma_j D_j + V`` at the current (or the given) scales."""
-        sigma = self._learn.sigma if scales is None else np.clip(
+        sigma = self._memory.sigma if scales is None else np.clip(
             as_matrix(np.reshape(scales, (1, -1)), "scales", owner=f"{_OWNER}.compound_disturbance",
                       shape=(1, self._rho0.size), labels=("1", "n_params"))[0], 0.0, 1.0)
         D = self._fixed_parts[0] + self._fixed_parts[1]
