@@ -18,19 +18,18 @@ import scipy.linalg
 from numpy.typing import NDArray
 from scipy.stats import binom, norm
 
-from ..._validate import as_choice, as_float, as_int, checked_keywords
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
+from ..._validate import as_choice, as_float, as_int
 from ...errors import InvalidParameterError
-from ...qp import Status
+from ...qp import QPBackend, Status
 from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian, check_distribution
 from .._formulation import Expression, ParameterLayout, QPBuilder
-from ..robust._base import RobustController
+from ..robust._core import Call, RobustCore, lazy_prediction, robust_views, tightened_spec
 from ..robust._design import (RobustCertificate, RobustSetup, add_polytope, admissible, inclusion_check,
-                             invariance_check, invariant_set, nominal_expressions, nonempty, resolve_robust,
-                             solution)
-from .._solution import Solution
+                              invariance_check, invariant_set, nominal_expressions, nonempty, resolve_robust)
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
@@ -162,7 +161,7 @@ def resolve_stochastic(owner: str, model: Any, disturbance: Any, horizon: Any, w
 
 
 class _Track:
-    """Per-loop memory: the nominal state z and age of the error for the next step, the last optimal plan."""
+    """The nominal state z and age of the error for the next step, the last optimal plan."""
 
     __slots__ = ("nominal", "age", "Z", "V", "index")
 
@@ -174,7 +173,19 @@ class _Track:
         self.index = 0                           # the step of that plan applied last
 
 
-class StochasticMPC(RobustController):
+class TrackMemory(Memory):
+    """Per-loop memory of StochasticMPC: the base's (unused plan, failures since the last optimal solve) and
+    ``track``, the nominal state, error age and last optimal plan (its own ``age`` is the error's)."""
+
+    __slots__ = ("track",)
+
+    def reset(self) -> None:
+        """Forget the nominal state and the plan (the next call starts at z_0 = x, error age 0)."""
+        super().reset()
+        self.track = _Track()
+
+
+class StochasticMPC(Controller):
     """Stochastic MPC with individual chance constraints, by tightening with the error law of ``A + B K``.
 
     The plant is ``x+ = A x + B u + w`` with w i.i.d. (``Gaussian`` or ``Empirical``). The controller applies
@@ -247,9 +258,13 @@ class StochasticMPC(RobustController):
         Backend settings.
     """
 
-    __slots__ = ("risk", "initialization", "method", "tightening", "tightened_state_set", "tightened_input_set",
-                 "terminal_set", "_tau", "_ages", "_mean_error", "_powers", "_track")
-    _loop_state: tuple[str, ...] = ("_track",)
+    __slots__ = ("_core", "_backend", "risk", "initialization", "method", "tightening", "tightened_state_set",
+                 "tightened_input_set", "terminal_set", "_tau", "_ages", "_mean_error", "_powers", "_means")
+    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
+    _core: RobustCore
+    _backend: QPBackend  # the core's backend, solved through this slot
+    _memory: TrackMemory
+    model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     risk: tuple[float, float]
     initialization: str
     method: str
@@ -261,19 +276,14 @@ class StochasticMPC(RobustController):
     _ages: int
     _mean_error: FloatArray
     _powers: FloatArray
-    _track: _Track
+    _means: dict[str, Expression]
 
-    @checked_keywords
     def __init__(self, model: LinearSystem, disturbance: Gaussian | Empirical, horizon: int, *, risk: Any = 0.1,
                  weights: Weights | None = None, constraints: Constraints | None = None, K: Any = None,
                  initialization: str = "indirect", method: str = "auto", samples: int = 20_000,
                  confidence: float = 0.99, seed: int = 0, on_failure: str = "raise", solver: str = "daqp",
                  solver_options: Mapping[str, Any] | None = None) -> None:
         owner = "StochasticMPC"
-        args = dict(model=model, disturbance=disturbance, horizon=horizon, risk=risk, weights=weights,
-                    constraints=constraints, K=K, initialization=initialization, method=method, samples=samples,
-                    confidence=confidence, seed=seed, on_failure=on_failure, solver=solver,
-                    solver_options=solver_options)
         setup = resolve_stochastic(owner, model, disturbance, horizon, weights, constraints, K)
         risk_x, risk_u = risk_levels(risk, owner)
         init = as_choice(initialization, "initialization", owner=owner, choices=("indirect", "reset"))
@@ -322,12 +332,20 @@ class StochasticMPC(RobustController):
         for k in range(N):
             powers[k + 1] = A_K @ powers[k]
             mean_error[k + 1] = A_K @ mean_error[k] + law.mean
-        qp = _stochastic_qp(setup, powers, mean_error, Zf)
-        self._settle(args, setup, qp, on_failure, solver_options, owner, solver=solver,
-                     risk=(risk_x, risk_u), initialization=init, method=how,
-                     tightening={"x": qx, "u": qu}, tightened_state_set=Xs, tightened_input_set=Us,
-                     terminal_set=Zf, _tau=tau, _ages=ages, _mean_error=mean_error, _powers=powers, _track=_Track())
-        object.__setattr__(self, "layout", ParameterLayout(slice(0, nx), None, None, None, qp.n_parameters))
+        qp, means = _stochastic_qp(setup, powers, mean_error, Zf)
+        core = RobustCore(setup, qp, owner, keep_inaccurate=False, solver=solver, solver_options=solver_options,
+                          layout=ParameterLayout(slice(0, nx), None, None, None, qp.n_parameters))
+        self._set(_core=core, _backend=core.backend, risk=(risk_x, risk_u), initialization=init, method=how,
+                  tightening={"x": qx, "u": qu}, tightened_state_set=Xs, tightened_input_set=Us, terminal_set=Zf,
+                  _tau=tau, _ages=ages, _mean_error=mean_error, _powers=powers, _means=means)
+
+    def _new_memory(self) -> TrackMemory:
+        return TrackMemory()
+
+    @property
+    def _track(self) -> _Track:
+        """The nominal state, error age and last optimal plan of this loop (in the per-loop memory)."""
+        return self._memory.track
 
     # -- views ------------------------------------------------------------------------------------------
     @property
@@ -338,7 +356,7 @@ class StochasticMPC(RobustController):
 
     def certificate(self) -> RobustCertificate:
         """LP checks: Z_f invariant for ``A + B K`` with ``K Z_f`` inside the tightened U, and inside the tightened X."""
-        s = self._setup
+        s = self._core.setup
         checks = (invariance_check("Z_f invariant for A + B K with K Z_f inside U - p_sup", self.terminal_set, s.A_K,
                                    None, self.tightened_input_set, s.K),
                   inclusion_check("Z_f inside X - q_sup", [self.terminal_set], self.tightened_state_set))
@@ -350,27 +368,27 @@ class StochasticMPC(RobustController):
 
     def _plan_of(self, V: FloatArray, z0: FloatArray) -> FloatArray:
         """The nominal states ``z_0..z_N`` of the inputs V from z0."""
-        N = self.horizon
+        N, s = self.horizon, self._core.setup
         Z = np.empty((N + 1, self.nx))
         Z[0] = z0
         for k in range(N):
-            Z[k + 1] = self._setup.A @ Z[k] + self._setup.B @ V[k]
+            Z[k + 1] = s.A @ Z[k] + s.B @ V[k]
         return Z
 
     def _planned(self, j: int) -> tuple[FloatArray, FloatArray]:
         """``(z_j, v_j)`` of the last optimal plan, continued by ``v = K z`` beyond N."""
-        track, N = self._track, self.horizon
+        track, N, s = self._memory.track, self.horizon, self._core.setup
         assert track.Z is not None and track.V is not None
         if track.Z.ndim == 1:  # only z_0 kept so far: roll the plan out
             track.Z = self._plan_of(track.V, track.Z)
         if j < N:
             return track.Z[j], track.V[j]
-        z = np.linalg.matrix_power(self._setup.A_K, j - N) @ track.Z[N]
-        return z, self._setup.K @ z
+        z = np.linalg.matrix_power(s.A_K, j - N) @ track.Z[N]
+        return z, s.K @ z
 
-    def _step(self, x: FloatArray) -> tuple[Any, FloatArray, FloatArray, int]:
+    def _solve_at(self, x: FloatArray) -> tuple[Any, FloatArray, FloatArray, int]:
         """Solve at x: (result, theta, z0, age) of the accepted QP (the last one tried if none is optimal)."""
-        track = self._track
+        track = self._memory.track
         candidates: list[tuple[FloatArray, int]] = []
         if track.nominal is None or self.initialization == "reset":
             candidates.append((x, 0))
@@ -386,93 +404,107 @@ class StochasticMPC(RobustController):
         return res, theta, candidates[-1][0], candidates[-1][1]
 
     def _accept(self, res: Any, x: FloatArray, z0: FloatArray, age: int) -> FloatArray:
-        track, s = self._track, self._setup
+        track, s = self._memory.track, self._core.setup
         V = res.z.reshape(self.horizon, self.nu)
         track.Z, track.V, track.index = z0.copy(), V, 0  # Z: z_0 only until the full plan is needed
         track.nominal, track.age = s.A @ z0 + s.B @ V[0], age + 1
         return np.asarray(V[0] + s.K @ (x - z0))
 
-    def _fall_back(self, x: FloatArray) -> FloatArray | None:
-        track = self._track
-        if self.on_failure == "raise" or track.Z is None:
-            return None
-        j = track.index + 1
-        z, v = self._planned(j)
-        track.index = j
-        track.nominal, track.age = self._setup.A @ z + self._setup.B @ v, track.age + 1
-        return np.asarray(v + self._setup.K @ (x - z))
-
     def _prediction(self, Z: FloatArray, V: FloatArray, x: FloatArray, z0: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Predicted means ``xh_0..xh_N`` and ``uh_0..uh_{N-1}`` of a nominal plan from x."""
         err = self._powers @ (x - z0) + self._mean_error
-        return Z + err, V + err[:-1] @ self._setup.K.T
+        return Z + err, V + err[:-1] @ self._core.setup.K.T
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """Solve the chance-constrained problem at state ``x``; never raises for infeasibility (see ``status``).
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """Solve the chance-constrained problem at state ``x`` (``X``, ``U`` and ``Y = X C'`` of the Solution are
+        the predicted means of x, u and y); r and v must be None, u_prev is accepted and ignored."""
+        core = self._core
+        owner = core.call_owner(detail)
+        core.check_call(owner, r, v, u_prev)
+        xa = core.state(x, owner)
+        res, theta, z0, age = self._solve_at(xa)
+        call = Call(xa, theta, detail)
+        if res.status is not Status.OPTIMAL:
+            return Step(res.status, None, None, None, call, res.message, res.iterations, res.solve_time)
+        u = self._accept(res, xa, z0, age)
+        if not detail:
+            return Step.brief(Status.OPTIMAL, u, None, None, call, res.message)
+        self._planned(0)  # rolls the plan out
+        track = self._memory.track
+        assert track.Z is not None and track.V is not None
+        Xm, Um = self._prediction(track.Z, track.V, xa, z0)
+        return Step(Status.OPTIMAL, u, Um, None, call, res.message, res.iterations, res.solve_time,
+                    core.cost(res.objective, theta), res.active, 0.0, lazy_prediction(Xm, core.setup.C))
 
-        Parameters
-        ----------
-        x : array_like, shape (nx,)
-            The measured state.
-        r, v : None
-            Not used (regulation to the origin, no measured disturbance); must be None.
-        u_prev : array_like, optional
-            Accepted and ignored.
-
-        Returns
-        -------
-        Solution
-            ``u`` is the move to apply; ``X``, ``U`` (and ``Y = X C'``) are the predicted means of x and u.
-        """
-        owner = "StochasticMPC.solve"
-        self._check_call(owner, r, v, unknown, u_prev)
-        xa = self._state(x, owner)
-        res, theta, z0, age = self._step(xa)
-        C, N, nu = self._setup.C, self.horizon, self.nu
-        if res.status is Status.OPTIMAL:
-            u = self._accept(res, xa, z0, age)
-            self._planned(0)  # rolls the plan out
-            assert self._track.Z is not None and self._track.V is not None
-            Xm, Um = self._prediction(self._track.Z, self._track.V, xa, z0)
-            cost = res.objective + float(0.5 * theta @ self._Y @ theta + self._y0 @ theta) + self._c0
-            return solution(u, Um, cost, Status.OPTIMAL, res.iterations, res.solve_time, res.active, res.message,
-                            None, lambda what: Xm.copy() if what == "X" else Xm @ C.T)
-        u_fb = self._fall_back(xa)
-        if u_fb is None:
-            note = res.message if self.on_failure == "raise" else f"{res.message}; no earlier plan to fall back on"
-            return solution(np.full(nu, np.nan), np.full((N, nu), np.nan), float("nan"), res.status, res.iterations,
-                            res.solve_time, (), note, None,
-                            lambda what: np.full((N + 1, self.nx if what == "X" else self.ny), np.nan))
-        j = self._track.index
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        """Step j of the last optimal plan with its feedback, ``v_j + K (x - z_j)`` (``v = K z`` beyond N)."""
+        track, call = self._memory.track, failed.context
+        if track.Z is None:
+            return failed._replace(message=f"{failed.message}; no earlier plan to fall back on") if call.detail \
+                else failed
+        s, xa = self._core.setup, call.x
+        j = track.index + 1
+        z, v = self._planned(j)
+        track.index = j
+        track.nominal, track.age = s.A @ z + s.B @ v, track.age + 1
+        u = np.asarray(v + s.K @ (xa - z))
+        note = f"{failed.message}; applied step {j} of the last optimal plan with its feedback"
+        if not call.detail:
+            return Step(Status.FALLBACK, u, None, None, call, note, cause=failed.status)
+        N = self.horizon
         plan = [self._planned(j + k) for k in range(N + 1)]
         Zs, Vs = np.array([p[0] for p in plan]), np.array([p[1] for p in plan[:N]])
         Xm, Um = self._prediction(Zs, Vs, xa, Zs[0])
-        return solution(u_fb, Um, float("nan"), Status.FALLBACK, res.iterations, res.solve_time, (),
-                        f"{res.message}; applied step {j} of the last optimal plan with its feedback", res.status,
-                        lambda what: Xm.copy() if what == "X" else Xm @ C.T)
+        return Step(Status.FALLBACK, u, Um, None, call, note, failed.iterations, failed.solve_time, float("nan"), (),
+                    0.0, lazy_prediction(Xm, s.C), failed.status)
 
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move to apply at ``x``; raises InfeasibleError or SolverError unless the solve or the fallback worked."""
-        owner = "StochasticMPC.__call__"
-        self._check_call(owner, r, v, unknown, u_prev)
-        xa = self._state(x, owner)
-        res, _, z0, age = self._step(xa)
-        if res.status is Status.OPTIMAL:
-            return self._accept(res, xa, z0, age)
-        u_fb = self._fall_back(xa)
-        if u_fb is not None:
-            return u_fb
-        return self.solve_failed(res)
-
-    def __repr__(self) -> str:
+    def _summary(self) -> str:
         qp = self.qp
-        return (f"StochasticMPC(nx={self.nx}, nu={self.nu}, horizon={self.horizon}, risk={self.risk}, "
+        return (f"nx={self.nx}, nu={self.nu}, horizon={self.horizon}, risk={self.risk}, "
                 f"initialization={self.initialization!r}, method={self.method!r}; QP: {qp.n_variables} variables, "
-                f"{qp.n_constraints} rows)")
+                f"{qp.n_constraints} rows")
+
+    # -- the protocol ------------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The cost on the predicted means: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form)."""
+        return self._core.cost_terms()
+
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given, each row a "chance" constraint (``risk`` of x and y rows, of u rows); the tightened
+        sets at the largest quantile, ``X - q_sup`` and ``U - p_sup`` ("tightened"; at error age a the QP imposes
+        ``q(a + k)``), and Z_f on z_N."""
+        rx, ru = self.risk
+        s = self._core.setup
+        return self._core.nominal_specs("chance", {"x": rx, "y": rx, "u": ru}) + (
+            tightened_spec("x", self.tightened_state_set, s.X), tightened_spec("u", self.tightened_input_set, s.U),
+            ConstraintSpec("x_N", "hard", set=self.terminal_set))
+
+    def export(self) -> Export:
+        """The QP over ``v_0..v_{N-1}`` in ``theta = (x, z_0, tau)``: ``extra["move"]`` maps its solution to
+        ``u = v_0 + K (x - z_0)``, ``extra["tightening"]`` is the table of tau by error age (row
+        ``min(age, ages)``), ``extra["nominal"]`` says how z_0 and the age are chosen; ``"X"``, ``"Y"``, ``"U"``
+        are the predicted means."""
+        core = self._core
+        s = core.setup
+        nx, nu = s.B.shape
+        nz, nth = self.qp.n_variables, self.qp.n_parameters
+        S, T = np.zeros((nu, nz)), np.zeros((nu, nth))
+        S[:, :nu] = np.eye(nu)
+        T[:, :nx], T[:, nx:2 * nx] = s.K, -s.K
+        extra = {"move": Expression(S, T, np.zeros(nu)), "K": s.K, "tightening": self._tau, "controller": self,
+                 "nominal": self.initialization}
+        return Export(self.qp, self.layout, core.u_index(), dict(self._means), s.model, s.horizon, 0, "condensed",
+                      core.solver, extra)
+
+    def feasible_set(self, region: Any = None) -> Polytope:
+        """``recede.sets.feasible_set`` of the QP and its layout (as for the robust controllers)."""
+        return self._core.feasible_set(region)
 
 
-def _stochastic_qp(setup: RobustSetup, powers: FloatArray, mean_error: FloatArray, Zf: Polytope) -> Any:
-    """The QP of :class:`StochasticMPC` over ``v_0..v_{N-1}``, ``theta = (x, z_0, tau)``."""
+def _stochastic_qp(setup: RobustSetup, powers: FloatArray, mean_error: FloatArray, Zf: Polytope
+                   ) -> tuple[Any, dict[str, Expression]]:
+    """The QP of :class:`StochasticMPC` over ``v_0..v_{N-1}``, ``theta = (x, z_0, tau)``, and the predicted
+    means ``"X"`` (xh_0..xh_N), ``"Y"`` (``C xh_k``) and ``"U"`` (uh_0..uh_{N-1}) as stacked expressions."""
     nx, nu = setup.B.shape
     N = setup.horizon
     X, U = setup.X, setup.U
@@ -485,11 +517,14 @@ def _stochastic_qp(setup: RobustSetup, powers: FloatArray, mean_error: FloatArra
     D[:, :nx], D[:, nx:2 * nx] = np.eye(nx), -np.eye(nx)
     K = setup.K
     b = QPBuilder(nz, nth, False)
+    means_x, means_u = [], []
     for k in range(N):
-        b.cost(Expression(Z[k].S, Z[k].T + powers[k] @ D, mean_error[k].copy()), setup.Qt)
+        means_x.append(Expression(Z[k].S, Z[k].T + powers[k] @ D, mean_error[k].copy()))
+        b.cost(means_x[-1], setup.Qt)
         Sv = np.zeros((nu, nz))
         Sv[:, k * nu:(k + 1) * nu] = np.eye(nu)
-        b.cost(Expression(Sv, K @ powers[k] @ D, K @ mean_error[k]), setup.R)
+        means_u.append(Expression(Sv, K @ powers[k] @ D, K @ mean_error[k]))
+        b.cost(means_u[-1], setup.R)
         if rx and k:  # k = 0: z_0 is given (measured, or the shifted plan's z_1, which satisfies it)
             Tq = np.zeros((rx, nth))
             Tq[:, 2 * nx + k * rx: 2 * nx + (k + 1) * rx] = np.eye(rx)
@@ -500,6 +535,13 @@ def _stochastic_qp(setup: RobustSetup, powers: FloatArray, mean_error: FloatArra
             start = 2 * nx + N * rx + k * ru
             Tp[:, start:start + ru] = np.eye(ru)
             b.bound(Expression(U.A @ Sv, Tp, np.zeros(ru)), np.full(ru, -np.inf), np.asarray(U.b, dtype=np.float64))
-    b.cost(Expression(Z[N].S, Z[N].T + powers[N] @ D, mean_error[N].copy()), setup.P_total)
+    means_x.append(Expression(Z[N].S, Z[N].T + powers[N] @ D, mean_error[N].copy()))
+    b.cost(means_x[-1], setup.P_total)
     add_polytope(b, Zf, Z[N])
-    return b.finish(np.full(nz, -np.inf), np.full(nz, np.inf))
+    CN = np.kron(np.eye(N + 1), setup.C)
+    SX, TX, cX = (np.vstack([e.S for e in means_x]), np.vstack([e.T for e in means_x]),
+                  np.concatenate([e.c for e in means_x]))
+    means = {"X": Expression(SX, TX, cX), "Y": Expression(CN @ SX, CN @ TX, CN @ cX),
+             "U": Expression(np.vstack([e.S for e in means_u]), np.vstack([e.T for e in means_u]),
+                             np.concatenate([e.c for e in means_u]))}
+    return b.finish(np.full(nz, -np.inf), np.full(nz, np.inf)), means
