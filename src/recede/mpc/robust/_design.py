@@ -29,13 +29,12 @@ from ...sets import Box, Polytope, Zonotope, is_invariant, maximal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints, ResolvedConstraints
 from .._formulation import Expression, ParameterLayout, QPBuilder
-from .._solution import Solution
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["RobustSetup", "resolve_robust", "Check", "CERTIFICATE_RTOL", "RobustCertificate", "tighten", "nominal_expressions",
-           "state_layout", "check_disturbance", "check_gain", "linear_image", "nonempty", "solution", "invariant_set",
+           "state_layout", "check_disturbance", "check_gain", "linear_image", "nonempty", "invariant_set",
            "admissible", "rollout"]
 
 _TOL = 1e-9
@@ -377,23 +376,6 @@ def invariance_check(name: str, S: Polytope, A_cl: FloatArray, W: Any = None, U:
     tol = CERTIFICATE_RTOL * scale
     cert = is_invariant(S, A_cl, W, U, K, tol=tol)
     return Check(name, cert.ok, cert.worst, cert.checked, tol)
-
-
-def solution(u: FloatArray, U: FloatArray, cost: float, status: Status, iterations: int, solve_time: float,
-             active: tuple[int, ...], message: str, cause: Status | None,
-             predict: Callable[[str], FloatArray]) -> Solution:
-    """A Solution whose X and Y are the nominal prediction (computed on first access)."""
-    cache: dict[str, FloatArray] = {}
-
-    def lazy(what: str) -> FloatArray:
-        if what not in cache:
-            value = predict(what)
-            value.flags.writeable = False
-            cache[what] = value
-        return cache[what]
-
-    U.flags.writeable = False
-    return Solution(u, U, cost, status, iterations, solve_time, active, 0.0, message, cause, lazy)
 
 
 def zonotope_rpi_check(name: str, E: Zonotope, A_cl: FloatArray, W: Any) -> Check:

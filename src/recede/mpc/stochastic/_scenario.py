@@ -14,15 +14,16 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import binom
 
-from ..._validate import as_choice, as_float, as_int, checked_keywords
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
+from ..._validate import as_choice, as_float, as_int
 from ...errors import InvalidParameterError
 from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian
 from .._formulation import Expression, ParameterLayout, QPBuilder
-from ..robust._base import RobustController, _Plan
-from ..robust._design import RobustCertificate, RobustSetup, inclusion_check, nominal_expressions, rollout
+from ..robust._core import RobustCore, robust_views
+from ..robust._design import RobustCertificate, RobustSetup, inclusion_check, nominal_expressions
 from ._stochastic import resolve_stochastic, risk_levels
 from .._weights import Weights
 
@@ -77,7 +78,7 @@ def scenario_count(risk: float, confidence: float, decisions: int) -> int:
     return hi
 
 
-class ScenarioMPC(RobustController):
+class ScenarioMPC(Controller):
     """Scenario MPC: the plan must hold under S sampled disturbance sequences, S from the Campi-Garatti bound.
 
     At each solve, S sequences ``w^s_0..w^s_{N-1}`` are drawn from the law; with the input
@@ -134,8 +135,11 @@ class ScenarioMPC(RobustController):
         Backend settings.
     """
 
-    __slots__ = ("risk", "confidence", "scenarios", "feedback", "achieved_confidence", "terminal_set", "_law",
-                 "_rng", "_H", "_rows", "_A_F")
+    __slots__ = ("_core", "risk", "confidence", "scenarios", "feedback", "achieved_confidence", "terminal_set",
+                 "_law", "_rng", "_H", "_rows", "_A_F")
+    _loop_state = ("_memory",)  # what reset() covers (not the draws' rng), read by sim/_mc_runner.py
+    _core: RobustCore
+    model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     risk: float
     confidence: float
     scenarios: int
@@ -148,16 +152,12 @@ class ScenarioMPC(RobustController):
     _rows: tuple[int, int, int]
     _A_F: FloatArray
 
-    @checked_keywords
     def __init__(self, model: LinearSystem, disturbance: Gaussian | Empirical, horizon: int, *, risk: float = 0.1,
                  confidence: float = 0.99, scenarios: int | None = None, feedback: str = "state",
                  weights: Weights | None = None, constraints: Constraints | None = None, K: Any = None,
                  seed: int = 0, on_failure: str = "raise", solver: str = "daqp",
                  solver_options: Mapping[str, Any] | None = None) -> None:
         owner = "ScenarioMPC"
-        args = dict(model=model, disturbance=disturbance, horizon=horizon, risk=risk, confidence=confidence,
-                    scenarios=scenarios, feedback=feedback, weights=weights, constraints=constraints, K=K, seed=seed,
-                    on_failure=on_failure, solver=solver, solver_options=solver_options)
         setup = resolve_stochastic(owner, model, disturbance, horizon, weights, constraints, K)
         if isinstance(risk, Mapping):
             raise InvalidParameterError(f"The 'risk' parameter of {owner} must be one number (the scenario program "
@@ -180,15 +180,16 @@ class ScenarioMPC(RobustController):
         rows = (X.n_constraints, U.n_constraints, TA.shape[0])
         H = _scenario_map(A_F, np.vstack([X.A, FK, TA]), rows, N)
         qp = _scenario_qp(setup, rows, T)
-        self._settle(args, setup, qp, on_failure, solver_options, owner, solver=solver, risk=eps, confidence=level,
-                     scenarios=S, feedback=mode, achieved_confidence=scenario_confidence(S, eps, d), terminal_set=T,
-                     _law=setup.W, _rng=np.random.default_rng(as_int(seed, "seed", owner=owner, minimum=0)),
-                     _H=H, _rows=rows, _A_F=A_F)
-        object.__setattr__(self, "_backend", _ScenarioBackend(self._backend, self._draw))
-        object.__setattr__(self, "layout", ParameterLayout(slice(0, nx), None, None, None, qp.n_parameters))
-        # the cost involves x only: keep its block for the base class's cost of a plan
-        object.__setattr__(self, "_Y", np.array(qp.Y[:nx, :nx]))
-        object.__setattr__(self, "_y0", np.array(qp.y0[:nx]))
+        # theta = (x, tau): the core solves at x through a backend that draws the scenarios and appends tau; the
+        # cost involves x only (its block gives the cost of a plan); the plan's feedback is K with "state" only
+        core = RobustCore(setup, qp, owner, keep_inaccurate=self.on_failure == "raise", solver=solver,
+                          solver_options=solver_options, feedback=mode == "state",
+                          layout=ParameterLayout(slice(0, nx), None, None, None, qp.n_parameters), cost_block=nx)
+        self._set(_core=core, risk=eps, confidence=level, scenarios=S, feedback=mode,
+                  achieved_confidence=scenario_confidence(S, eps, d), terminal_set=T, _law=setup.W,
+                  _rng=np.random.default_rng(as_int(seed, "seed", owner=owner, minimum=0)), _H=H, _rows=rows,
+                  _A_F=A_F)
+        core.backend = _ScenarioBackend(core.backend, self._draw)
 
     @property
     def decisions(self) -> int:
@@ -206,31 +207,47 @@ class ScenarioMPC(RobustController):
         W = self._law.sample(self._rng, S * N).reshape(S, N, self.nx)
         return np.concatenate([x, self.tightening(W)])
 
-    def _move(self, z: FloatArray, x: FloatArray) -> FloatArray:
-        return z[:self.nu].copy()
+    # -- the per-step path: draw, solve, move v_0 (a fallback plays the plan's policy) -------------------------
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        return self._core.step(x, r, u_prev, v, detail)
 
-    def _nominal(self, z: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray]:
-        Ubar = z.reshape(self.horizon, self.nu).copy()
-        return rollout(self._setup, x, Ubar), Ubar
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        return self._core.fallback(failed, self._memory)
 
-    def _planned_move(self, plan: _Plan, age: int, x: FloatArray) -> FloatArray:
-        if self.feedback == "state":
-            return super()._planned_move(plan, age, x)
-        if age >= self.horizon:
-            return np.asarray(self.K @ x)
-        return self._plan_nominal(plan)[1][age].copy()
+    def _summary(self) -> str:
+        qp = self.qp
+        return (f"nx={self.nx}, nu={self.nu}, horizon={self.horizon}, risk={self.risk:g}, "
+                f"confidence={self.confidence:g}, scenarios={self.scenarios}, feedback={self.feedback!r}; QP: "
+                f"{qp.n_variables} variables, {qp.n_constraints} rows")
+
+    # -- the protocol ------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The nominal cost (w = 0): ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on z, v)."""
+        return self._core.cost_terms()
+
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given: one joint "chance" constraint over the horizon (each spec carries its ``risk``),
+        imposed on every drawn scenario; the terminal set (if any) on x_N, for every scenario."""
+        specs = self._core.nominal_specs("chance", {"x": self.risk, "y": self.risk, "u": self.risk})
+        if self.terminal_set is not None:
+            specs += (ConstraintSpec("x_N", "chance", set=self.terminal_set, risk=self.risk),)
+        return specs
+
+    def export(self) -> Export:
+        """The reduced scenario QP over ``v_0..v_{N-1}`` in ``theta = (x, tau)``: ``extra["move"]`` maps its
+        solution to ``u = v_0``; tau is drawn at each step as the column maxima of ``W @ extra["scenario_map"]``
+        (W the (S, N nx) draws, ``extra["scenarios"]`` = S)."""
+        return self._core.export({"controller": self, "scenario_map": self._H, "scenarios": self.scenarios})
+
+    def feasible_set(self, region: Any = None) -> Polytope:
+        """``recede.sets.feasible_set`` of the QP and its layout (as for the robust controllers)."""
+        return self._core.feasible_set(region)
 
     def certificate(self) -> RobustCertificate:
         """No invariance certificate exists for scenario MPC; this checks that the terminal set (if any) is in X."""
         checks = () if self.terminal_set is None else (
-            inclusion_check("terminal set inside X", [self.terminal_set], self._setup.X),)
+            inclusion_check("terminal set inside X", [self.terminal_set], self._core.setup.X),)
         return RobustCertificate("ScenarioMPC", checks)
-
-    def __repr__(self) -> str:
-        qp = self.qp
-        return (f"ScenarioMPC(nx={self.nx}, nu={self.nu}, horizon={self.horizon}, risk={self.risk:g}, "
-                f"confidence={self.confidence:g}, scenarios={self.scenarios}, feedback={self.feedback!r}; QP: "
-                f"{qp.n_variables} variables, {qp.n_constraints} rows)")
 
 
 def _scenario_map(A_F: FloatArray, H: FloatArray, rows: tuple[int, int, int], N: int) -> FloatArray:
