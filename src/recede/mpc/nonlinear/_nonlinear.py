@@ -5,24 +5,24 @@ from __future__ import annotations
 import dataclasses
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, as_float, as_int, as_vector, as_weight, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, CostTerms, Memory, Solution, Step
+from ..._validate import as_choice, as_float, as_int, as_vector, as_weight, describe
 from ...control import dare
 from ...errors import DimensionError, InvalidParameterError, RecedeWarning
 from ...qp import Status
 from ...systems import NonlinearSystem
 from ...systems._nonlinear import casadi_function
 from .._constraints import Constraints
-from .._predictive import rebuild_controller, reject_keywords
-from .._solution import Solution
-from ._sqp import Iterate, SQPResult, Transcription, check_solver_options, sqp, transcribe_nlp
 from .._weights import Weights
+from ._constraint_specs import resolved_specs
+from ._sqp import Iterate, Transcription, check_solver_options, sqp, transcribe_nlp
 
 FloatArray = NDArray[np.float64]
 
@@ -32,6 +32,7 @@ _OWNER = "NonlinearMPC"
 _MODES = ("sqp", "rti", "ltv")
 _HESSIANS = ("gauss-newton", "exact")
 _SOLVERS = ("daqp", "osqp")
+_NAN = float("nan")
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,15 +58,14 @@ class NonlinearSolution(Solution):
     history: tuple[float, ...]
 
 
-class _Memory:
-    """Per-loop state: the last primal-dual iterate (the warm start) and the plan for the fallback."""
+class _Memory(Memory):
+    """Per-loop state: the last primal-dual iterate (the warm start), besides the plan for the fallback."""
 
-    __slots__ = ("iterate", "plan", "age")
+    __slots__ = ("iterate",)
 
-    def __init__(self) -> None:
+    def reset(self) -> None:
         self.iterate: Iterate | None = None
-        self.plan: FloatArray | None = None
-        self.age = 0
+        super().reset()
 
 
 def _resolve_weights(weights: Any, system: NonlinearSystem) -> dict[str, FloatArray | str]:
@@ -83,7 +83,7 @@ def _resolve_weights(weights: Any, system: NonlinearSystem) -> dict[str, FloatAr
     return out
 
 
-class NonlinearMPC:
+class NonlinearMPC(Controller):
     """Nonlinear MPC of a :class:`recede.systems.NonlinearSystem` by multiple shooting.
 
     The problem (DESIGN.md's quadratic cost with the nonlinear model ``x+ = F(x, u)``, ``y = h(x)``)::
@@ -144,11 +144,12 @@ class NonlinearMPC:
     ``replace()`` for a fresh copy. Derivatives come from the system (CasADi, or finite differences).
     """
 
-    __slots__ = ("_args", "system", "horizon", "weights", "constraints", "mode", "hessian", "solver", "max_iter",
-                 "tol", "regularization", "on_failure", "u_ref", "x_ref", "Qy", "Qx", "Ru", "Rdu", "P", "_resolved",
-                 "_tr", "_options", "_memory", "_keep", "n_nonlinear")
-    _loop_state: tuple[str, ...] = ("_memory",)
-    _args: dict[str, Any]
+    __slots__ = ("system", "horizon", "weights", "constraints", "mode", "hessian", "solver", "max_iter", "tol",
+                 "regularization", "u_ref", "x_ref", "Qy", "Qx", "Ru", "Rdu", "P", "_resolved", "_tr", "_options",
+                 "_keep", "n_nonlinear")
+    # monte_carlo's StateReset still reads this (sim/_mc_runner.state_paths); drop when it calls reset()
+    _loop_state: ClassVar[tuple[str, ...]] = ("_memory",)
+    solution_type: ClassVar[type[Solution]] = NonlinearSolution
     system: NonlinearSystem
     horizon: int
     weights: Weights
@@ -159,7 +160,6 @@ class NonlinearMPC:
     max_iter: int
     tol: float
     regularization: float
-    on_failure: str
     u_ref: FloatArray
     x_ref: FloatArray
     Qy: FloatArray
@@ -174,7 +174,6 @@ class NonlinearMPC:
     _keep: list[Any]
     n_nonlinear: int
 
-    @checked_keywords
     def __init__(
         self,
         system: NonlinearSystem,
@@ -195,10 +194,6 @@ class NonlinearMPC:
         x_ref: Any = None,
         solver_options: Mapping[str, Any] | None = None,
     ) -> None:
-        args = dict(system=system, horizon=horizon, weights=weights, constraints=constraints,
-                    nonlinear_constraints=nonlinear_constraints, nonlinear_soft=nonlinear_soft, mode=mode,
-                    hessian=hessian, solver=solver, max_iter=max_iter, tol=tol, regularization=regularization,
-                    on_failure=on_failure, u_ref=u_ref, x_ref=x_ref, solver_options=solver_options)
         if not isinstance(system, NonlinearSystem):
             raise InvalidParameterError(f"The 'system' parameter of {_OWNER} must be a NonlinearSystem; got "
                                         f"{describe(system)}. Wrap a LinearSystem's matrices as "
@@ -207,7 +202,6 @@ class NonlinearMPC:
         mode = as_choice(mode, "mode", owner=_OWNER, choices=_MODES)
         hessian = as_choice(hessian, "hessian", owner=_OWNER, choices=_HESSIANS)
         solver = as_choice(solver, "solver", owner=_OWNER, choices=_SOLVERS)
-        on_failure = as_choice(on_failure, "on_failure", owner=_OWNER, choices=("raise", "fallback"))
         iters = as_int(max_iter, "max_iter", owner=_OWNER, minimum=1)
         tol_ = as_float(tol, "tol", owner=_OWNER, minimum=0.0, strict=True)
         reg = as_float(regularization, "regularization", owner=_OWNER, minimum=0.0)
@@ -260,61 +254,24 @@ class NonlinearMPC:
             resolved = dataclasses.replace(resolved, rho=rho)
         weights_ = {key: value for key, value in W.items() if not isinstance(value, str)}
         tr = transcribe_nlp(system, N, weights_, u_ref_, x_ref_, resolved, g_fun, ng, soft_nl, hessian)
-        fields = dict(_args=args, system=system, horizon=N, weights=weights, constraints=constraints, mode=mode,
-                      hessian=hessian, solver=solver, max_iter=iters, tol=tol_, regularization=reg,
-                      on_failure=on_failure, u_ref=u_ref_, x_ref=x_ref_, _resolved=resolved, _tr=tr,
-                      _options=dict(solver_options or {}), _memory=_Memory(), _keep=keep, n_nonlinear=ng, **weights_)
-        for name, value in fields.items():
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
-            object.__setattr__(self, name, value)
+        self._set(system=system, horizon=N, weights=weights, constraints=constraints, mode=mode, hessian=hessian,
+                  solver=solver, max_iter=iters, tol=tol_, regularization=reg, u_ref=u_ref_, x_ref=x_ref_,
+                  _resolved=resolved, _tr=tr, _options=dict(solver_options or {}), _keep=keep, n_nonlinear=ng,
+                  **weights_)
 
-    # -- protocol views ------------------------------------------------------------------------------
+    # -- views -------------------------------------------------------------------------------------
     @property
     def model(self) -> NonlinearSystem:
         """The prediction model (the ``system`` argument)."""
         return self.system
 
     @property
-    def nx(self) -> int:
-        """Number of states."""
-        return int(self.system.nx)
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return int(self.system.nu)
-
-    @property
-    def ny(self) -> int:
-        """Number of outputs."""
-        return int(self.system.ny)
-
-    @property
-    def nv(self) -> int:
-        """Measured disturbances: none."""
-        return 0
-
-    @property
-    def dt(self) -> float:
-        """Sample time in seconds."""
-        return float(self.system.dt)
-
-    @property
     def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
         """Resolved bounds ``{"u", "du", "y", "x"} -> (lo, hi)`` (infinite where absent)."""
         return {k: (lo.copy(), hi.copy()) for k, (lo, hi) in self._resolved.bounds.items()}
 
-    def replace(self, **changes: Any) -> NonlinearMPC:
-        """A new controller with some constructor arguments changed (fresh warm start)."""
-        return type(self)(**{**self._args, **changes})
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; use ctrl.replace(...) for a changed design.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle as the constructor arguments (the system's functions must be picklable)."""
-        return rebuild_controller, (type(self), self._args)
+    def _new_memory(self) -> _Memory:
+        return _Memory()
 
     # -- per-step path -------------------------------------------------------------------------------
     def _parameters(self, x: Any, r: Any, u_prev: Any, v: Any, owner: str) -> FloatArray:
@@ -372,8 +329,10 @@ class NonlinearMPC:
         U, X, eps = parts
         return np.vstack([U[1:], U[-1:]]), np.vstack([X[1:], X[-1:]]), eps
 
-    def _run(self, x: Any, r: Any, u_prev: Any, v: Any, owner: str) -> tuple[SQPResult, FloatArray, float]:
-        p = self._parameters(x, r, u_prev, v, owner)
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """One SQP (or RTI/LTV) solve from the warm start. OPTIMAL and INACCURATE keep their iterate as the next
+        warm start (an inexact iterate is still the best there is) and report their point."""
+        p = self._parameters(x, r, u_prev, v, f"{_OWNER}.solve")
         start = time.perf_counter()
         tr = self._tr
         guess = self._initial(p)
@@ -382,119 +341,82 @@ class NonlinearMPC:
             lo, hi = self._resolved.bounds["u"]
             U = np.clip(U, lo, hi)
             guess = Iterate(tr.pack(U, tr.rollout(p[: tr.nx], U), eps), guess.y)
-        memory = self._memory
         result = sqp(tr, p, guess, mode=self.mode, hessian="gauss-newton" if self.mode == "ltv" else self.hessian,
-                         solver=self.solver, max_iter=self.max_iter, tol=self.tol, regularization=self.regularization,
-                         solver_options=self._options)
+                     solver=self.solver, max_iter=self.max_iter, tol=self.tol, regularization=self.regularization,
+                     solver_options=self._options)
         elapsed = time.perf_counter() - start
-        if result.status is Status.OPTIMAL or result.status is Status.INACCURATE:
-            memory.iterate = result.iterate  # an inexact iterate is still the best warm start there is
-        if result.status is Status.OPTIMAL:
-            U, _, _ = tr.split(result.iterate.z)
-            memory.plan, memory.age = U.copy(), 0
-        return result, p, elapsed
+        status = result.status
+        if status is not Status.OPTIMAL and status is not Status.INACCURATE:
+            return Step(status, None, None, None, p, result.message, result.iterations, elapsed, _NAN, (), _NAN,
+                        extra=_measures(_NAN, _NAN, result.history))
+        self._memory.iterate = result.iterate
+        U, X, eps = tr.split(result.iterate.z)
+        U = U.copy()
+        U.flags.writeable = False  # shared by the Solution and the stored plan
+        extra = _measures(result.kkt, result.infeasibility, result.history)
+        if not detail:
+            return Step(status, U[0].copy(), U, U, p, result.message, result.iterations, elapsed, result.cost,
+                        extra=extra)
+        y = result.iterate.y
+        bounds_active = np.flatnonzero(np.abs(y[tr.nc + tr.ng:]) > 1e-9)
+        rows_active = np.flatnonzero(np.abs(y[tr.nc: tr.nc + tr.ng]) > 1e-9) + tr.nz
+        active = tuple(np.concatenate([bounds_active, rows_active]).tolist())
+        return Step(status, U[0].copy(), U, U, p, result.message, result.iterations, elapsed, result.cost, active,
+                    eps, self._predictions(np.vstack([p[:tr.nx], X])), extra=extra)
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> NonlinearSolution:
-        """Solve the nonlinear MPC problem at state ``x``; never raises for a failed solve (see ``status``).
-
-        Parameters
-        ----------
-        x : array_like, shape (nx,)
-            Measured state.
-        r : array_like, optional
-            Output reference, (ny,) held or an (Nr, ny) preview (row k-1 for y_k, last row held); zeros
-            if omitted. Only with an output weight.
-        u_prev : array_like, optional
-            Previous applied input u(t-1), shape (nu,); zeros if omitted.
-        v : None
-            Not used (no measured disturbances); must be None.
-
-        Returns
-        -------
-        NonlinearSolution
-            The move, the plan (``X`` from the multiple-shooting states), cost, status, SQP iterations,
-            wall time of the whole solve, the KKT residual.
-        """
-        owner = f"{_OWNER}.solve"
-        if unknown:
-            reject_keywords(owner, unknown)
-        result, p, elapsed = self._run(x, r, u_prev, v, owner)
+    def _predictions(self, X: FloatArray) -> Callable[[str], FloatArray]:
+        """``what -> array`` for the states X (N+1, nx) and their outputs h(x_k), computed once on first use."""
         tr = self._tr
-        N, nu, nx = tr.N, tr.nu, tr.nx
-        if result.status is Status.OPTIMAL or (result.status is Status.INACCURATE and self.on_failure == "raise"):
-            U, X, eps = tr.split(result.iterate.z)
-            U, X = U.copy(), np.vstack([p[:nx], X])
-            Y = np.array([np.asarray(tr.output(xk, np.zeros(nu)), dtype=np.float64).reshape(-1) for xk in X])
-            for arr in (U, X, Y):
-                arr.flags.writeable = False
-            bounds_active = np.flatnonzero(np.abs(result.iterate.y[tr.nc + tr.ng:]) > 1e-9)
-            rows_active = np.flatnonzero(np.abs(result.iterate.y[tr.nc: tr.nc + tr.ng]) > 1e-9) + tr.nz
-            active = tuple(np.concatenate([bounds_active, rows_active]).tolist())
-            predictions = {"X": X, "Y": Y}
-            return NonlinearSolution(U[0].copy(), U, result.cost, result.status, result.iterations, elapsed,
-                                     active, eps, result.message, None, predictions.__getitem__, result.kkt,
-                                     result.infeasibility, tuple(result.history))
-        return self._failed(p, result, elapsed)
+        zero = np.zeros(tr.nu)
+        X.flags.writeable = False
+        cache: dict[str, FloatArray] = {"X": X}
 
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move to apply at ``x``: ``solve(x, r=r, u_prev=u_prev).u``, checked.
+        def predict(what: str) -> FloatArray:
+            if what not in cache:
+                Y = np.array([np.asarray(tr.output(xk, zero), dtype=np.float64).reshape(-1) for xk in X])
+                Y.flags.writeable = False
+                cache["Y"] = Y
+            return cache[what]
 
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`solve`.
+        return predict
 
-        Returns
-        -------
-        ndarray, shape (nu,)
+    def _hold(self, u_prev: Any, failed: Step) -> FloatArray:
+        """u_prev (zeros when omitted) projected onto the input bounds."""
+        lo, hi = self._resolved.bounds["u"]
+        return np.clip(failed.context[-self.nu:], lo, hi)
 
-        Raises
-        ------
-        InfeasibleError, SolverError
-            When the solve is neither OPTIMAL nor a FALLBACK.
-        """
-        if unknown:
-            reject_keywords(f"{_OWNER}.__call__", unknown)
-        sol = self.solve(x, r=r, u_prev=u_prev, v=v)
-        if sol.usable:
-            return sol.u
-        sol.raise_for_status()
-        raise AssertionError("unreachable")  # pragma: no cover
+    def _fallback_predict(self, context: Any, U: FloatArray) -> Callable[[str], FloatArray]:
+        x0 = context[: self.nx]
+        return self._predictions(np.vstack([x0, self._tr.rollout(x0, U)]))
 
-    def _failed(self, p: FloatArray, result: SQPResult, elapsed: float) -> NonlinearSolution:
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        """The base's fallback (the shifted last plan, else u_prev held), with the model's rollout as X."""
+        step = Controller._fallback(self, failed, u_prev)
+        history = (failed.extra or {}).get("history", ())
+        return step._replace(extra=_measures(_NAN, _NAN, history))
+
+    # -- the protocol ------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """DESIGN.md's quadratic cost terms that are present (``Qx`` and ``P`` weigh ``x - x_ref``), u_ref, x_ref."""
+        weights = {name: W for name, W in (("Qy", self.Qy), ("Qx", self.Qx), ("Ru", self.Ru), ("Rdu", self.Rdu),
+                                           ("P", self.P)) if np.any(W)}
+        return CostTerms("quadratic", weights, self.u_ref, self.x_ref)
+
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """Bounds and polytopes per signal (soft where softened) and the terminal set; the nonlinear
+        constraints g(x, u) <= 0 have no signal of the protocol and are not listed."""
+        return resolved_specs(self._resolved)
+
+    def _summary(self) -> str:
         tr = self._tr
-        N, nu, nx, ny = tr.N, tr.nu, tr.nx, tr.ny
-        memory = self._memory
-        nan = float("nan")
-        if self.on_failure == "fallback":
-            memory.age += 1
-            if memory.plan is not None:
-                shift = min(memory.age, N - 1)
-                U = np.vstack([memory.plan[shift:], np.repeat(memory.plan[-1:], shift, axis=0)])
-                note = f"{result.message}; applied move {memory.age} of the plan made {memory.age} step(s) ago"
-            else:
-                lo, hi = self._resolved.bounds["u"]
-                U = np.tile(np.clip(p[-nu:], lo, hi), (N, 1))
-                note = f"{result.message}; no earlier plan, so held u_prev projected onto the input bounds"
-            X = np.vstack([p[:nx], tr.rollout(p[:nx], U)])
-            Y = np.array([np.asarray(tr.output(xk, np.zeros(nu)), dtype=np.float64).reshape(-1) for xk in X])
-            for arr in (U, X, Y):
-                arr.flags.writeable = False
-            predictions = {"X": X, "Y": Y}
-            return NonlinearSolution(U[0].copy(), U, nan, Status.FALLBACK, result.iterations, elapsed, (), nan, note,
-                                     result.status, predictions.__getitem__, nan, nan, tuple(result.history))
-        plans = {"X": np.full((N + 1, nx), nan), "Y": np.full((N + 1, ny), nan)}
-        U = np.full((N, nu), nan)
-        for arr in (U, *plans.values()):
-            arr.flags.writeable = False
-        return NonlinearSolution(np.full(nu, nan), U, nan, result.status, result.iterations, elapsed, (), nan,
-                                 result.message, None, plans.__getitem__, nan, nan, tuple(result.history))
-
-    def __repr__(self) -> str:
-        tr = self._tr
-        return (f"NonlinearMPC(nx={self.nx}, nu={self.nu}, ny={self.ny}, horizon={self.horizon}, mode={self.mode!r}, "
+        return (f"nx={self.nx}, nu={self.nu}, ny={self.ny}, horizon={self.horizon}, mode={self.mode!r}, "
                 f"hessian={self.hessian!r}, solver={self.solver!r}, on_failure={self.on_failure!r}; NLP: {tr.nz} "
-                f"variables, {tr.nc} equalities, {tr.ng} inequality rows)")
+                f"variables, {tr.nc} equalities, {tr.ng} inequality rows")
+
+
+def _measures(kkt: float, infeasibility: float, history: Any) -> dict[str, Any]:
+    """The extra fields of a NonlinearSolution."""
+    return {"kkt_residual": kkt, "infeasibility": infeasibility, "history": tuple(history)}
 
 
 def _check_output(system: NonlinearSystem) -> None:
