@@ -10,7 +10,7 @@ from .._constraints import ResolvedConstraints
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["resolved_specs"]
+__all__ = ["resolved_specs", "frozen_copy"]
 
 
 def resolved_specs(resolved: ResolvedConstraints) -> tuple[ConstraintSpec, ...]:
@@ -19,8 +19,8 @@ def resolved_specs(resolved: ResolvedConstraints) -> tuple[ConstraintSpec, ...]:
     specs = []
     for signal, (lo, hi) in resolved.bounds.items():
         if np.isfinite(lo).any() or np.isfinite(hi).any():
-            specs.append(ConstraintSpec(signal, "soft" if signal in resolved.soft else "hard", _frozen(lo),
-                                        _frozen(hi)))
+            specs.append(ConstraintSpec(signal, "soft" if signal in resolved.soft else "hard", frozen_copy(lo),
+                                        frozen_copy(hi)))
     for signal, poly in resolved.polytopes.items():
         specs.append(ConstraintSpec(signal, "soft" if signal in resolved.soft else "hard", set=poly))
     if resolved.terminal_set is not None:
@@ -28,7 +28,8 @@ def resolved_specs(resolved: ResolvedConstraints) -> tuple[ConstraintSpec, ...]:
     return tuple(specs)
 
 
-def _frozen(value: FloatArray) -> FloatArray:
+def frozen_copy(value: FloatArray) -> FloatArray:
+    """A read-only copy (a spec must not give write access to the controller's data)."""
     copy = np.array(value, dtype=np.float64)
     copy.flags.writeable = False
     return copy

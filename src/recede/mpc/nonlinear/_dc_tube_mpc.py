@@ -12,28 +12,30 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, as_float, as_int, as_matrix, as_vector, as_weight, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, Memory, Solution, Step
+from ..._validate import as_choice, as_float, as_int, as_matrix, as_vector, as_weight, describe, reject_unknown_keywords
 from ...errors import DimensionError, InfeasibleError, InvalidParameterError, RecedeWarning
 from ...qp import Status
 from ...sets import Polytope
 from ...systems._dc import ParametricDC, check_dc_model
 from .._constraints import Constraints
-from .._predictive import rebuild_controller, reject_keywords
-from ._dc_subproblem import (TubeData, make_geometry, minimal_tube, model_parts, solve_convexified,
-                       tube_cost, tube_violation)
-from .._solution import Solution
 from .._weights import Weights
+from ._constraint_specs import frozen_copy
+from ._dc_subproblem import (TubeData, make_geometry, minimal_tube, model_parts, solve_convexified, tube_cost,
+                             tube_violation)
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["DCTubeMPC", "DCTubeResult"]
 
 _OWNER = "DCTubeMPC"
+_NAN = float("nan")
+_ARGUMENTS = ("x", "r", "u_prev", "v")
 
 
 @dataclass(frozen=True, eq=False)
@@ -90,17 +92,34 @@ class DCTubeResult:
         return bool(np.all(geo.E @ zeta <= rhs + tol * (1.0 + np.abs(rhs))))
 
 
-class _Memory:
-    """Per-loop state: the final plan of the last solve (for the shifted seed) and the estimator's set."""
+class _Memory(Memory):
+    """Per-loop state besides the final moves of the last solve (``plan``, (N, nu), for the shifted seed and the
+    fallback): their nominal rollout, the estimator's set and the last applied transition."""
 
-    __slots__ = ("v", "X", "age", "sme", "last")
+    __slots__ = ("X", "sme", "last")
 
-    def __init__(self) -> None:
-        self.v: FloatArray | None = None     # (N, nu) moves of the last plan
-        self.X: FloatArray | None = None     # (N+1, nx) its nominal rollout
-        self.age = 0
+    def reset(self) -> None:
+        self.X: FloatArray | None = None     # (N+1, nx) nominal rollout of the plan
         self.sme: Any = None                 # SetMembershipState
         self.last: tuple[FloatArray, FloatArray] | None = None  # (x_t, u_t) applied, for the estimator
+        super().reset()
+
+
+class _Tube(NamedTuple):
+    """What a solve gives besides its Solution (the fields of DCTubeResult), and the state it was at."""
+
+    x: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    vertices: tuple[FloatArray, ...]
+    parameters: FloatArray
+    costs: tuple[float, ...]
+    statuses: tuple[Status, ...]
+    cuts: int
+    rounds: int
+    violation: float
+    parameter_set: Polytope | None
+    phase_one: bool
 
 
 def _cholesky_factor(W: FloatArray) -> FloatArray:
@@ -127,7 +146,7 @@ def _polytope_rows(value: Any, lo: FloatArray, hi: FloatArray) -> tuple[FloatArr
     return G, g
 
 
-class DCTubeMPC:
+class DCTubeMPC(Controller):
     """Tube MPC for difference-of-convex dynamics by successive convexification (DC-TMPC).
 
     Solves, at each step, a sequence of convex problems (the notes' ``P_hat``)
@@ -195,19 +214,22 @@ class DCTubeMPC:
         Kelley's method on the cost epigraphs needs many rounds: about 40x slower on the tests' example).
     dt : float, default 1.0
         Sample time in seconds (for simulate).
+
+    Notes
+    -----
+    ``solve(x)`` and ``ctrl(x)`` take the measured state (``r`` and ``v`` must be None; ``u_prev`` is ignored:
+    the controller remembers its own moves for the estimator). The Solution's ``U``/``X`` are the final plan
+    and its nominal rollout, ``cost`` the tube cost, ``iterations`` the number of convexified problems;
+    ``solve_tube`` returns it with the tube (:class:`DCTubeResult`).
     """
 
-    __slots__ = ("_args", "model", "horizon", "nx", "nu", "ny", "K", "tube", "T", "disturbance", "parameter_set",
-                 "estimator", "x_ref", "u_ref", "max_iterations", "tolerance", "max_rounds", "cut_tolerance",
-                 "on_failure", "solver", "dt", "Qx", "Ru", "P", "_data", "_bounds", "_terminal", "_seed_inputs",
-                 "_memory")
-    _loop_state: tuple[str, ...] = ("_memory",)
-    _args: dict[str, Any]
+    __slots__ = ("model", "horizon", "K", "tube", "T", "disturbance", "parameter_set", "estimator", "x_ref", "u_ref",
+                 "max_iterations", "tolerance", "max_rounds", "cut_tolerance", "solver", "_dt", "Qx", "Ru", "P",
+                 "_data", "_bounds", "_polytopes", "_terminal", "_seed_inputs")
+    # monte_carlo's StateReset still reads this (sim/_mc_runner.state_paths); drop when it calls reset()
+    _loop_state: ClassVar[tuple[str, ...]] = ("_memory",)
     model: Any
     horizon: int
-    nx: int
-    nu: int
-    ny: int
     K: FloatArray
     tube: str
     T: FloatArray
@@ -220,30 +242,24 @@ class DCTubeMPC:
     tolerance: float
     max_rounds: int
     cut_tolerance: float
-    on_failure: str
     solver: str
-    dt: float
+    _dt: float
     Qx: FloatArray
     Ru: FloatArray
     P: FloatArray
     _data: TubeData
     _bounds: dict[str, tuple[FloatArray, FloatArray]]
+    _polytopes: dict[str, Polytope]
     _terminal: Polytope | None
     _seed_inputs: FloatArray
     _memory: _Memory
 
-    @checked_keywords
     def __init__(self, model: Any, horizon: int, *, nu: int, weights: Any = None, constraints: Any = None,
                  gain: Any = None, tube: str = "box", transform: Any = None, disturbance: Any = None,
                  parameter_set: Any = None, estimator: Any = None, linear_cost: Any = None, x_ref: Any = None,
                  u_ref: Any = None, initial_inputs: Any = None, max_iterations: int = 8, tolerance: float = 1e-5,
                  max_rounds: int = 40, cut_tolerance: float = 1e-8, on_failure: str = "raise",
                  solver: str = "clarabel", dt: float = 1.0) -> None:
-        args = dict(model=model, horizon=horizon, nu=nu, weights=weights, constraints=constraints, gain=gain,
-                    tube=tube, transform=transform, disturbance=disturbance, parameter_set=parameter_set,
-                    estimator=estimator, linear_cost=linear_cost, x_ref=x_ref, u_ref=u_ref,
-                    initial_inputs=initial_inputs, max_iterations=max_iterations, tolerance=tolerance,
-                    max_rounds=max_rounds, cut_tolerance=cut_tolerance, on_failure=on_failure, solver=solver, dt=dt)
         parametric = isinstance(model, ParametricDC)
         if not parametric:
             check_dc_model(model, "model", _OWNER)
@@ -323,33 +339,25 @@ class DCTubeMPC:
                     as_matrix(arr, "initial_inputs", owner=_OWNER, shape=(N, nu_), labels=("N", "nu")))
         data = TubeData(geo, np.asarray(np.linalg.inv(T), dtype=np.float64), C, K, nx, nu_, N, Gx, gx, Gu, gu, Gt, gt, _cholesky_factor(Q),
                         _cholesky_factor(R), _cholesky_factor(P), q, r, qN, xr, ur, w_bar)
-        fields = dict(
-            _args=args, model=model, horizon=N, nx=nx, nu=nu_, ny=nx, K=K, tube=shape, T=T, disturbance=disturbance,
-            parameter_set=parameter_set, estimator=estimator, x_ref=xr, u_ref=ur,
+        self._set(
+            model=model, horizon=N, K=K, tube=shape, T=T, disturbance=disturbance, parameter_set=parameter_set,
+            estimator=estimator, x_ref=xr, u_ref=ur,
             max_iterations=as_int(max_iterations, "max_iterations", owner=_OWNER, minimum=1),
             tolerance=as_float(tolerance, "tolerance", owner=_OWNER, minimum=0.0),
             max_rounds=as_int(max_rounds, "max_rounds", owner=_OWNER, minimum=1),
             cut_tolerance=as_float(cut_tolerance, "cut_tolerance", owner=_OWNER, minimum=0.0),
-            on_failure=as_choice(on_failure, "on_failure", owner=_OWNER, choices=("raise", "fallback")),
             solver=as_choice(solver, "solver", owner=_OWNER, choices=("highs", "clarabel")),
-            dt=as_float(dt, "dt", owner=_OWNER, minimum=0.0, strict=True), Qx=Q, Ru=R, P=P, _data=data,
-            _bounds={"x": resolved.bounds["x"], "u": resolved.bounds["u"]}, _terminal=Xt, _seed_inputs=seed,
-            _memory=_Memory())
-        for name, value in fields.items():
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
-            object.__setattr__(self, name, value)
+            _dt=as_float(dt, "dt", owner=_OWNER, minimum=0.0, strict=True), Qx=Q, Ru=R, P=P, _data=data,
+            _bounds={"x": resolved.bounds["x"], "u": resolved.bounds["u"]},
+            _polytopes={k: P_ for k, P_ in resolved.polytopes.items() if k in ("x", "u")}, _terminal=Xt,
+            _seed_inputs=seed)
 
-    # -- protocol ----------------------------------------------------------------------------------------
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{_OWNER} is immutable; use ctrl.replace(...) for a changed design.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return rebuild_controller, (type(self), self._args)
-
-    def replace(self, **changes: Any) -> DCTubeMPC:
-        """A new controller with some constructor arguments changed (fresh per-loop state)."""
-        return type(self)(**{**self._args, **changes})
+    # -- views and the protocol ----------------------------------------------------------------------
+    nx = property(lambda self: int(self._data.nx), doc="Number of states (the model's n_outputs).")
+    nu = property(lambda self: int(self._data.nu), doc="Number of inputs.")
+    ny = property(lambda self: int(self._data.nx), doc="Number of outputs: the state is measured (ny = nx).")
+    nv = property(lambda self: 0, doc="Measured disturbances: none.")
+    dt = property(lambda self: self._dt, doc="Sample time (for simulate).")
 
     @property
     def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
@@ -361,16 +369,39 @@ class DCTubeMPC:
         """X_T, or None."""
         return self._terminal
 
-    @property
-    def nv(self) -> int:
-        """Measured disturbances: none."""
-        return 0
+    def cost_terms(self) -> None:
+        """None: the tube cost (the worst stage cost over each cross-section's vertices, plus linear terms) is
+        not of DESIGN.md's forms, so no closed-loop cost is computed with its weights."""
+        return None
 
-    def __repr__(self) -> str:
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """X and U as given ("hard": the closed loop is judged against them), and the constraints the tube
+        satisfies ("tightened"): every state of each cross-section in X, every input ``K x + v_k`` in U, the
+        last cross-section in X_T. The sets are those given (``nominal`` too): the tube, computed online, is
+        what tightens the nominal plan."""
+        data, specs = self._data, []
+        for signal, G, g in (("x", data.Gx, data.gx), ("u", data.Gu, data.gu)):
+            lo, hi = self._bounds[signal]
+            lo, hi = frozen_copy(lo), frozen_copy(hi)
+            if np.isfinite(lo).any() or np.isfinite(hi).any():
+                specs.append(ConstraintSpec(signal, "hard", lo, hi))
+            if signal in self._polytopes:
+                specs.append(ConstraintSpec(signal, "hard", set=self._polytopes[signal]))
+            if G.shape[0]:
+                whole = Polytope(G, g)
+                specs.append(ConstraintSpec(signal, "tightened", lo, hi, set=whole, nominal=whole))
+        if self._terminal is not None:
+            specs.append(ConstraintSpec("x_N", "tightened", set=self._terminal, nominal=self._terminal))
+        return tuple(specs)
+
+    def _summary(self) -> str:
         geo = self._data.geometry
-        return (f"DCTubeMPC(nx={self.nx}, nu={self.nu}, horizon={self.horizon}, tube={self.tube!r} "
+        return (f"nx={self.nx}, nu={self.nu}, horizon={self.horizon}, tube={self.tube!r} "
                 f"({geo.V.shape[0]} vertices), robust={self.disturbance is not None}, "
-                f"adaptive={self.estimator is not None})")
+                f"adaptive={self.estimator is not None}")
+
+    def _new_memory(self) -> _Memory:
+        return _Memory()
 
     # -- model helpers ------------------------------------------------------------------------------------
     def _branches(self, Theta: Polytope | None) -> tuple[list[Any], Any]:
@@ -413,9 +444,7 @@ class DCTubeMPC:
         return mem.sme.parameter_set & self.parameter_set
 
     # -- per-step path --------------------------------------------------------------------------------------
-    def _check(self, x: Any, owner: str, r: Any, v: Any, unknown: dict[str, Any]) -> FloatArray:
-        if unknown:
-            reject_keywords(owner, unknown)
+    def _check(self, x: Any, owner: str, r: Any, v: Any) -> FloatArray:
         if r is not None or v is not None:
             raise InvalidParameterError(f"{owner} takes no reference or measured disturbance; r and v must be None.")
         xa = np.asarray(x, dtype=np.float64)
@@ -440,56 +469,26 @@ class DCTubeMPC:
         Returns
         -------
         DCTubeResult
+            The Solution ``solve`` would return (the failure policy applied), with the tube.
         """
         owner = f"{_OWNER}.solve_tube"
-        xt = self._check(x, owner, r, v, unknown)
-        return self._solve(xt)
+        if unknown:
+            reject_unknown_keywords(owner, unknown, _ARGUMENTS)
+        step = self._policy.settle(self, self._solve(self._check(x, owner, r, v)), u_prev)
+        tube: _Tube = step.context
+        return DCTubeResult(self._solution(step), tube.lower, tube.upper, tube.vertices, tube.parameters, tube.costs,
+                            tube.statuses, tube.cuts, tube.rounds, tube.violation, tube.parameter_set,
+                            tube.phase_one, (self.T, self._data.geometry))
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """Solve at state x; never raises for infeasibility (see ``status``).
-
-        Parameters
-        ----------
-        x : array_like (nx,)
-            The measured state.
-        r, v : None
-            Not used; must be None.
-        u_prev : array_like, optional
-            Accepted and ignored (the controller remembers its own moves for the estimator).
-
-        Returns
-        -------
-        Solution
-            ``u`` the move, ``U``/``X`` the final plan and its nominal rollout, ``cost`` the tube cost,
-            ``iterations`` the number of convexified problems.
-        """
-        xt = self._check(x, f"{_OWNER}.solve", r, v, unknown)
-        return self._solve(xt).solution
-
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move at x; raises InfeasibleError or SolverError unless the solve (or the fallback) succeeded.
-
-        Parameters
-        ----------
-        x : array_like (nx,)
-            The measured state.
-        r, v : None
-            Not used; must be None.
-        u_prev : array_like, optional
-            Accepted and ignored.
-        """
-        xt = self._check(x, f"{_OWNER}.__call__", r, v, unknown)
-        sol = self._solve(xt).solution
-        if not sol.usable:
-            sol.raise_for_status()
-        return np.array(sol.u)
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        return self._solve(self._check(x, f"{_OWNER}.solve" if detail else f"{_OWNER}.__call__", r, v))
 
     def _seed(self, nominal: Any, x0: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Seed moves v (N, nu) and linearisation points (N, nx + nu): the shifted last plan or the initial."""
         mem, K, N = self._memory, self.K, self.horizon
-        if mem.v is not None and mem.X is not None:
+        if mem.plan is not None and mem.X is not None:
             Xs = np.vstack([mem.X[1:], np.zeros((1, self.nx))])
-            vs = np.vstack([mem.v[1:], np.zeros((1, self.nu))])
+            vs = np.vstack([mem.plan[1:], np.zeros((1, self.nu))])
             u_last = K @ Xs[N - 1]
             g, h, _, _ = model_parts(nominal, np.concatenate([Xs[N - 1], u_last])[None, :])
             Xs[N] = (g - h)[0]
@@ -516,7 +515,9 @@ class DCTubeMPC:
                 break
         return v_seed, P_seed
 
-    def _solve(self, xt: FloatArray) -> DCTubeResult:
+    def _solve(self, xt: FloatArray) -> Step:
+        """Successive convexification at xt; the plan and the estimator's transition are remembered when a
+        feasible tube was found (OPTIMAL, or INACCURATE when the cost did not settle)."""
         start = time.perf_counter()
         data, N = self._data, self.horizon
         Theta = self._parameter_set(xt)
@@ -528,7 +529,7 @@ class DCTubeMPC:
         best: tuple[FloatArray, Any, list[FloatArray], list[FloatArray], FloatArray] | None = None
         nominal_case = len(branches) == 1 and not np.any(data.w_bar)
         message = ""
-        tried_phase_one = self._memory.v is not None
+        tried_phase_one = self._memory.plan is not None
         phase_one = False
         converged = False  # the cost settled to `tolerance` (otherwise the best tube so far is INACCURATE)
         it = -1
@@ -580,7 +581,7 @@ class DCTubeMPC:
             return self._failure(xt, Theta, statuses, cuts, rounds, elapsed, message, phase_one)
         vv, theta, verts, inputs, viol_arr = best
         X, U = self._rollout(nominal, xt, vv)
-        mem.v, mem.X, mem.age = vv.copy(), X.copy(), 0
+        mem.plan, mem.X, mem.age = vv.copy(), X.copy(), 0
         mem.last = (xt.copy(), U[0].copy())
         note = f"{len(costs)} convexification(s), {cuts} cuts"
         if converged:
@@ -590,41 +591,49 @@ class DCTubeMPC:
             note += (f"; the cost did not settle to tolerance {self.tolerance:g} in {self.max_iterations} "
                      f"convexification(s)" if not message else f"; stopped early ({message})")
             note += "; the tube is feasible (checked by its forward pass)"
-        sol = _solution(U[0].copy(), U, costs[-1], status, len(statuses), elapsed, note, None, X)
         lower = np.array([v_.min(axis=0) for v_ in verts])
         upper = np.array([v_.max(axis=0) for v_ in verts])
-        return DCTubeResult(sol, lower, upper, tuple(verts), theta, tuple(costs), tuple(statuses), cuts, rounds,
-                            float(viol_arr[0]), Theta, phase_one, (self.T, data.geometry))
+        tube = _Tube(xt, lower, upper, tuple(verts), theta, tuple(costs), tuple(statuses), cuts, rounds,
+                     float(viol_arr[0]), Theta, phase_one)
+        for arr in (U, X):
+            arr.flags.writeable = False
+        return Step(status, U[0].copy(), U, mem.plan, tube, note, len(statuses), elapsed, costs[-1], (), 0.0,
+                    _states(X))
 
     def _failure(self, xt: FloatArray, Theta: Any, statuses: list[Status], cuts: int, rounds: int, elapsed: float,
-                 message: str, phase_one: bool) -> DCTubeResult:
-        N, nu, nx = self.horizon, self.nu, self.nx
-        mem = self._memory
-        status = statuses[-1] if statuses else Status.NUMERICAL_ERROR
+                 message: str, phase_one: bool) -> Step:
+        N = self.horizon
         nan_rows = np.full((N + 1, self.nx), np.nan)
-        if self.on_failure == "fallback" and mem.v is not None and mem.X is not None:
-            mem.age += 1
-            shift = min(mem.age, N - 1)
-            vs = np.vstack([mem.v[shift:], np.zeros((shift, nu))])
-            X, U = np.full((N + 1, nx), np.nan), np.empty((N, nu))
-            X[0] = xt
-            u = self.K @ xt + vs[0]
-            U[:] = u
-            mem.last = (xt.copy(), u.copy())
-            sol = _solution(u, U, float("nan"), Status.FALLBACK, len(statuses), elapsed,
-                            f"{message}; applied move {mem.age} of the last plan with its feedback", status, X)
-        else:
-            sol = _solution(np.full(nu, np.nan), np.full((N, nu), np.nan), float("nan"), status, len(statuses),
-                            elapsed, message, None, nan_rows)
-        return DCTubeResult(sol, nan_rows, nan_rows, (), np.full((N + 1, self._data.geometry.p), np.nan),
-                            (), tuple(statuses), cuts, rounds, float("nan"), Theta, phase_one,
-                            (self.T, self._data.geometry))
+        tube = _Tube(xt, nan_rows, nan_rows, (), np.full((N + 1, self._data.geometry.p), np.nan), (),
+                     tuple(statuses), cuts, rounds, _NAN, Theta, phase_one)
+        status = statuses[-1] if statuses else Status.NUMERICAL_ERROR
+        return Step(status, None, None, None, tube, message, len(statuses), elapsed)
+
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        """An INACCURATE tube is feasible: it is reported as it is (``ctrl(x)`` raises). After a failed solve, the
+        next move of the last plan with its feedback, ``u = K x + v_age``; without a plan, the failure."""
+        mem = self._memory
+        if failed.status is Status.INACCURATE:
+            mem.age = 0  # its plan is the one to shift from
+            return failed
+        if mem.plan is None or mem.X is None:
+            return failed
+        N, nu, nx = self.horizon, self.nu, self.nx
+        shift = min(mem.age, N - 1)
+        vs = np.vstack([mem.plan[shift:], np.zeros((shift, nu))])
+        xt = failed.context.x
+        X = np.full((N + 1, nx), np.nan)
+        X[0] = xt
+        u = self.K @ xt + vs[0]
+        U = np.repeat(u[None, :], N, axis=0)
+        mem.last = (xt.copy(), u.copy())
+        for arr in (U, X):
+            arr.flags.writeable = False
+        return Step(Status.FALLBACK, u, U, None, failed.context,
+                    f"{failed.message}; applied move {mem.age} of the last plan with its feedback", failed.iterations,
+                    failed.solve_time, _NAN, (), 0.0, _states(X), failed.status)
 
 
-def _solution(u: FloatArray, U: FloatArray, cost: float, status: Status, iterations: int, solve_time: float,
-              message: str, cause: Status | None, X: FloatArray) -> Solution:
-    for arr in (u, U, X):
-        arr.flags.writeable = False
-    return Solution(u, U, cost, status, iterations, solve_time, (), 0.0, message, cause,
-                    lambda what: X)
-
+def _states(X: FloatArray) -> Any:
+    """The predictions of a plan: the states X, which are also the outputs (ny = nx)."""
+    return lambda what: X
