@@ -18,11 +18,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, Memory, Solution, Step
-from ..._validate import as_choice, as_float, as_int, as_matrix, as_vector, as_weight, describe, reject_unknown_keywords
+from ..._validate import (as_choice, as_float, as_int, as_matrix, as_vector, as_weight, describe,
+                          reject_unknown_keywords)
 from ...errors import DimensionError, InfeasibleError, InvalidParameterError, RecedeWarning
 from ...qp import Status
 from ...sets import Polytope
-from ...systems._dc import ParametricDC, check_dc_model
+from ...systems import ParametricDC
+from ...systems._dc import check_dc_model
 from .._constraints import Constraints
 from .._weights import Weights
 from ._constraint_specs import frozen_copy

@@ -11,26 +11,28 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, as_int, as_weight, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, CostTerms, Solution, Step
+from ..._validate import as_int, as_weight, describe
 from ...errors import DimensionError, InvalidParameterError
 from ...qp import MIQP, MIQPSolver, Status
 from ...systems import MLDSystem, PWASystem
-from .._constraints import Constraints
-from .._predictive import _fill_preview, rebuild_controller
-from ..linear._lp import _EpigraphBuilder
-from .._solution import Solution
+from .._constraints import Constraints, ResolvedConstraints
+from .._parameters import fill_preview
 from .._weights import Weights
+from ..linear._lp import _EpigraphBuilder
+from ._constraint_specs import resolved_specs
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["HybridMPC", "HybridSolution"]
 
 _OWNER = "HybridMPC"
+_NAN = float("nan")
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,16 +54,6 @@ class HybridSolution(Solution):
     delta: FloatArray
     modes: tuple[int, ...]
     nodes: int
-
-
-class _Memory:
-    """Per-loop state: the last optimal decision vector and the solves since."""
-
-    __slots__ = ("v", "age")
-
-    def __init__(self) -> None:
-        self.v: FloatArray | None = None
-        self.age = 0
 
 
 class _Rows:
@@ -111,7 +103,7 @@ def _merge_pairs(G: FloatArray, lo: FloatArray, Slo: FloatArray, hi: FloatArray,
     return G[keep], lo[keep], Slo[keep], hi[keep], Shi[keep]
 
 
-class HybridMPC:
+class HybridMPC(Controller):
     """MPC of a hybrid system (MLD, or PWA translated by big-M) as a MIQP or a MILP.
 
     Parameters
@@ -155,17 +147,17 @@ class HybridMPC:
     :class:`HybridSolution` (a Solution with ``delta``, ``modes`` and ``nodes``).
     """
 
-    __slots__ = ("_args", "model", "mld", "horizon", "norm", "solver", "on_failure", "warm_start", "problem",
-                 "_solver", "_f0", "_F", "_wl", "_Sl", "_wu", "_Su", "_Sx", "_Tx", "_Yq",
-                 "_n_stage", "_nth", "_ny_r", "_bounds", "_memory", "_n_dec", "_binary")
-    _loop_state: tuple[str, ...] = ("_memory",)
-    _args: dict[str, Any]
+    __slots__ = ("model", "mld", "horizon", "norm", "solver", "warm_start", "problem", "_solver", "_f0", "_F", "_wl",
+                 "_Sl", "_wu", "_Su", "_Sx", "_Tx", "_Yq", "_n_stage", "_nth", "_ny_r", "_resolved", "_weights",
+                 "_n_dec", "_binary")
+    # monte_carlo's StateReset still reads this (sim/_mc_runner.state_paths); drop when it calls reset()
+    _loop_state: ClassVar[tuple[str, ...]] = ("_memory",)
+    solution_type: ClassVar[type[Solution]] = HybridSolution
     model: Any
     mld: MLDSystem
     horizon: int
     norm: int | str
     solver: str
-    on_failure: str
     warm_start: bool
     problem: MIQP
     _solver: MIQPSolver
@@ -181,23 +173,19 @@ class HybridMPC:
     _n_stage: int
     _nth: int
     _ny_r: int
-    _bounds: dict[str, tuple[FloatArray, FloatArray]]
-    _memory: _Memory
+    _resolved: ResolvedConstraints
+    _weights: dict[str, FloatArray]
     _n_dec: int
     _binary: NDArray[np.intp]
 
-    @checked_keywords
     def __init__(self, model: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, norm: int | str = 2, domain: Any = None,
                  solver: str | None = None, on_failure: str = "raise", warm_start: bool = True,
                  solver_options: Mapping[str, Any] | None = None) -> None:
-        args = dict(model=model, horizon=horizon, weights=weights, constraints=constraints, norm=norm, domain=domain,
-                    solver=solver, on_failure=on_failure, warm_start=warm_start, solver_options=solver_options)
         N = as_int(horizon, "horizon", owner=_OWNER, minimum=1)
         if isinstance(norm, bool) or norm not in (2, 1, "inf", np.inf):
             raise InvalidParameterError(f"The 'norm' parameter of {_OWNER} must be 2, 1 or 'inf'; got {describe(norm)}.")
         p: int | str = "inf" if norm in ("inf", np.inf) else int(norm)
-        as_choice(on_failure, "on_failure", owner=_OWNER, choices=("raise", "fallback"))
         if not isinstance(warm_start, (bool, np.bool_)):
             raise InvalidParameterError(f"The 'warm_start' parameter of {_OWNER} must be a bool; got {describe(warm_start)}.")
         weights = Weights() if weights is None else weights
@@ -343,24 +331,13 @@ class HybridMPC:
             problem = MIQP(None, f0, G, wl, wu, lb, ub, binary=binary)
             solver_ = solver if solver is not None else "highs"
         mi_solver = MIQPSolver(problem, solver_, solver_options)
-        fields = dict(_args=args, model=model, mld=mld, horizon=N, norm=p, solver=solver_, on_failure=on_failure,
-                      warm_start=bool(warm_start), problem=problem, _solver=mi_solver, _f0=f0, _F=F, _wl=wl, _Sl=Sl,
-                      _wu=wu, _Su=Su, _Sx=Sx, _Tx=Tx, _Yq=Yq, _n_stage=ns, _nth=nth, _ny_r=ny_r,
-                      _bounds=res.bounds, _memory=_Memory(), _n_dec=n_dec, _binary=binary)
-        for name, value in fields.items():
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
-            object.__setattr__(self, name, value)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{_OWNER} is immutable; use ctrl.replace(...) for a changed design.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return rebuild_controller, (type(self), self._args)
-
-    def replace(self, **changes: Any) -> HybridMPC:
-        """A new controller with some constructor arguments changed (fresh solver state)."""
-        return type(self)(**{**self._args, **changes})
+        weights_ = {name: W for name, W in (("Qy", Qy), ("Qx", Qx), ("Ru", Ru), ("P", P)) if W is not None}
+        self._set(model=model, mld=mld, horizon=N, norm=p, solver=solver_, warm_start=bool(warm_start),
+                  problem=problem, _solver=mi_solver, _f0=f0, _F=F, _wl=wl, _Sl=Sl, _wu=wu, _Su=Su, _Sx=Sx, _Tx=Tx,
+                  _Yq=Yq, _n_stage=ns, _nth=nth, _ny_r=ny_r, _resolved=res, _weights=weights_, _n_dec=n_dec,
+                  _binary=binary)
+        for W in weights_.values():
+            W.flags.writeable = False
 
     nx = property(lambda self: int(self.mld.nx), doc="Number of states.")
     nu = property(lambda self: int(self.mld.nu), doc="Number of inputs.")
@@ -371,7 +348,7 @@ class HybridMPC:
     @property
     def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
         """Resolved bounds ``{"u", "du", "y", "x"} -> (lo, hi)`` (infinite where absent)."""
-        return {k: (lo.copy(), hi.copy()) for k, (lo, hi) in self._bounds.items()}
+        return {k: (lo.copy(), hi.copy()) for k, (lo, hi) in self._resolved.bounds.items()}
 
     def _theta(self, x: Any, r: Any, owner: str) -> FloatArray:
         nx, N = self.nx, self.horizon
@@ -383,7 +360,7 @@ class HybridMPC:
         theta = np.zeros(self._nth)
         theta[:nx] = xa
         if self._ny_r:
-            _fill_preview(theta[nx:].reshape(N, self._ny_r), r, "r", self._ny_r, "ny", _OWNER)
+            fill_preview(theta[nx:].reshape(N, self._ny_r), r, "r", self._ny_r, "ny", _OWNER)
             if not np.isfinite(theta).all():
                 raise InvalidParameterError(f"r of {owner} must be finite; got {describe(np.asarray(r))}.")
         elif r is not None:
@@ -392,10 +369,10 @@ class HybridMPC:
         return theta
 
     def _incumbent(self) -> FloatArray | None:
-        memory = self._memory
-        if not self.warm_start or memory.v is None or self.solver == "daqp":
+        plan = self._memory.plan  # the decision vector of the last optimal solve
+        if not self.warm_start or plan is None or self.solver == "daqp":
             return None
-        d = memory.v[self._binary].reshape(self.horizon, -1)
+        d = plan[self._binary].reshape(self.horizon, -1)
         return np.vstack([d[1:], d[-1:]]).reshape(-1)
 
     def _run(self, theta: FloatArray) -> Any:
@@ -410,72 +387,62 @@ class HybridMPC:
         X = (self._Sx @ V + self._Tx @ theta).reshape(N + 1, self.nx)
         return stages[:, :nu].copy(), stages[:, nu: nu + nd].copy(), X
 
-    def _solution(self, U: FloatArray, delta: FloatArray, X: FloatArray, cost: float, status: Status, res: Any,
-                  message: str, cause: Status | None) -> HybridSolution:
-        C = self.mld.C
-        Y = X @ C.T
-        for arr in (U, delta, X, Y):
-            arr.flags.writeable = False
-        modes = tuple(self.mld.mode_of(d) if np.isfinite(d).all() else -1 for d in delta)
-        return HybridSolution(U[0].copy(), U, cost, status, int(res.iterations), float(res.solve_time), (), 0.0,
-                              message, cause, lambda what: X if what == "X" else Y, delta, modes, int(res.nodes))
-
-    @checked_keywords
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None) -> HybridSolution:
-        """Solve the hybrid MPC problem at state ``x``; never raises for infeasibility (see ``status``).
-
-        Parameters
-        ----------
-        x : array_like, shape (nx,)
-            Measured state.
-        r : array_like, optional
-            Output reference, (ny,) held or an (Nr, ny) preview (row k-1 for y_k); only with Weights(y=...).
-        u_prev : array_like, optional
-            Accepted and ignored (no input-increment terms), except for the fallback without a plan.
-        v : None
-            No measured disturbances (must be None).
-
-        Returns
-        -------
-        HybridSolution
-            The move, the plan (``U``, ``X``, ``Y``, ``delta``, ``modes``), the cost (the objective above),
-            status, solver iterations and branch-and-bound nodes.
-        """
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """One MIQP/MILP solve; only an OPTIMAL one gives a point (the others report NaN, as the solver's
+        incumbent is not certified)."""
         owner = f"{_OWNER}.solve"
         if v is not None:
             raise InvalidParameterError(f"v was given to {owner}, but the model has no measured disturbance.")
         theta = self._theta(x, r, owner)
         res = self._run(theta)
-        memory = self._memory
-        if res.status is Status.OPTIMAL:
-            memory.v, memory.age = res.z.copy(), 0
-            U, delta, X = self._plan(res.z, theta)
-            cost = float(res.objective + theta @ self._Yq @ theta)
-            return self._solution(U, delta, X, cost, Status.OPTIMAL, res, res.message, None)
-        return self._fallback(theta, u_prev, res)
+        iterations, solve_time, nodes = int(res.iterations), float(res.solve_time), int(res.nodes)
+        if res.status is not Status.OPTIMAL:
+            extra = self._decisions(np.full((self.horizon, self.mld.n_delta), np.nan), nodes)
+            return Step(res.status, None, None, None, theta, res.message, iterations, solve_time, extra=extra)
+        z = res.z.copy()
+        U, delta, X = self._plan(z, theta)
+        U.flags.writeable = False
+        if not detail:
+            return Step(Status.OPTIMAL, U[0].copy(), U, z, theta, res.message)
+        cost = float(res.objective + theta @ self._Yq @ theta)
+        return Step(Status.OPTIMAL, U[0].copy(), U, z, theta, res.message, iterations, solve_time, cost, (), 0.0,
+                    self._predictions(X), extra=self._decisions(delta, nodes))
 
-    def _fallback(self, theta: FloatArray, u_prev: Any, res: Any) -> HybridSolution:
-        N, nu, nd = self.horizon, self.nu, self.mld.n_delta
+    def _fallback(self, failed: Step, u_prev: Any) -> Step:
+        """The next move of the last optimal plan (its binaries shifted with it), or u_prev held within the
+        input bounds; X is the model's own rollout of the plan."""
+        N, nu = self.horizon, self.nu
         memory = self._memory
-        nan_d = np.full((N, nd), np.nan)
-        if self.on_failure == "raise":
-            return self._solution(np.full((N, nu), np.nan), nan_d, np.full((N + 1, self.nx), np.nan), float("nan"),
-                                  res.status, res, res.message, None)
-        memory.age += 1
-        lo, hi = self._bounds["u"]
-        if memory.v is not None:
-            U, delta, _ = self._plan(memory.v, theta)
+        theta = failed.context
+        if memory.plan is not None:
+            U, delta, _ = self._plan(memory.plan, theta)
             shift = min(memory.age, N - 1)
             U = np.vstack([U[shift:], np.repeat(U[-1:], shift, axis=0)])
             delta = np.vstack([delta[shift:], np.repeat(delta[-1:], shift, axis=0)])
-            note = f"{res.message}; applied move {memory.age} of the plan made {memory.age} step(s) ago"
+            note = f"{failed.message}; applied move {memory.age} of the plan made {memory.age} step(s) ago"
         else:
+            lo, hi = self._resolved.bounds["u"]
             hold = np.zeros(nu) if u_prev is None else np.asarray(u_prev, dtype=np.float64).reshape(nu)
             U = np.repeat(np.clip(hold, lo, hi)[None, :], N, axis=0)
-            delta = nan_d
-            note = f"{res.message}; no earlier plan, so held u_prev projected onto the input bounds"
+            delta = np.full((N, self.mld.n_delta), np.nan)
+            note = f"{failed.message}; no earlier plan, so held u_prev projected onto the input bounds"
+        U.flags.writeable = False
         X = self._rollout(theta[: self.nx], U)
-        return self._solution(U, delta, X, float("nan"), Status.FALLBACK, res, note, res.status)
+        nodes = (failed.extra or {}).get("nodes", 0)
+        return Step(Status.FALLBACK, U[0].copy(), U, None, theta, note, failed.iterations, failed.solve_time, _NAN,
+                    (), 0.0, self._predictions(X), failed.status, self._decisions(delta, nodes))
+
+    def _predictions(self, X: FloatArray) -> Any:
+        """``what -> array``: the states X (N+1, nx) and the outputs C x_k."""
+        Y = X @ self.mld.C.T
+        for arr in (X, Y):
+            arr.flags.writeable = False
+        return lambda what: X if what == "X" else Y
+
+    def _decisions(self, delta: FloatArray, nodes: int) -> dict[str, Any]:
+        """The extra fields of a HybridSolution: the planned binaries, the modes they select, the B&B nodes."""
+        modes = tuple(self.mld.mode_of(d) if np.isfinite(d).all() else -1 for d in delta)
+        return {"delta": _frozen(delta), "modes": modes, "nodes": int(nodes)}
 
     def _rollout(self, x0: FloatArray, U: FloatArray) -> FloatArray:
         """States under U from the model itself (NaN from the first point outside its domain)."""
@@ -488,33 +455,27 @@ class HybridMPC:
                 break
         return X
 
-    @checked_keywords
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None) -> FloatArray:
-        """The move to apply at ``x``: ``solve(x, ...).u``, checked.
+    # -- the protocol ------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The cost it optimises: DESIGN.md's form with u_ref = x_ref = 0 and no du term, quadratic for
+        ``norm=2``, else the weights used inside the 1- or inf-norms (as LPMPC's)."""
+        kind = "quadratic" if self.norm == 2 else "inf-norm" if self.norm == "inf" else "1-norm"
+        weights = {name: W for name, W in self._weights.items() if np.any(W)}
+        return CostTerms(kind, weights, _frozen(np.zeros(self.nu)), _frozen(np.zeros(self.nx)))
 
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`solve`.
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """Bounds and polytopes on u, x, y and the terminal set (all hard); the MLD inequalities (a PWA
+        model's domain among them) are the model's, not listed."""
+        return resolved_specs(self._resolved)
 
-        Returns
-        -------
-        ndarray, shape (nu,)
-
-        Raises
-        ------
-        InfeasibleError, SolverError
-            When the solve is neither OPTIMAL nor a FALLBACK.
-        """
-        sol = self.solve(x, r=r, u_prev=u_prev, v=v)
-        if sol.status is Status.FALLBACK:
-            return sol.u
-        sol.raise_for_status()
-        return sol.u
-
-    def __repr__(self) -> str:
+    def _summary(self) -> str:
         p = self.problem
         kind = "MILP" if p.is_linear else "MIQP"
-        return (f"HybridMPC(nx={self.nx}, nu={self.nu}, ny={self.ny}, horizon={self.horizon}, norm={self.norm!r}, "
+        return (f"nx={self.nx}, nu={self.nu}, ny={self.ny}, horizon={self.horizon}, norm={self.norm!r}, "
                 f"solver={self.solver!r}, on_failure={self.on_failure!r}; {kind}: {p.n_variables} variables "
-                f"({p.n_binary} binary), {p.n_constraints} rows)")
+                f"({p.n_binary} binary), {p.n_constraints} rows")
+
+
+def _frozen(value: FloatArray) -> FloatArray:
+    value.flags.writeable = False
+    return value
