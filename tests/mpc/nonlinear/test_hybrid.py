@@ -208,3 +208,72 @@ def test_an_mld_model_directly_and_its_checks():
         assert a.modes == b.modes
     with pytest.raises(InvalidParameterError, match="'domain'"):
         HybridMPC(mld, N, domain=(rc.Box([-1, -1], [1, 1]), (-1, 1)))
+
+
+def _cost_from_terms(terms, sol, r=None):
+    """DESIGN.md's objective of the plan, evaluated with the controller's own cost_terms()."""
+    W, X, U, Y = terms.weights, sol.X, sol.U, sol.Y
+    if terms.kind == "quadratic":
+        def term(e, M):
+            return float(np.einsum("ti,ij,tj->", e, M, e))
+    else:
+        p = 1 if terms.kind == "1-norm" else np.inf
+        def term(e, M):
+            return float(sum(np.linalg.norm(M @ row, p) for row in e))
+    J = 0.0
+    if "Qx" in W:
+        J += term(X[1:] - terms.x_ref, W["Qx"])
+    if "Qy" in W:
+        J += term(Y[1:] - r, W["Qy"])
+    if "Ru" in W:
+        J += term(U - terms.u_ref, W["Ru"])
+    if "P" in W:
+        J += term(X[-1:] - terms.x_ref, W["P"])
+    return J
+
+
+@pytest.mark.parametrize("norm, solver", [(2, "daqp"), ("inf", "highs"), (1, "highs")])
+def test_cost_terms_give_the_solve_s_cost(norm, solver):
+    """The protocol's cost terms are the objective the MIQP/MILP minimises (not "no cost"): evaluated on the
+    plan they give the reported cost, to the solver's tolerance (1e-6 relative, margin 100x over HiGHS's)."""
+    pwa = bemporad_morari()
+    ctrl = HybridMPC(pwa, N, weights=rc.Weights(x=Q, u=R, terminal=P), constraints=CONS, norm=norm, solver=solver)
+    terms = ctrl.cost_terms()
+    assert terms.kind == {2: "quadratic", "inf": "inf-norm", 1: "1-norm"}[norm]
+    assert set(terms.weights) == {"Qx", "Ru", "P"}
+    np.testing.assert_array_equal(terms.weights["Qx"], Q)
+    np.testing.assert_array_equal(terms.u_ref, [0.0])
+    np.testing.assert_array_equal(terms.x_ref, [0.0, 0.0])
+    for x0 in STATES:
+        sol = ctrl.solve(x0)
+        assert sol.cost > 0 and sol.cost == pytest.approx(_cost_from_terms(terms, sol), rel=1e-6)
+    tracking = HybridMPC(bemporad_morari(), N, weights=rc.Weights(y=[1.0, 2.0], u=R), constraints=CONS, norm=norm,
+                         solver=solver)
+    terms = tracking.cost_terms()
+    assert set(terms.weights) == {"Qy", "Ru"}
+    r = np.array([0.5, -0.2])
+    sol = tracking.solve(STATES[0], r=r)
+    assert sol.cost == pytest.approx(_cost_from_terms(terms, sol, r), rel=1e-6)
+
+
+def test_constraint_specs_and_reset():
+    pwa = bemporad_morari()
+    Xf = rc.Box([-2.0, -2.0], [2.0, 2.0])
+    ctrl = HybridMPC(pwa, 4, weights=rc.Weights(x=Q, u=R), on_failure="fallback",
+                     constraints=rc.Constraints(u=(-1, 1), x=(-10, 10), terminal_set=Xf))
+    specs = {(s.signal, s.kind): s for s in ctrl.constraint_specs()}
+    assert set(specs) == {("u", "hard"), ("x", "hard"), ("x_N", "hard")}
+    np.testing.assert_array_equal(specs["u", "hard"].lo, [-1.0])
+    np.testing.assert_array_equal(specs["u", "hard"].hi, [1.0])
+    np.testing.assert_array_equal(specs["x", "hard"].hi, [10.0, 10.0])
+    assert specs["x_N", "hard"].set is Xf
+    assert not specs["u", "hard"].lo.flags.writeable
+    good = ctrl.solve([1.0, 1.0])
+    outside = np.array([12.0, 0.0])
+    np.testing.assert_allclose(ctrl.solve(outside).u, good.U[1], atol=1e-12)  # the shifted plan
+    ctrl.reset()  # forgets the plan: the fallback now holds u_prev within the input bounds
+    held = ctrl.solve(outside, u_prev=[3.0])
+    assert held.status is rc.Status.FALLBACK and held.cause is rc.Status.INFEASIBLE
+    np.testing.assert_array_equal(held.U, np.ones((4, 1)))
+    assert np.isnan(held.delta).all()
+    assert "no earlier plan" in held.message

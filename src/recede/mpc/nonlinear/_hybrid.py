@@ -403,7 +403,7 @@ class HybridMPC(Controller):
         U, delta, X = self._plan(z, theta)
         U.flags.writeable = False
         if not detail:
-            return Step(Status.OPTIMAL, U[0].copy(), U, z, theta, res.message)
+            return Step.brief(Status.OPTIMAL, U[0].copy(), U, z, theta, res.message)
         cost = float(res.objective + theta @ self._Yq @ theta)
         return Step(Status.OPTIMAL, U[0].copy(), U, z, theta, res.message, iterations, solve_time, cost, (), 0.0,
                     self._predictions(X), extra=self._decisions(delta, nodes))
@@ -457,8 +457,9 @@ class HybridMPC(Controller):
 
     # -- the protocol ------------------------------------------------------------------------------
     def cost_terms(self) -> CostTerms:
-        """The cost it optimises: DESIGN.md's form with u_ref = x_ref = 0 and no du term, quadratic for
-        ``norm=2``, else the weights used inside the 1- or inf-norms (as LPMPC's)."""
+        """The cost it optimises, which is DESIGN.md's form over the model's own x, u and y = C x (the binaries
+        and auxiliaries carry no cost): Qx, Qy, Ru and the terminal P that are present, u_ref = x_ref = 0, no du
+        term; "quadratic" for ``norm=2``, else the weights used inside the 1- or inf-norms (as LPMPC's)."""
         kind = "quadratic" if self.norm == 2 else "inf-norm" if self.norm == "inf" else "1-norm"
         weights = {name: W for name, W in self._weights.items() if np.any(W)}
         return CostTerms(kind, weights, _frozen(np.zeros(self.nu)), _frozen(np.zeros(self.nx)))
