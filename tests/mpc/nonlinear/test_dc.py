@@ -194,3 +194,48 @@ def test_a_solve_that_does_not_settle_is_inaccurate_with_a_feasible_tube(model):
     with pytest.raises(rc.errors.SolverError, match="INACCURATE"):
         ctrl.replace()(np.array([0.6, 0.0]))
     assert design(model, horizon=10).solve_tube(np.array([0.6, 0.0])).solution.ok
+
+
+def test_protocol_cost_none_constraint_kinds_and_reset_with_the_estimator(model):
+    """cost_terms() is None (the tube's min-max cost is not DESIGN.md's form: a report prints "n/a");
+    constraint_specs() has X, U as given ("hard") and the tube's X, U, X_T ("tightened"); reset() forgets the
+    plan, its rollout, the estimator's set and the last move, so an adaptive loop after it repeats a fresh
+    controller's exactly."""
+    ctrl = design(model, horizon=6)
+    assert ctrl.cost_terms() is None
+    specs = {(s.signal, s.kind): s for s in ctrl.constraint_specs()}
+    assert set(specs) == {("x", "hard"), ("u", "hard"), ("x", "tightened"), ("u", "tightened"),
+                          ("x_N", "tightened")}
+    np.testing.assert_array_equal(specs["x", "hard"].lo, [-2.0, -1.0])
+    np.testing.assert_array_equal(specs["u", "hard"].hi, [1.0])
+    assert [0.5, 0.0] in specs["x", "tightened"].nominal and [2.5, 0.0] not in specs["x", "tightened"].nominal
+    assert specs["x_N", "tightened"].set is ctrl.terminal_set
+
+    E, c = coefficients()
+    phi = dc_split(E, c)
+    S = np.hstack([np.eye(2), np.zeros((2, 1))])
+    column = DCDynamics(np.zeros((2, 2)), np.zeros((2, 1)), phi=phi, S=S, E=np.array([[0.0], [DT]]))
+    nominal = DCDynamics(A, B, phi=phi, S=S, E=np.array([[0.0], [0.5 * DT]]))
+    Theta0 = rc.Box([0.3], [0.7])  # the true step has 1 * DT * phi: theta = 0.5 within Theta0
+    adaptive = design(rc.systems.ParametricDC(nominal, [column]), horizon=10, disturbance=W,
+                      parameter_set=Theta0, estimator=rc.estimation.SetMembershipEstimator(Theta0, W))
+    fresh = adaptive.replace()
+
+    def loop(ctrl):
+        x, tubes = np.array([0.3, 0.05]), []
+        rng = np.random.default_rng(1)
+        for _ in range(4):
+            res = ctrl.solve_tube(x)
+            assert res.solution.ok, res.solution.message
+            tubes.append(res)
+            x = true_step(x, res.solution.u) + rng.uniform(-0.003, 0.003, 2)
+        return tubes
+
+    first = loop(adaptive)
+    width = [float(np.ptp(res.parameter_set.vertices())) for res in first]
+    assert width[-1] < width[0]  # the estimator learnt: the reset below has something to forget
+    adaptive.reset()
+    for a, b, c in zip(loop(adaptive), loop(fresh), first, strict=True):
+        np.testing.assert_array_equal(a.solution.U, b.solution.U)
+        np.testing.assert_array_equal(a.solution.U, c.solution.U)
+        np.testing.assert_array_equal(a.parameter_set.vertices(), b.parameter_set.vertices())

@@ -312,3 +312,59 @@ def test_a_stalled_solve_follows_the_failure_policy():
     fallback = strict.replace(on_failure="fallback")
     sol = fallback.solve(np.array([1.0, 0.0]))
     assert sol.status is rc.Status.FALLBACK and sol.cause is rc.Status.INACCURATE and np.isfinite(sol.u).all()
+
+
+def test_cost_terms_give_the_solve_s_cost_and_reset_repeats_a_loop():
+    """cost_terms() is the objective the SQP minimises (Qx and P on x - x_ref, Ru on u - u_ref, Rdu on
+    u_k - u_{k-1} from u_prev, Qy on h(x) - r): evaluated on the converged plan it gives the reported cost
+    (both are sums of the same squares: 1e-9 relative). reset() forgets the warm start and the plan: the
+    closed loop after it repeats a fresh controller's exactly."""
+    def f(x, u):
+        return np.array([x[0] + 0.1 * x[1], x[1] + 0.1 * (np.sin(x[0]) + u[0])])
+
+    plant = NonlinearSystem(f, 2, 1, dt=0.1, time="discrete", output=lambda x: x[:1])
+    P = np.array([[2.0, 0.3], [0.3, 1.0]])
+    mpc = rc.NonlinearMPC(plant, 6, weights=rc.Weights(x=[1.0, 0.1], y=[2.0], u=0.1, du=0.5, terminal=P),
+                          constraints=rc.Constraints(u=(-2.0, 2.0), y=(-1.0, 1.0), du=(-0.5, 0.5)),
+                          u_ref=[0.1], x_ref=[0.05, 0.0], tol=1e-10, mode="sqp")
+    terms = mpc.cost_terms()
+    assert terms.kind == "quadratic" and set(terms.weights) == {"Qy", "Qx", "Ru", "Rdu", "P"}
+    np.testing.assert_array_equal(terms.weights["P"], P)
+    np.testing.assert_array_equal(terms.u_ref, [0.1])
+    np.testing.assert_array_equal(terms.x_ref, [0.05, 0.0])
+    x, r, u_prev = np.array([0.6, -0.2]), np.array([0.3]), np.array([0.4])
+    sol = mpc.solve(x, r=r, u_prev=u_prev)
+    assert sol.ok
+    W, X, U, Y = terms.weights, sol.X, sol.U, sol.Y
+
+    def quad(e, M):
+        return float(np.einsum("ti,ij,tj->", e, M, e))
+
+    dU = np.diff(np.vstack([u_prev, U]), axis=0)
+    J = (quad(Y[1:] - r, W["Qy"]) + quad(X[1:] - terms.x_ref, W["Qx"]) + quad(U - terms.u_ref, W["Ru"])
+         + quad(dU, W["Rdu"]) + quad(X[-1:] - terms.x_ref, W["P"]))
+    assert sol.cost == pytest.approx(J, rel=1e-9)
+    specs = {(s.signal, s.kind): s for s in mpc.constraint_specs()}
+    assert set(specs) == {("u", "hard"), ("du", "hard"), ("y", "hard")}
+    np.testing.assert_array_equal(specs["du", "hard"].hi, [0.5])
+    soft = mpc.replace(constraints=rc.Constraints(u=(-2.0, 2.0), y=(-1.0, 1.0), soft={"y": 1e3}))
+    assert {(s.signal, s.kind) for s in soft.constraint_specs()} == {("u", "hard"), ("y", "soft")}
+
+    rti = mpc.replace(mode="rti", tol=1e-6, on_failure="fallback")
+    fresh = rti.replace()
+
+    def loop(ctrl):
+        xs, us = np.array([0.6, -0.2]), []
+        for _ in range(4):
+            us.append(ctrl(xs, r=r))
+            xs = f(xs, us[-1])
+        return np.array(us), ctrl.solve(np.array([0.0, 3.0]), r=r)  # infeasible: the fallback replays the plan
+
+    first, failed = loop(rti)
+    assert failed.status is rc.Status.FALLBACK
+    rti.reset()
+    again, failed_again = loop(rti)
+    reference, failed_fresh = loop(fresh)
+    np.testing.assert_array_equal(again, first)
+    np.testing.assert_array_equal(again, reference)
+    np.testing.assert_array_equal(failed_again.U, failed_fresh.U)
