@@ -240,3 +240,38 @@ def test_public_callables_document_every_parameter():
         params = [p.name for p in inspect.signature(obj).parameters.values()
                   if p.name != "self" and p.kind not in (p.VAR_KEYWORD, p.VAR_POSITIONAL)]
         assert set(params) <= documented, (obj, set(params) - documented)
+
+
+def test_on_the_controller_base_copies_build_their_own_and_the_protocol_is_the_qp_s(tmp_path):
+    """replace(), pickling and direct construction compile a copy in a fresh temporary directory (never into
+    the original's out_dir, which a copy must not share); cost_terms/constraint_specs are the QP's; reset()
+    also clears the C's warm start; the failure policy is the source controller's."""
+    ex = double_integrator("state_constraint")
+    ctrl = ex.controller.replace(on_failure="fallback")
+    compiled = rc.compile(ctrl, out_dir=tmp_path, prefix="base")
+    from recede._controller import is_controller
+
+    assert is_controller(compiled) and compiled.on_failure == "fallback"
+    assert compiled.params == {"controller": ctrl, "prefix": "base", "float_type": "double", "max_iter": None}
+    single = compiled.replace(float_type="float")
+    assert single.float_type == "float" and single.directory != tmp_path and single.prefix == "base"
+    direct = CompiledMPC(ctrl, prefix="base")
+    assert direct.directory != tmp_path and direct.directory.exists()
+    x = np.array([3.0, 0.0])
+    np.testing.assert_allclose(direct(x), compiled(x), atol=1e-12)
+    np.testing.assert_allclose(single(x), compiled(x), atol=1e-4)
+    terms, mine = ctrl.cost_terms(), compiled.cost_terms()
+    assert terms.kind == mine.kind and set(terms.weights) == set(mine.weights)
+    for name, W in terms.weights.items():
+        np.testing.assert_array_equal(mine.weights[name], W)
+    specs = [(s.signal, s.kind, s.lo, s.hi) for s in compiled.constraint_specs()]
+    assert [(sig, kind) for sig, kind, _, _ in specs] == [(s.signal, s.kind) for s in ctrl.constraint_specs()]
+    good = compiled.solve(x)
+    shifted = compiled.solve(np.array([0.0, -5.0]))  # infeasible: the plan, shifted
+    assert shifted.status is rc.Status.FALLBACK and shifted.cause is rc.Status.INFEASIBLE
+    np.testing.assert_allclose(shifted.U[0], good.U[1], atol=1e-12)
+    compiled.reset()  # the plan goes (the C's warm start too: see test_warm_start_changes_iterations_not_the_answer)
+    held = compiled.solve(np.array([0.0, -5.0]))
+    assert held.status is rc.Status.FALLBACK and "no earlier plan" in held.message
+    with pytest.raises(InvalidParameterError, match="ExplicitMPC"):
+        CompiledMPC(rc.ExplicitMPC(ex.controller.replace(horizon=2), region=rc.Box([-5, -5], [5, 5])))

@@ -10,24 +10,28 @@ import tempfile
 import time
 import weakref
 from pathlib import Path
-from typing import Any
+from contextvars import ContextVar
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._controller import ConstraintSpec, Controller, CostTerms, Export, FailurePolicy, Memory, Step
 from .._validate import as_choice, as_vector, checked_keywords, describe
 from ..errors import BackendNotInstalledError, DimensionError, InvalidParameterError, SolverError
-from ..mpc import ExplicitMPC, LinearMPC, OffsetFreeMPC, Solution, Status
-from ..mpc._predictive import _Predictor, reject_keywords
-from ._generate import _STATUS, CodeData, _check_controller, check_prefix, write_any
+from ..mpc import ExplicitMPC
+from ..qp import Status
+from ._generate import _STATUS, _check_controller, check_prefix, write_any
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["compile", "CompiledMPC", "find_compiler", "build_library", "CFLAGS"]
+__all__ = ["compile", "CompiledMPC", "find_compiler", "build_library", "CFLAGS", "Build", "build_controller",
+           "prebuilt", "take_build", "source_property", "CMemory"]
 
 _OWNER = "compile"
 CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
 _STATUS_MAP = {i: getattr(Status, name) for i, name in enumerate(_STATUS)}
+_NAN = float("nan")
 
 
 def find_compiler(compiler: str | None = None) -> str:
@@ -54,77 +58,118 @@ def build_library(sources: list[Path], target: Path, *, compiler: str | None = N
     return target
 
 
-class _Memory:
-    __slots__ = ("z", "age")
+class Build(NamedTuple):
+    """What building a controller's C gave: where its files are, the shared object, the data written."""
 
-    def __init__(self) -> None:
-        self.z: FloatArray | None = None  # the last optimal QP solution (for the fallback plan)
-        self.age = 0
-
-
-class _SourceProperties:
-    """What simulate and the reports read from a compiled controller: the source controller's sizes and data."""
-
-    __slots__ = ()
-    controller: Any
-
-    @property
-    def nx(self) -> int:
-        """Length of the state ``solve`` expects."""
-        return self.controller.nx
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return self.controller.nu
-
-    @property
-    def ny(self) -> int:
-        """Number of outputs."""
-        return self.controller.ny
-
-    @property
-    def nv(self) -> int:
-        """Number of measured disturbances."""
-        return self.controller.nv
-
-    @property
-    def horizon(self) -> int:
-        """Prediction horizon N."""
-        return self.controller.horizon
-
-    @property
-    def dt(self) -> float:
-        """Sample time in seconds."""
-        return self.controller.dt
-
-    @property
-    def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
-        """Resolved bounds of the source controller."""
-        return self.controller.bounds
-
-    @property
-    def u_ref(self) -> FloatArray:
-        """Target of the input weight."""
-        return self.controller.u_ref
+    directory: Path
+    library: Path
+    files: dict[str, Path]
+    data: Any
+    temporary: bool
 
 
-class CompiledMPC(_SourceProperties):
+# The build that ``compile`` made for the compiled controller it is constructing (its out_dir and compiler);
+# a compiled controller constructed otherwise (unpickled, replace()d, or directly) builds its own in a
+# temporary directory. A copy must not share the directory: workers unpickling at once would race on it.
+_PREBUILT: ContextVar[Build | None] = ContextVar("recede_codegen_prebuilt", default=None)
+
+
+def build_controller(controller: Any, prefix: str, float_type: str, max_iter: int | None, out_dir: Any = None,
+                     compiler: str | None = None, owner: str = _OWNER) -> Build:
+    """Check the arguments, write the controller's C and compile it (into ``out_dir``, else a temporary
+    directory that goes with the compiled controller)."""
+    controller = _check_controller(controller, owner)
+    float_type = as_choice(float_type, "float_type", owner=owner, choices=("double", "float"))
+    check_prefix(prefix, owner)
+    find_compiler(compiler)
+    temporary = out_dir is None
+    if temporary:
+        directory = Path(tempfile.mkdtemp(prefix="recede-codegen-"))
+    elif isinstance(out_dir, (str, os.PathLike)):
+        directory = Path(out_dir)
+    else:
+        raise InvalidParameterError(
+            f"The 'out_dir' parameter of {owner} must be a path or None. Got {describe(out_dir)} instead.")
+    try:
+        files, data = write_any(controller, directory, prefix, float_type, max_iter)
+        target = directory / f"lib{prefix}_{time.time_ns()}.so"  # a fresh name: dlopen caches by path
+        build_library([path for key, path in files.items() if path.suffix == ".c"], target, compiler=compiler)
+    except BaseException:
+        if temporary:
+            shutil.rmtree(directory, ignore_errors=True)
+        raise
+    return Build(directory, target, files, data, temporary)
+
+
+def prebuilt(cls: type, build: Build, controller: Any, prefix: str, float_type: str, max_iter: int | None) -> Any:
+    """``cls(controller, ...)`` on a build made by ``compile`` (its arguments recorded as a copy would need)."""
+    token = _PREBUILT.set(build)
+    try:
+        return cls(controller, prefix=prefix, float_type=float_type, max_iter=max_iter)
+    finally:
+        _PREBUILT.reset(token)
+
+
+def take_build(controller: Any, prefix: str, float_type: str, max_iter: int | None, owner: str) -> Build:
+    """The build ``compile`` made for this construction, else a fresh one in a temporary directory."""
+    build = _PREBUILT.get()
+    if build is None:
+        build = build_controller(controller, prefix, float_type, max_iter, owner=owner)
+    return build
+
+
+def source_property(name: str, doc: str) -> Any:
+    """A read-only view of the source controller's attribute ``name``."""
+    return property(lambda self: getattr(self.controller, name), doc=doc)
+
+
+class CMemory(Memory):
+    """The fallback plan, and the C side's own per-loop state (the QP warm start, the filter's estimate)."""
+
+    __slots__ = ("c_reset",)
+
+    def __init__(self, c_reset: Any) -> None:
+        self.c_reset = c_reset
+        super().__init__()
+
+    def reset(self) -> None:
+        super().reset()
+        self.c_reset()
+
+
+class CompiledMPC(Controller):
     """A LinearMPC (or an OffsetFreeMPC) whose per-step work runs in generated, compiled C (see :func:`compile`).
 
     It takes the same ``solve(x, r=, u_prev=, v=)`` and ``__call__`` arguments as the controller it was
     built from (references and disturbances held or as previews; for an OffsetFreeMPC the first argument
     is the measurement y, and the C does the Kalman update), and returns :class:`recede.Solution` objects
     whose ``U``, ``X``, ``Y``, ``cost`` and ``active_set`` come from the C solution. ``controller`` is the
-    source controller (read only); ``mpc`` the LinearMPC whose QP the C solves.
+    source controller (read only); ``mpc`` the LinearMPC whose QP the C solves. The failure policy is the
+    source's ``on_failure``.
+
+    Parameters
+    ----------
+    controller : LinearMPC or OffsetFreeMPC
+        The controller to run in C.
+    prefix : str, default "mpc"
+        Symbol and file prefix of the generated code.
+    float_type : {"double", "float"}, default "double"
+        The C number type.
+    max_iter : int, optional
+        Iteration cap of the C QP solver (as in :func:`generate_c`).
+
+    Notes
+    -----
+    Built by :func:`compile` (which also takes ``out_dir`` and ``compiler``); constructed directly, unpickled
+    or ``replace()``-d, it generates and compiles its own copy in a temporary directory.
     """
 
     __slots__ = ("controller", "mpc", "prefix", "float_type", "max_iter", "directory", "library", "files",
                  "data_hash", "_lib", "_solve", "_statistics", "_reset", "_estimate", "_q", "_views", "_cq", "_z",
-                 "_active", "_ptr", "_info", "_origin", "_u0", "_x_hat", "_measured", "_memory", "_finalizer",
-                 "__weakref__")
+                 "_active", "_ptr", "_info", "_origin", "_u0", "_x_hat", "_measured", "_finalizer", "_export",
+                 "_parameters", "_prediction", "_soft", "__weakref__")
     controller: Any
-    mpc: LinearMPC
+    mpc: Any
     prefix: str
     float_type: str
     max_iter: int
@@ -148,11 +193,20 @@ class CompiledMPC(_SourceProperties):
     _u0: NDArray[np.intp]
     _x_hat: NDArray[Any]  # the estimate read back from the C (observer only)
     _measured: tuple[int, ...] | None
-    _memory: _Memory
     _finalizer: Any
+    _export: Export  # the QP controller's exported problem (qp, layout, u_index, parameters, prediction)
+    _parameters: Any  # theta with the QP controller's checks and messages
+    _prediction: Any  # the lazy X/Y of a QP point or an input plan
+    _soft: bool  # the QP's last variable is the soft-constraint slack
 
-    def __init__(self, controller: Any, prefix: str, float_type: str, directory: Path, library: Path,
-                 files: dict[str, Path], data: CodeData, temporary: bool) -> None:
+    def __init__(self, controller: Any, *, prefix: str = "mpc", float_type: str = "double",
+                 max_iter: int | None = None) -> None:
+        if isinstance(controller, ExplicitMPC):
+            raise InvalidParameterError("The 'controller' parameter of CompiledMPC must be a LinearMPC or an "
+                                        "OffsetFreeMPC; compile an ExplicitMPC with recede.compile (it gives a "
+                                        "CompiledExplicitMPC).")
+        build = take_build(controller, prefix, float_type, max_iter, "CompiledMPC")
+        directory, library, files, data = build.directory, build.library, build.files, build.data
         ctype = ctypes.c_float if float_type == "float" else ctypes.c_double
         dtype = np.float32 if float_type == "float" else np.float64
         lib = ctypes.CDLL(str(library))
@@ -163,14 +217,15 @@ class CompiledMPC(_SourceProperties):
         statistics.restype = ctypes.c_int
         reset = getattr(lib, f"{prefix}_reset")
         reset.restype = None
-        observer = isinstance(controller, OffsetFreeMPC)
-        mpc: LinearMPC = controller.mpc if observer else controller
+        observer = bool(controller.measures_outputs)  # an OffsetFreeMPC: the C filters the measurements
+        mpc = controller.mpc if observer else controller
+        export = mpc.export()
         estimate = getattr(lib, f"{prefix}_estimate") if observer else None
         if estimate is not None:
             estimate.restype = None
         s = data.sizes
         nfirst = len(controller.measured) if observer else mpc.nx
-        nx, ny, nu, nz = mpc.nx, mpc.ny, mpc.nu, mpc.qp.n_variables
+        nx, ny, nu, nz = mpc.nx, mpc.ny, mpc.nu, export.qp.n_variables
         sizes = (nfirst, mpc.horizon * ny, nu, s["v_rows"] * s["nv"])
         cuts = np.cumsum((0,) + sizes)
         q = np.zeros(int(cuts[-1]) + 1)
@@ -184,29 +239,42 @@ class CompiledMPC(_SourceProperties):
         iterations, objective = ctypes.c_int(0), ctype(0.0)
         info = (ctypes.byref(iterations), ctypes.byref(objective), ctypes.c_void_p(active.ctypes.data),
                 iterations, objective)
-        fields = dict(controller=controller, mpc=mpc, prefix=prefix, float_type=float_type,
-                      max_iter=data.sizes["max_iter"], directory=directory,
-                      library=library, files=files, data_hash=data.digest, _lib=lib, _solve=solve,
-                      _statistics=statistics, _reset=reset, _estimate=estimate, _q=q, _views=views,
-                      _cq=cq, _z=z, _active=active, _ptr=ptr, _info=info,
-                      _origin=data.origin.tolist(), _u0=np.asarray(mpc._u_index[0], dtype=np.intp),
-                      _x_hat=np.zeros(max(nx, 1), dtype), _measured=controller.measured if observer else None,
-                      _memory=_Memory(),
-                      _finalizer=weakref.finalize(self, shutil.rmtree, str(directory), True) if temporary
-                      else None)
-        for name, value in fields.items():
+        # the buffers are the C's working memory: written on every call, so left writeable (object.__setattr__)
+        for name, value in dict(_q=q, _views=views, _cq=cq, _z=z, _active=active, _x_hat=np.zeros(max(nx, 1), dtype)
+                                ).items():
             object.__setattr__(self, name, value)
+        self._set(controller=controller, mpc=mpc, prefix=prefix, float_type=float_type,
+                  max_iter=data.sizes["max_iter"], directory=directory, library=library, files=files,
+                  data_hash=data.digest, _lib=lib, _solve=solve, _statistics=statistics, _reset=reset,
+                  _estimate=estimate, _ptr=ptr, _info=info, _origin=data.origin.tolist(),
+                  _u0=np.asarray(export.u_index[0], dtype=np.intp),
+                  _measured=controller.measured if observer else None, _export=export,
+                  _parameters=export.extra["parameters"], _prediction=export.extra["prediction"],
+                  _soft=bool(mpc.constraints.soft), _policy=FailurePolicy(mpc.on_failure, "CompiledMPC"),
+                  _finalizer=weakref.finalize(self, shutil.rmtree, str(directory), True) if build.temporary
+                  else None)
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("CompiledMPC is immutable; compile a changed controller instead.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle as the source controller: unpickling compiles it again (in a fresh directory)."""
-        return _rebuild, (self.controller, self.prefix, self.float_type, self.max_iter)
+    def _new_memory(self) -> Memory:
+        return CMemory(self._reset)
 
     # -- what simulate and the reports read ------------------------------------------------------
+    nx = source_property("nx", "Length of the state ``solve`` expects.")
+    nu = source_property("nu", "Number of inputs.")
+    ny = source_property("ny", "Number of outputs.")
+    nv = source_property("nv", "Number of measured disturbances.")
+    horizon = source_property("horizon", "Prediction horizon N.")
+    dt = source_property("dt", "Sample time in seconds.")
+    bounds = source_property("bounds", "Resolved bounds of the source controller.")
+    u_ref = source_property("u_ref", "Target of the input weight.")
+    control_horizon = source_property("control_horizon", "Number of free moves Nu.")
+    model = source_property("model", "The prediction model of the source controller.")
+    Qy = source_property("Qy", "Output weight.")
+    Qx = source_property("Qx", "State weight.")
+    Ru = source_property("Ru", "Input weight.")
+    Rdu = source_property("Rdu", "Input-increment weight.")
+
     @property
-    def measures_outputs(self) -> bool:
+    def measures_outputs(self) -> bool:  # type: ignore[override]  # per instance: the source's
         """True for a compiled OffsetFreeMPC: ``solve`` takes measured outputs (``simulate`` reads this)."""
         return self._measured is not None
 
@@ -218,40 +286,17 @@ class CompiledMPC(_SourceProperties):
         self._estimate(ctypes.c_void_p(self._x_hat.ctypes.data))
         return self._x_hat.astype(np.float64)
 
-    @property
-    def control_horizon(self) -> int:
-        """Number of free moves Nu."""
-        return self.controller.control_horizon
+    def cost_terms(self) -> CostTerms | None:
+        """The cost of the QP the C solves (its LinearMPC's)."""
+        return self.mpc.cost_terms()
 
-    @property
-    def model(self) -> Any:
-        """The prediction model of the source controller."""
-        return self.controller.model
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """The constraints of the QP the C solves (its LinearMPC's)."""
+        return self.mpc.constraint_specs()
 
-    @property
-    def Qy(self) -> FloatArray:  # noqa: N802 - textbook name
-        """Output weight."""
-        return self.controller.Qy
-
-    @property
-    def Qx(self) -> FloatArray:  # noqa: N802
-        """State weight."""
-        return self.controller.Qx
-
-    @property
-    def Ru(self) -> FloatArray:  # noqa: N802
-        """Input weight."""
-        return self.controller.Ru
-
-    @property
-    def Rdu(self) -> FloatArray:  # noqa: N802
-        """Input-increment weight."""
-        return self.controller.Rdu
-
-    def reset(self) -> None:
-        """Forget the C solver's warm start and the fallback plan."""
-        self._reset()
-        self._memory.z, self._memory.age = None, 0
+    def export(self) -> Export:
+        """The parametric QP the C solves (its LinearMPC's)."""
+        return self._export
 
     # -- per step ------------------------------------------------------------------------------
     def _table(self, value: Any, view: FloatArray, width: int) -> int:
@@ -272,32 +317,36 @@ class CompiledMPC(_SourceProperties):
             return xa[list(self._measured)]
         return xa
 
+    def _check(self, x: Any, r: Any, u_prev: Any, v: Any) -> None:
+        """The QP controller's checks on the arguments (its messages)."""
+        self._parameters(x, r=r, u_prev=u_prev, v=v)
+
     def _call_c(self, x: Any, r: Any, u_prev: Any, v: Any) -> tuple[int, float]:
         """Check the arguments (the source controller's messages on bad input), fill the buffers, run the C."""
-        mpc = self.mpc
+        mpc, layout = self.mpc, self._export.layout
         first, qr, qu, qv = self._views
         xa = self._first(x)
         if xa.shape != first.shape:
             if self._measured is not None:
                 raise DimensionError(f"y of CompiledMPC.solve must have shape ({mpc.ny},) or "
                                      f"({len(self._measured)},) (the measured outputs); got {np.shape(x)}.")
-            mpc._theta(x, r, u_prev, v)  # raises the LinearMPC's DimensionError
+            self._check(x, r, u_prev, v)  # raises the LinearMPC's DimensionError
         first[:] = xa
         if self._measured is None:
-            fast = (r is None or (type(r) is np.ndarray and r.shape == (mpc.ny,) and mpc.layout.r is not None)) and \
+            fast = (r is None or (type(r) is np.ndarray and r.shape == (mpc.ny,) and layout.r is not None)) and \
                 (u_prev is None or (type(u_prev) is np.ndarray and u_prev.shape == (mpc.nu,))) and v is None
             if not fast:
-                mpc._theta(x, r, u_prev, v)  # the LinearMPC's checks
+                self._check(x, r, u_prev, v)  # the LinearMPC's checks
         else:
-            mpc._theta(np.zeros(mpc.nx), r, u_prev, v)  # the same checks on r, u_prev and v
+            self._check(np.zeros(mpc.nx), r, u_prev, v)  # the same checks on r, u_prev and v
             if not np.all(np.isfinite(xa)):
                 raise InvalidParameterError(f"y of CompiledMPC.solve must be finite; got {describe(xa)}.")
         nr = nvr = 1
         p_r = p_u = p_v = None
-        if r is not None and mpc.layout.r is not None:
+        if r is not None and layout.r is not None:
             nr = self._table(r, qr, mpc.ny)
             p_r = self._ptr[1]
-        if u_prev is not None and mpc.layout.u_prev is not None:
+        if u_prev is not None and layout.u_prev is not None:
             qu[:] = u_prev
             p_u = self._ptr[2]
         elif u_prev is not None and self._measured is not None:  # the filter's time update uses it
@@ -317,124 +366,58 @@ class CompiledMPC(_SourceProperties):
     def _theta(self, x: Any, r: Any, u_prev: Any, v: Any) -> FloatArray:
         """theta of the QP just solved (at the C's estimate with an observer)."""
         if self._estimate is None:
-            return self.mpc._theta(x, r, u_prev, v)
+            return self._parameters(x, r=r, u_prev=u_prev, v=v)
         self._estimate(ctypes.c_void_p(self._x_hat.ctypes.data))
-        return self.mpc._theta(self._x_hat.astype(np.float64), r, u_prev, v)
+        return self._parameters(self._x_hat.astype(np.float64), r=r, u_prev=u_prev, v=v)
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """Solve the MPC problem at ``x`` in C; never raises for infeasibility (see ``status``).
-
-        Parameters
-        ----------
-        x : array_like, shape (nx,)
-            Measured state (for a compiled OffsetFreeMPC: the measured outputs y, as its ``solve`` takes).
-        r : array_like, optional
-            Output reference, (ny,) held or an (Nr, ny) preview; zeros if omitted.
-        u_prev : array_like, shape (nu,), optional
-            Previous applied input; zeros if omitted.
-        v : array_like, optional
-            Measured disturbance, (nv,) held or an (Nv, nv) preview; zeros if omitted.
-
-        Returns
-        -------
-        Solution
-            As the source controller's ``solve`` returns, computed from the C solution.
-        """
-        if unknown:
-            reject_keywords("CompiledMPC.solve", unknown)
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """One call of the generated C solver; the plan, cost and active set (``detail``) from its solution."""
         code, elapsed = self._call_c(x, r, u_prev, v)
-        mpc = self.mpc
         p_iter, p_obj, p_active, iterations, objective = self._info
-        count = int(self._statistics(p_iter, p_obj, p_active))
+        if code == 0 and not detail:  # the ctrl(x) path: the move, and the plan only for the fallback
+            u: FloatArray = self._z[self._u0].astype(np.float64)
+            if self._policy.mode != "fallback":
+                return Step.brief(Status.OPTIMAL, u, None, None, None, "")
+            z = self._z[: self._export.qp.n_variables].astype(np.float64)
+            U = z[self._export.u_index]
+            U.flags.writeable = False
+            return Step.brief(Status.OPTIMAL, u, U, U, None, "")
+        if code != 0 and not detail:
+            self._statistics(p_iter, None, None)
+        else:
+            count = int(self._statistics(p_iter, p_obj, p_active))
         theta = self._theta(x, r, u_prev, v)
         status = _STATUS_MAP.get(code, Status.NUMERICAL_ERROR)
         if status is Status.OPTIMAL:
-            z = self._z[: mpc.qp.n_variables].astype(np.float64)
-            U = z[mpc._u_index]
+            qp = self._export.qp
+            z = self._z[: qp.n_variables].astype(np.float64)
+            U = z[self._export.u_index]
             U.flags.writeable = False
-            self._memory.z, self._memory.age = z, 0
             origin = self._origin
             active = tuple(sorted({origin[i] for i in self._active[:count].tolist()}))
-            qp = mpc.qp
             cost = float(objective.value) + float(0.5 * qp.Y.dot(theta).dot(theta) + qp.y0.dot(theta)) + qp.c0
-            slack = float(z[-1]) if mpc._resolved.soft else 0.0
-            return Solution(U[0].copy(), U, cost, Status.OPTIMAL, int(iterations.value), elapsed, active, slack,
-                            "optimal (generated C solver)", None, _Predictor(mpc, z, theta))
-        return self._failed(theta, status, int(iterations.value), elapsed, f"generated C solver: {status.value}")
+            slack = float(z[-1]) if self._soft else 0.0
+            return Step(Status.OPTIMAL, U[0].copy(), U, U, theta, "optimal (generated C solver)",
+                        int(iterations.value), elapsed, cost, active, slack, self._prediction.of(z, theta))
+        return Step(status, None, None, None, theta, f"generated C solver: {status.value}", int(iterations.value),
+                    elapsed, _NAN, (), _NAN, self._prediction.of(None, theta))
 
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move to apply at ``x``, checked (raises unless OPTIMAL or FALLBACK).
+    def _hold(self, u_prev: Any, failed: Step) -> FloatArray:
+        """The previous input the QP used (zeros when it uses none), within the increment and input bounds."""
+        bounds, layout = self.mpc.bounds, self._export.layout
+        lo, hi = bounds["u"]
+        du_lo, du_hi = bounds["du"]
+        theta = failed.context
+        previous = theta[layout.u_prev] if layout.u_prev is not None else np.zeros(self.mpc.nu)
+        return np.asarray(np.clip(np.clip(previous, previous + du_lo, previous + du_hi), lo, hi))
 
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`solve`.
+    def _fallback_predict(self, context: Any, U: FloatArray) -> Any:
+        return self._prediction.of(None, context, U)
 
-        Returns
-        -------
-        ndarray, shape (nu,)
-            The first planned move.
-
-        Raises
-        ------
-        InfeasibleError, SolverError
-            When the solve is neither OPTIMAL nor a FALLBACK.
-        """
-        if unknown:
-            reject_keywords("CompiledMPC.__call__", unknown)
-        code, elapsed = self._call_c(x, r, u_prev, v)
-        if code == 0:
-            if self.mpc.on_failure == "fallback":
-                memory = self._memory
-                memory.z, memory.age = self._z[: self.mpc.qp.n_variables].astype(np.float64), 0
-            u: FloatArray = self._z[self._u0].astype(np.float64)
-            return u
-        status = _STATUS_MAP.get(code, Status.NUMERICAL_ERROR)
-        p_iter, _, _, iterations, _ = self._info
-        self._statistics(p_iter, None, None)
-        sol = self._failed(self._theta(x, r, u_prev, v), status, int(iterations.value), elapsed,
-                           f"generated C solver: {status.value}")
-        if sol.status is Status.FALLBACK:
-            return sol.u
-        sol.raise_for_status()
-        raise AssertionError("unreachable")  # pragma: no cover
-
-    def _failed(self, theta: FloatArray, status: Status, iterations: int, solve_time: float,
-                message: str) -> Solution:
-        """LinearMPC's failure policy: NaN move ("raise") or the shifted last plan ("fallback")."""
-        ctrl = self.mpc
-        N, nu = ctrl.horizon, ctrl.nu
-        if ctrl.on_failure == "raise":
-            nan_plan = np.full((N, nu), np.nan)
-            nan_plan.flags.writeable = False
-            return Solution(np.full(nu, np.nan), nan_plan, float("nan"), status, iterations, solve_time, (),
-                            float("nan"), message, None, _Predictor(ctrl, None, theta))
-        memory = self._memory
-        memory.age += 1
-        if memory.z is not None:
-            plan = memory.z[ctrl._u_index]
-            shift = min(memory.age, N - 1)
-            U = np.vstack([plan[shift:], np.repeat(plan[-1:], shift, axis=0)])
-            note = f"{message}; applied move {memory.age} of the plan made {memory.age} step(s) ago"
-        else:
-            lo, hi = ctrl._resolved.bounds["u"]
-            du_lo, du_hi = ctrl._resolved.bounds["du"]
-            u_prev = theta[ctrl.layout.u_prev] if ctrl.layout.u_prev is not None else np.zeros(nu)
-            hold = np.clip(np.clip(u_prev, u_prev + du_lo, u_prev + du_hi), lo, hi)
-            U = np.repeat(hold[None, :], N, axis=0)
-            note = f"{message}; no earlier plan, so held u_prev projected onto the input bounds"
-        U.flags.writeable = False
-        return Solution(U[0].copy(), U, float("nan"), Status.FALLBACK, iterations, solve_time, (), float("nan"),
-                        note, status, _Predictor(ctrl, None, theta, U))
-
-    def __repr__(self) -> str:
+    def _summary(self) -> str:
         c = self.mpc
-        return (f"CompiledMPC(source={type(self.controller).__name__}, nx={c.nx}, nu={c.nu}, ny={c.ny}, horizon={c.horizon}, prefix={self.prefix!r}, "
-                f"float_type={self.float_type!r}, library={str(self.library)!r})")
-
-
-def _rebuild(controller: Any, prefix: str, float_type: str, max_iter: int | None) -> Any:
-    return compile(controller, prefix=prefix, float_type=float_type, max_iter=max_iter)
+        return (f"source={type(self.controller).__name__}, nx={c.nx}, nu={c.nu}, ny={c.ny}, horizon={c.horizon}, "
+                f"prefix={self.prefix!r}, float_type={self.float_type!r}, library={str(self.library)!r}")
 
 
 # DESIGN.md's name: it shadows the builtin only inside recede's namespace
@@ -474,28 +457,9 @@ def compile(controller: Any, *, prefix: str = "mpc", float_type: str = "double",
     InvalidParameterError
         As :func:`generate_c`.
     """
-    controller = _check_controller(controller, _OWNER)
-    float_type = as_choice(float_type, "float_type", owner=_OWNER, choices=("double", "float"))
-    check_prefix(prefix, _OWNER)
-    find_compiler(compiler)
-    temporary = out_dir is None
-    if temporary:
-        directory = Path(tempfile.mkdtemp(prefix="recede-codegen-"))
-    elif isinstance(out_dir, (str, os.PathLike)):
-        directory = Path(out_dir)
-    else:
-        raise InvalidParameterError(
-            f"The 'out_dir' parameter of {_OWNER} must be a path or None. Got {describe(out_dir)} instead.")
-    try:
-        files, data = write_any(controller, directory, prefix, float_type, max_iter)
-        target = directory / f"lib{prefix}_{time.time_ns()}.so"  # a fresh name: dlopen caches by path
-        build_library([path for key, path in files.items() if path.suffix == ".c"], target, compiler=compiler)
-    except BaseException:
-        if temporary:
-            shutil.rmtree(directory, ignore_errors=True)
-        raise
+    build = build_controller(controller, prefix, float_type, max_iter, out_dir, compiler)
     if isinstance(controller, ExplicitMPC):
         from ._compile_explicit import CompiledExplicitMPC
 
-        return CompiledExplicitMPC(controller, prefix, float_type, directory, target, files, data, temporary)
-    return CompiledMPC(controller, prefix, float_type, directory, target, files, data, temporary)
+        return prebuilt(CompiledExplicitMPC, build, controller, prefix, float_type, max_iter)
+    return prebuilt(CompiledMPC, build, controller, prefix, float_type, max_iter)

@@ -134,10 +134,12 @@ class LinearMPC(DesignedController):
         return self.design.cost_terms("quadratic")
 
     def export(self) -> Export:
-        """The ParametricQP, its parameter layout, the plan's indices and the predictions' expressions."""
+        """The ParametricQP, its parameter layout, the plan's indices and the predictions' expressions; ``extra``
+        holds ``parameters`` (theta with the controller's checks), the controller and ``prediction`` (the lazy
+        X/Y of a QP point or of an input plan: ``prediction.of(z, theta, U)``)."""
         d = self.design
         return Export(d.qp, d.layout, d.u_index, d.expressions, d.model, d.horizon, d.input_delay, d.formulation,
-                      self.solver, {"parameters": self.parameters, "controller": self})
+                      self.solver, {"parameters": self.parameters, "controller": self, "prediction": d.prediction})
 
     def _summary(self) -> str:
         qp = self.qp
