@@ -77,3 +77,23 @@ def test_bad_input_names_the_argument():
         SampledController(MRAC(AM, BM, 1.0), 0.1, theta0=[1.0, 2.0, 3.0])
     with pytest.raises(rc.errors.DimensionError, match="scalar command"):
         SampledController(MRAC(AM, BM, 1.0), 0.1).solve([0.0], r=[1.0, 2.0])
+
+
+def test_on_the_controller_base_frozen_reset_and_protocol():
+    ctrl = SampledController(MRAC(AM, BM, gamma=2.0), 0.01)
+    with pytest.raises(AttributeError):
+        ctrl.dt = 0.1
+    twin = ctrl.replace()
+    for t in range(5):  # solve and __call__ advance the ODE state alike
+        np.testing.assert_array_equal(ctrl([0.1 * t], r=1.0), twin.solve([0.1 * t], r=1.0).u)
+    np.testing.assert_array_equal(ctrl.state, twin.state)
+    moved = ctrl.state
+    ctrl.reset()  # back to the construction state: the next solve starts from initial_state(x)
+    assert ctrl.state is None
+    fresh = SampledController(MRAC(AM, BM, gamma=2.0), 0.01)
+    np.testing.assert_array_equal(ctrl([0.3], r=1.0), fresh([0.3], r=1.0))
+    assert not np.array_equal(ctrl.state, moved)
+    assert ctrl.cost_terms() is None and ctrl.constraint_specs() == () and ctrl.signals.dt == 0.01
+    assert repr(ctrl).startswith("SampledController(") and "substeps=4" in repr(ctrl)
+    with pytest.raises(rc.errors.UnknownParameterError, match="substep"):
+        ctrl.replace(substep=2)

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import as_float, as_int, as_vector, checked_keywords, describe
+from .._controller import Controller, Memory, Step
+from .._validate import as_float, as_int, as_vector, describe
 from ..errors import DimensionError, InvalidParameterError
-from ..mpc import Solution
 from ..qp import Status
 
 FloatArray = NDArray[np.float64]
@@ -20,7 +20,7 @@ __all__ = ["SampledController"]
 _OWNER = "SampledController"
 
 
-class SampledController:
+class SampledController(Controller):
     """A continuous-time controller ODE sampled every ``dt`` seconds, with the measurement held.
 
     ``design`` is a controller written as an ODE driven by the measured plant state ``x`` and the
@@ -49,39 +49,38 @@ class SampledController:
         Initial parameter estimate (zeros).
     """
 
-    _loop_state = ("_memory",)
-    horizon = 0
-    nu = 1
-    ny = 1
+    __slots__ = ("design", "substeps", "theta0", "_dt", "_nx")
+    # monte_carlo's StateReset still reads this (sim/_mc_runner.state_paths); drop when it calls reset()
+    _loop_state: ClassVar[tuple[str, ...]] = ("_memory",)
+    design: Any
+    substeps: int
+    theta0: FloatArray | None
+    _dt: float
+    _nx: int
+    _memory: _Memory
 
-    @checked_keywords
     def __init__(self, design: Any, dt: float, *, substeps: int = 4, theta0: Any = None) -> None:
         for method in ("initial_state", "law", "rate"):
             if not callable(getattr(design, method, None)):
                 raise InvalidParameterError(
                     f"design of {_OWNER} must be a continuous-time controller with initial_state, law and rate "
                     f"(MRAC, StateFeedbackMRAC, L1AdaptiveController); got {describe(design)} without {method!r}.")
-        self.design = design
-        self.dt = as_float(dt, "dt", owner=_OWNER, minimum=0.0, strict=True)
-        self.substeps = as_int(substeps, "substeps", owner=_OWNER, minimum=1)
-        self.nx = int(design.nx)
-        self.theta0 = None if theta0 is None else np.array(theta0, dtype=np.float64)
-        design.initial_state(np.zeros(self.nx), self.theta0)  # validates theta0 now
-        self._args: dict[str, Any] = {"design": design, "dt": self.dt, "substeps": self.substeps,
-                                      "theta0": self.theta0}
-        self._memory = _Memory()
+        dt_ = as_float(dt, "dt", owner=_OWNER, minimum=0.0, strict=True)
+        substeps_ = as_int(substeps, "substeps", owner=_OWNER, minimum=1)
+        nx = int(design.nx)
+        theta = None if theta0 is None else np.array(theta0, dtype=np.float64)
+        design.initial_state(np.zeros(nx), theta)  # validates theta0 now
+        self._set(design=design, _dt=dt_, substeps=substeps_, _nx=nx, theta0=theta)
 
-    def replace(self, **changes: Any) -> SampledController:
-        """A new controller with some arguments changed (and a fresh controller state)."""
-        unknown = set(changes) - set(self._args)
-        if unknown:
-            raise InvalidParameterError(
-                f"{_OWNER}.replace got unknown arguments {sorted(unknown)}; expected some of {sorted(self._args)}.")
-        args = {**self._args, **changes}
-        return SampledController(args.pop("design"), args.pop("dt"), **args)
+    def _new_memory(self) -> _Memory:
+        return _Memory()
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _rebuild, (self._args,)
+    dt = property(lambda self: self._dt, doc="Sample time in seconds.")
+    nx = property(lambda self: self._nx, doc="Length of the state ``solve`` expects (the design's nx).")
+    nu = property(lambda self: 1, doc="Number of inputs: one.")
+    ny = property(lambda self: 1, doc="Number of outputs: one (the command tracks it).")
+    nv = property(lambda self: 0, doc="Measured disturbances: none.")
+    horizon = property(lambda self: 0, doc="No plan: 0.")
 
     @property
     def state(self) -> FloatArray | None:
@@ -89,19 +88,9 @@ class SampledController:
         z = self._memory.z
         return None if z is None else z.copy()
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None) -> Solution:
-        """The move at the sampled state ``x``; then the controller state advances by one sample.
-
-        Parameters
-        ----------
-        x : array_like, shape (nx,)
-            The measured plant state (held over the sample).
-        r : float or array_like, optional
-            The command: a scalar, shape (1,), or a preview table (rows, 1) of which row 0 is used;
-            None means 0.
-        u_prev, v : optional
-            Accepted for the controller protocol and ignored.
-        """
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """The move at the sampled state ``x`` (``u_prev`` and ``v`` are ignored); then the controller state
+        advances by one sample with ``x`` and ``r`` held."""
         start = time.perf_counter()
         xv = as_vector(x, "x", owner=f"{_OWNER}.solve", size=self.nx, label="nx")
         command = _command(r)
@@ -123,26 +112,21 @@ class SampledController:
                 f"the adaptation rate); use a shorter dt or more substeps.")
         self._memory.z = z
         move = np.array([u])
-        return Solution(u=move, U=np.empty((0, 1)), cost=0.0, status=Status.OPTIMAL, iterations=0,
-                        solve_time=time.perf_counter() - start, active_set=(), slack=0.0,
-                        message="sampled continuous-time controller", cause=None,
-                        _predict=lambda key: xv.reshape(1, -1).copy())
+        return Step(Status.OPTIMAL, move, np.empty((0, 1)), None, None, "sampled continuous-time controller", 0,
+                    time.perf_counter() - start, 0.0, (), 0.0, lambda key: xv.reshape(1, -1).copy())
 
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None) -> FloatArray:
-        """``solve(x, r=r).u``."""
-        return self.solve(x, r=r, u_prev=u_prev, v=v).u
-
-    def __repr__(self) -> str:
-        return f"SampledController({self.design!r}, dt={self.dt:g}, substeps={self.substeps})"
+    def _summary(self) -> str:
+        return f"{self.design!r}, dt={self.dt:g}, substeps={self.substeps}"
 
 
-class _Memory:
-    """The per-loop controller state (None until the first solve of a loop)."""
+class _Memory(Memory):
+    """The per-loop controller state (None until the first solve of a loop), besides the base's plan."""
 
     __slots__ = ("z",)
 
-    def __init__(self) -> None:
+    def reset(self) -> None:
         self.z: FloatArray | None = None
+        super().reset()
 
 
 def _command(r: Any) -> float:
@@ -159,8 +143,3 @@ def _command(r: Any) -> float:
     if not np.isfinite(value):
         raise InvalidParameterError(f"r of {_OWNER}.solve must be finite; got {value}.")
     return value
-
-
-def _rebuild(args: dict[str, Any]) -> SampledController:
-    rest = dict(args)
-    return SampledController(rest.pop("design"), rest.pop("dt"), **rest)
