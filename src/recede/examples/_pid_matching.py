@@ -31,9 +31,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._controller import Controller, Step
 from .._validate import as_float, as_int, as_vector, checked_keywords
 from ..control import ControllerMatch, match_controller
-from ..mpc import Constraints, LinearMPC, Solution, Status, Weights
+from ..mpc import Constraints, LinearMPC, Weights
+from ..qp import Status
 from ..sim import SimulationResult, simulate
 from ..systems import LinearSystem
 
@@ -94,21 +96,30 @@ def pid_gain(ki: float, kp: float, kd: float, ts: float = 1.0) -> FloatArray:
     return K
 
 
-class _StateFeedback:
-    """``u = K x`` as a controller for :func:`recede.simulate` (the PID on its state)."""
+class _StateFeedback(Controller):
+    """``u = K x`` as a controller for :func:`recede.simulate` (the PID on its state): nothing is optimised
+    (no cost terms), nothing constrained (the saturation is the simulation's actuator limit)."""
 
-    __slots__ = ("K", "nx", "nu")
+    __slots__ = ("K",)
+    K: FloatArray
 
     def __init__(self, K: FloatArray) -> None:
-        self.K, self.nx, self.nu = K, K.shape[1], K.shape[0]
+        self._set(K=K)
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None) -> Solution:
+    nx = property(lambda self: int(self.K.shape[1]), doc="Length of the state.")
+    nu = property(lambda self: int(self.K.shape[0]), doc="Number of inputs.")
+    nv = property(lambda self: 0, doc="Measured disturbances: none.")
+
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
         u = self.K @ np.asarray(x, dtype=np.float64)
         plan = u[None, :].copy()
         plan.flags.writeable = False
         nx = self.nx
-        return Solution(u, plan, float("nan"), Status.OPTIMAL, 0, 0.0, (), 0.0, "static gain", None,
-                        lambda what: np.full((2, nx if what == "X" else 1), np.nan))
+        return Step(Status.OPTIMAL, u, plan, None, None, "static gain", 0, 0.0, float("nan"), (), 0.0,
+                    lambda what: np.full((2, nx if what == "X" else 1), np.nan))
+
+    def _summary(self) -> str:
+        return f"K={np.array2string(self.K, precision=4)}"
 
 
 @dataclass(frozen=True, eq=False, repr=False)
