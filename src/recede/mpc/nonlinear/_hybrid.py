@@ -22,9 +22,9 @@ from ...errors import DimensionError, InvalidParameterError
 from ...qp import MIQP, MIQPSolver, Status
 from ...systems import MLDSystem, PWASystem
 from .._constraints import Constraints, ResolvedConstraints
+from .._epigraph import EpigraphBuilder
 from .._parameters import fill_preview
 from .._weights import Weights
-from ..linear._lp import _EpigraphBuilder
 from ._constraint_specs import resolved_specs
 
 FloatArray = NDArray[np.float64]
@@ -313,7 +313,7 @@ class HybridMPC(Controller):
                 problem = MIQP(None, f0, G, wl, wu, lb, ub, binary=binary)
                 solver_ = "highs"
         else:
-            eb = _EpigraphBuilder(nV, nth)
+            eb = EpigraphBuilder(nV, nth)
             for S, T, W in terms:
                 eb.norm(S, T, np.zeros(S.shape[0]), W, p)
             Ge, b0, Bth = eb.finish()
