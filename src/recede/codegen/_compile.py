@@ -19,14 +19,13 @@ from numpy.typing import NDArray
 from .._controller import ConstraintSpec, Controller, CostTerms, Export, FailurePolicy, Memory, Step
 from .._validate import as_choice, as_vector, checked_keywords, describe
 from ..errors import BackendNotInstalledError, DimensionError, InvalidParameterError, SolverError
-from ..mpc import ExplicitMPC
 from ..qp import Status
-from ._generate import _STATUS, _check_controller, check_prefix, write_any
+from ._generate import _STATUS, CodeData, _check_controller, check_prefix, write_any
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["compile", "CompiledMPC", "find_compiler", "build_library", "CFLAGS", "Build", "build_controller",
-           "prebuilt", "take_build", "source_property", "CMemory"]
+           "prebuilt", "take_build", "is_explicit", "source_property", "CMemory"]
 
 _OWNER = "compile"
 CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
@@ -110,12 +109,27 @@ def prebuilt(cls: type, build: Build, controller: Any, prefix: str, float_type: 
         _PREBUILT.reset(token)
 
 
-def take_build(controller: Any, prefix: str, float_type: str, max_iter: int | None, owner: str) -> Build:
-    """The build ``compile`` made for this construction, else a fresh one in a temporary directory."""
+def take_build(controller: Any, prefix: str, float_type: str, max_iter: int | None, owner: str,
+               explicit: bool) -> Build:
+    """The build ``compile`` made for this construction, else a fresh one in a temporary directory; it must be of
+    an explicit law (``explicit``) or of a QP, as the class being built runs."""
     build = _PREBUILT.get()
     if build is None:
         build = build_controller(controller, prefix, float_type, max_iter, owner=owner)
+    if is_explicit(build) != explicit:
+        if build.temporary:
+            shutil.rmtree(build.directory, ignore_errors=True)
+        raise InvalidParameterError(
+            f"The 'controller' parameter of {owner} must be "
+            + ("an ExplicitMPC; got a QP controller: recede.compile gives its CompiledMPC." if explicit else
+               "a LinearMPC or an OffsetFreeMPC; got an explicit law: recede.compile gives its "
+               "CompiledExplicitMPC."))
     return build
+
+
+def is_explicit(build: Build) -> bool:
+    """True when the build is of an explicit law (its data is the region table's, not a QP's)."""
+    return not isinstance(build.data, CodeData)
 
 
 def source_property(name: str, doc: str) -> Any:
@@ -201,11 +215,7 @@ class CompiledMPC(Controller):
 
     def __init__(self, controller: Any, *, prefix: str = "mpc", float_type: str = "double",
                  max_iter: int | None = None) -> None:
-        if isinstance(controller, ExplicitMPC):
-            raise InvalidParameterError("The 'controller' parameter of CompiledMPC must be a LinearMPC or an "
-                                        "OffsetFreeMPC; compile an ExplicitMPC with recede.compile (it gives a "
-                                        "CompiledExplicitMPC).")
-        build = take_build(controller, prefix, float_type, max_iter, "CompiledMPC")
+        build = take_build(controller, prefix, float_type, max_iter, "CompiledMPC", explicit=False)
         directory, library, files, data = build.directory, build.library, build.files, build.data
         ctype = ctypes.c_float if float_type == "float" else ctypes.c_double
         dtype = np.float32 if float_type == "float" else np.float64
@@ -458,7 +468,7 @@ def compile(controller: Any, *, prefix: str = "mpc", float_type: str = "double",
         As :func:`generate_c`.
     """
     build = build_controller(controller, prefix, float_type, max_iter, out_dir, compiler)
-    if isinstance(controller, ExplicitMPC):
+    if is_explicit(build):
         from ._compile_explicit import CompiledExplicitMPC
 
         return prebuilt(CompiledExplicitMPC, build, controller, prefix, float_type, max_iter)

@@ -21,8 +21,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
-from ..errors import InvalidParameterError
-from ..mpc import ExplicitMPC
 from ..qp import QPBackend, Status, make_backend
 from ._compile import CMemory, source_property, take_build
 from ._generate import _STATUS
@@ -36,7 +34,7 @@ _STATUS_MAP = {i: getattr(Status, name) for i, name in enumerate(_STATUS)}
 _NAN = float("nan")
 
 
-def plan_laws(empc: ExplicitMPC, backend: QPBackend, export: Export | None = None
+def plan_laws(empc: Any, backend: QPBackend, export: Export | None = None
               ) -> list[tuple[FloatArray, FloatArray] | None]:
     """Per region, the whole-plan law ``(F, g)`` with ``z = F theta + g``, or None where it cannot be trusted
     (``export``: the exported problem of ``empc.mpc``, read when not given)."""
@@ -116,7 +114,7 @@ class CompiledExplicitMPC(Controller):
     __slots__ = ("controller", "prefix", "float_type", "directory", "library", "files", "data_hash", "tree_depth",
                  "_lib", "_c_step", "_region", "_buffers", "_ptr", "_one", "_laws", "_backend", "_finalizer",
                  "_export", "_parameters", "_prediction", "_soft", "_c_reset", "__weakref__")
-    controller: ExplicitMPC
+    controller: Any  # the source ExplicitMPC
     prefix: str
     float_type: str
     directory: Path
@@ -139,12 +137,9 @@ class CompiledExplicitMPC(Controller):
     _soft: bool  # the QP's last variable is the soft-constraint slack
     _c_reset: Any  # <prefix>_reset
 
-    def __init__(self, controller: ExplicitMPC, *, prefix: str = "mpc", float_type: str = "double",
+    def __init__(self, controller: Any, *, prefix: str = "mpc", float_type: str = "double",
                  max_iter: int | None = None) -> None:
-        if not isinstance(controller, ExplicitMPC):
-            raise InvalidParameterError(f"The 'controller' parameter of CompiledExplicitMPC must be an ExplicitMPC; "
-                                        f"got {type(controller).__name__}. Use recede.compile for a LinearMPC.")
-        build = take_build(controller, prefix, float_type, max_iter, "CompiledExplicitMPC")
+        build = take_build(controller, prefix, float_type, max_iter, "CompiledExplicitMPC", explicit=True)
         data: ExplicitData = build.data
         dtype = np.float32 if float_type == "float" else np.float64
         lib = ctypes.CDLL(str(build.library))
