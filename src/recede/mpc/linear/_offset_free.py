@@ -2,23 +2,24 @@
 
 from __future__ import annotations
 
-from typing import Any
+import dataclasses
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, as_vector, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
+from ..._validate import as_vector, describe
 from ...errors import InvalidParameterError
 from ...estimation import (DisturbanceModel, EstimatorState, SteadyStateKalmanFilter, augment,
                           output_disturbance_model)
+from ...qp import Status
 from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._design import resolve_design
-from .._predictive import rebuild_controller, reject_keywords
-from ._linear import LinearMPC
-from .._solution import Solution
 from .._weights import Weights
+from ._linear import LinearMPC
 
 FloatArray = NDArray[np.float64]
 
@@ -29,18 +30,21 @@ _STATE_NOISE = 1e-2  # default process-noise variance of each plant state
 _DISTURBANCE_NOISE = 1.0  # default process-noise variance of each disturbance (and noise-model) state
 
 
-class _Estimate:
-    """Mutable per-loop state: the filtered augmented estimate and what the next time update needs."""
+class _Estimate(Memory):
+    """Per-loop state: the last plan (Memory's), the filtered augmented estimate and what the next time update
+    needs."""
 
     __slots__ = ("filtered", "u_last", "v_last")
+    filtered: EstimatorState | None  # x(t|t) of the augmented model after the last call
+    u_last: FloatArray | None  # the move computed at the last call (if u_prev is not given)
+    v_last: FloatArray | None  # v(t) of the last call, for the time update
 
-    def __init__(self) -> None:
-        self.filtered: EstimatorState | None = None  # x(t|t) of the augmented model after the last call
-        self.u_last: FloatArray | None = None  # the move computed at the last call (if u_prev is not given)
-        self.v_last: FloatArray | None = None  # v(t) of the last call, for the time update
+    def reset(self) -> None:
+        super().reset()
+        self.filtered = self.u_last = self.v_last = None
 
 
-class OffsetFreeMPC:
+class OffsetFreeMPC(Controller):
     """Offset-free output-feedback MPC: output integrators, a steady-state Kalman filter and LinearMPC.
 
     The notes' scheme ("Output Integrators", "Integrators and steady-state offsets"): the plant
@@ -109,26 +113,29 @@ class OffsetFreeMPC:
 
     Notes
     -----
-    Each ``solve(y, r=, u_prev=, v=)``: unless it is the first call, time-update the estimate with
+    Each ``solve(y, r=, u_prev=, v=)``: ``y`` is the measured outputs at time t, (ny,) (unmeasured
+    entries ignored) or (len(measured),). Unless it is the first call, time-update the estimate with
     ``u_prev`` (the input applied at t-1; the controller's own last move if omitted) and the
     previous ``v``; measurement-update with ``y``; solve the inner LinearMPC at the filtered
-    augmented state. The first call measurement-updates the prior ``[x; d] = 0``. The estimate
-    lives in the controller; use one controller per loop and ``replace()`` for a fresh one.
+    augmented state (its Solution, whose ``X`` holds augmented states). The first call
+    measurement-updates the prior ``[x; d] = 0``. The estimate lives in the controller; use one
+    controller per loop, ``reset()`` to start a new one, and ``replace()`` for a fresh copy.
     """
 
-    __slots__ = ("_args", "model", "disturbance", "augmented", "observer", "mpc", "measured", "_estimate")
-    _args: dict[str, Any]
+    __slots__ = ("model", "disturbance", "augmented", "observer", "mpc", "measured")
     model: LinearSystem
     disturbance: DisturbanceModel
     augmented: LinearSystem
     observer: SteadyStateKalmanFilter
     mpc: LinearMPC
     measured: tuple[int, ...]
-    _estimate: _Estimate
+    _memory: _Estimate
 
-    measures_outputs = True
+    measures_outputs: ClassVar[bool] = True
+    _parts: ClassVar[tuple[str, ...]] = ("mpc",)
+    # read by sim._mc_runner (the per-loop state it restores between runs) until monte_carlo calls reset()
+    _loop_state: ClassVar[tuple[str, ...]] = ("_memory", "mpc._memory")
 
-    @checked_keywords
     def __init__(
         self,
         model: LinearSystem,
@@ -143,15 +150,11 @@ class OffsetFreeMPC:
         on_failure: str = "raise",
         u_ref: Any = None,
     ) -> None:
-        args = dict(model=model, horizon=horizon, disturbance=disturbance, noise=noise, measured=measured,
-                    control_horizon=control_horizon, weights=weights, constraints=constraints,
-                    on_failure=on_failure, u_ref=u_ref)
         if isinstance(constraints, Constraints) and isinstance(constraints.terminal_set, str):
             raise InvalidParameterError(
                 f"terminal_set='mpi' is not supported by {_OWNER}: the plant's invariant set ignores the "
                 "disturbance states. Pass a Polytope for the plant states (it is padded) or omit it.")
         # check every design argument at the plant's sizes (and get Qx, P and the resolved sets)
-        as_choice(on_failure, "on_failure", owner=_OWNER, choices=("raise", "fallback"))
         plant = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, 0,
                                u_ref, None)
         if disturbance is None:
@@ -167,40 +170,17 @@ class OffsetFreeMPC:
                           constraints=_padded_constraints(plant.constraints, plant.problem.constraints, model.nx,
                                                           aug.nx),
                           on_failure=on_failure, u_ref=u_ref)
-        put = object.__setattr__
-        for name, value in (("_args", args), ("model", model), ("disturbance", disturbance), ("augmented", aug),
-                            ("observer", observer), ("mpc", inner), ("measured", observer.measured),
-                            ("_estimate", _Estimate())):
-            put(self, name, value)
+        self._set(model=model, disturbance=disturbance, augmented=aug, observer=observer, mpc=inner,
+                  measured=observer.measured)
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{_OWNER} is immutable; use ctrl.replace(...) for a changed design.")
+    def _new_memory(self) -> _Estimate:
+        return _Estimate()
 
     # -- sizes and views -------------------------------------------------------------------------
     @property
     def nx(self) -> int:
         """Number of plant states (the estimate has ``augmented.nx``)."""
         return int(self.model.nx)
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return self.mpc.nu
-
-    @property
-    def ny(self) -> int:
-        """Number of outputs."""
-        return self.mpc.ny
-
-    @property
-    def nv(self) -> int:
-        """Number of measured disturbances."""
-        return self.mpc.nv
-
-    @property
-    def dt(self) -> float:
-        """Sample time in seconds."""
-        return self.mpc.dt
 
     @property
     def horizon(self) -> int:
@@ -211,11 +191,6 @@ class OffsetFreeMPC:
     def control_horizon(self) -> int:
         """Number of free moves Nu."""
         return self.mpc.control_horizon
-
-    @property
-    def on_failure(self) -> str:
-        """Failure policy of the inner LinearMPC."""
-        return self.mpc.on_failure
 
     @property
     def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
@@ -254,53 +229,14 @@ class OffsetFreeMPC:
     @property
     def estimate(self) -> FloatArray | None:
         """The current filtered augmented state ``[x; x_d; x_m](t|t)``; None before the first call."""
-        filtered = self._estimate.filtered
+        filtered = self._memory.filtered
         return None if filtered is None else filtered.x.copy()
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle as the constructor arguments: unpickling rebuilds a fresh controller (no estimate)."""
-        return rebuild_controller, (type(self), self._args)
-
-    def replace(self, **changes: Any) -> OffsetFreeMPC:
-        """A new controller with some constructor arguments changed (fresh estimate and solver state).
-
-        Parameters
-        ----------
-        **changes
-            Constructor arguments to change.
-
-        Returns
-        -------
-        OffsetFreeMPC
-        """
-        return OffsetFreeMPC(**{**self._args, **changes})
-
     # -- per-step path ---------------------------------------------------------------------------
-    def solve(self, y: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """Update the estimate with the measurement ``y`` and solve the MPC problem at it.
-
-        Parameters
-        ----------
-        y : array_like, shape (ny,) or (len(measured),)
-            The measured outputs at time t (all outputs, unmeasured entries ignored, or only the
-            measured ones in the order of ``measured``).
-        r : array_like, optional
-            Output reference, (ny,) held or an (Nr, ny) preview; zeros if omitted.
-        u_prev : array_like, optional
-            The input applied at t-1, shape (nu,): used for the time update (from the second call on)
-            and for the input-increment terms. Defaults to the controller's own last move (zeros at the
-            first call).
-        v : array_like, optional
-            Measured disturbance, (nv,) held or an (Nv, nv) preview; zeros if omitted.
-
-        Returns
-        -------
-        Solution
-            The inner LinearMPC's solution; its ``X`` holds augmented states.
-        """
-        if unknown:
-            reject_keywords(f"{_OWNER}.solve", unknown)
-        memory = self._estimate
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """Time- and measurement-update the estimate with ``x`` (the measured outputs), then the inner
+        LinearMPC's step (its own failure policy applied) at the filtered augmented state."""
+        memory = self._memory
         nu, nv = self.nu, self.nv
         u_applied = None
         if u_prev is not None:
@@ -314,43 +250,56 @@ class OffsetFreeMPC:
             u_used = u_applied if u_applied is not None else memory.u_last
             prior = self.observer.predict(memory.filtered, np.zeros(nu) if u_used is None else u_used,
                                           v=memory.v_last)
-        filtered = self.observer.update(prior, y, v=v_now)
-        solution = self.mpc.solve(filtered.x, r=r, u_prev=u_applied, v=v)
+        filtered = self.observer.update(prior, x, v=v_now)
+        inner = self.mpc
+        step = inner._policy.settle(inner, inner._step(filtered.x, r, u_applied, v, detail), u_applied)
         memory.filtered = filtered
-        memory.u_last = solution.u.copy() if solution.usable else u_applied
+        usable = step.status is Status.OPTIMAL or step.status is Status.FALLBACK
+        memory.u_last = step.u.copy() if usable and step.u is not None else u_applied
         memory.v_last = v_now
-        return solution
+        if detail and step.predict is None:  # NaN predictions of the augmented model's sizes, as the inner's
+            step = step._replace(predict=inner.design.prediction.of(None, step.context))
+        return step
 
-    def __call__(self, y: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move to apply after measuring ``y``: ``solve(y, ...).u``, checked.
+    # -- the protocol ------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The inner LinearMPC's quadratic cost at the plant's sizes (``Qx`` and ``P`` without the zero rows
+        and columns of the disturbance states): what the closed loop of the plant is judged against."""
+        inner = self.mpc.cost_terms()
+        n = self.nx
+        weights = {name: (W[:n, :n] if name in ("Qx", "P") else W) for name, W in inner.weights.items()}
+        x_ref = None if inner.x_ref is None else inner.x_ref[:n]
+        return CostTerms(inner.kind, weights, inner.u_ref, x_ref)
 
-        Parameters
-        ----------
-        y, r, u_prev, v : array_like
-            As in :meth:`solve`.
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """The inner LinearMPC's constraints at the plant's sizes (state bounds, polytopes and the terminal set
+        without the disturbance states, which are free)."""
+        n = self.nx
+        specs = []
+        for spec in self.mpc.constraint_specs():
+            if spec.signal in ("x", "x_N"):
+                spec = dataclasses.replace(
+                    spec, lo=None if spec.lo is None else spec.lo[:n], hi=None if spec.hi is None else spec.hi[:n],
+                    set=None if spec.set is None else Polytope(spec.set.A[:, :n], spec.set.b))
+            specs.append(spec)
+        return tuple(specs)
 
-        Returns
-        -------
-        ndarray, shape (nu,)
-            The first planned move (or the fallback move with ``on_failure="fallback"``).
+    def export(self) -> Export:
+        """The inner LinearMPC's export (its QP over theta at the augmented state), with the observer in
+        ``extra``: ``"observer"`` (the SteadyStateKalmanFilter), ``"augmented"`` (its model),
+        ``"kalman_gain"`` (the innovation gain M, ``x(t|t) = x(t|t-1) + M (y_m - C_m x(t|t-1))``),
+        ``"measured"`` (the measured output rows) and ``"disturbance"`` (the DisturbanceModel)."""
+        inner = self.mpc.export()
+        obs = self.observer
+        return dataclasses.replace(inner, extra={**inner.extra, "observer": obs, "augmented": self.augmented,
+                                                 "kalman_gain": obs.M, "measured": self.measured,
+                                                 "disturbance": self.disturbance})
 
-        Raises
-        ------
-        InfeasibleError, SolverError
-            When the solve is neither OPTIMAL nor a FALLBACK.
-        """
-        if unknown:
-            reject_keywords(f"{_OWNER}.__call__", unknown)
-        solution = self.solve(y, r=r, u_prev=u_prev, v=v)
-        if not solution.usable:
-            solution.raise_for_status()
-        return solution.u
-
-    def __repr__(self) -> str:
+    def _summary(self) -> str:
         d = self.disturbance
-        return (f"OffsetFreeMPC(nx={self.nx}, nxd={d.nxd}, nxm={d.nxm}, nu={self.nu}, ny={self.ny}, nv={self.nv}, "
+        return (f"nx={self.nx}, nxd={d.nxd}, nxm={d.nxm}, nu={self.nu}, ny={self.ny}, nv={self.nv}, "
                 f"measured={self.measured}, horizon={self.horizon}, control_horizon={self.control_horizon}, "
-                f"on_failure={self.on_failure!r})")
+                f"on_failure={self.on_failure!r}")
 
 
 def _noise(noise: Any, nx: int, n_aug: int) -> tuple[Any, Any]:
