@@ -2,23 +2,23 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_choice, as_vector, as_weight, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, CostTerms, Memory, Step
+from ..._validate import as_vector, as_weight, describe
 from ...errors import DimensionError, InvalidParameterError
 from ...estimation import EstimatorState, KalmanFilter, LuenbergerObserver, SteadyStateKalmanFilter
 from ...estimation._observer import check_measured
+from ...qp import Status
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._design import resolve_design
-from .._predictive import rebuild_controller, reject_keywords
-from ._linear import LinearMPC
-from ._offset_free import _pad, _padded_constraints
-from .._solution import Solution
 from .._weights import Weights
+from ._linear import LinearMPC
+from ._offset_free import _pad, _padded_constraints, plant_constraint_specs, plant_cost_terms
 
 FloatArray = NDArray[np.float64]
 
@@ -28,20 +28,27 @@ _OWNER = "IntegralMPC"
 _OBSERVERS = (SteadyStateKalmanFilter, KalmanFilter, LuenbergerObserver)
 
 
-class _Memory:
-    """Mutable per-loop state: the integral, the filtered plant estimate and the last move."""
+class _Memory(Memory):
+    """Per-loop state: the last plan (Memory's), the integral, the filtered plant estimate and the last move."""
 
-    __slots__ = ("q", "filtered", "u_last", "v_last", "started")
+    __slots__ = ("nq", "q", "filtered", "u_last", "v_last")
+    nq: int
+    q: FloatArray  # q(t) = sum_{j < t} (y_m(j) - r_m(j))
+    filtered: EstimatorState | None  # x(t|t) of the plant after the last call
+    u_last: FloatArray | None
+    v_last: FloatArray | None
 
     def __init__(self, nq: int) -> None:
-        self.q = np.zeros(nq)  # q(t) = sum_{j < t} (y_m(j) - r_m(j))
-        self.filtered: EstimatorState | None = None  # x(t|t) of the plant after the last call
-        self.u_last: FloatArray | None = None
-        self.v_last: FloatArray | None = None
-        self.started = False
+        self.nq = nq
+        super().__init__()
+
+    def reset(self) -> None:
+        super().reset()
+        self.q = np.zeros(self.nq)
+        self.filtered = self.u_last = self.v_last = None
 
 
-class IntegralMPC:
+class IntegralMPC(Controller):
     """Offset-free MPC by error feedback: integrals of the measured outputs as extra states.
 
     The notes' "Error feedback" (Kwakernaak, 1972): the prediction model is extended with one
@@ -130,13 +137,15 @@ class IntegralMPC:
     (the controller's own last move if omitted) unless it is the first call, measurement-update
     with ``y``; solve the inner LinearMPC at ``[x_hat; q(t)]`` with the measured disturbance
     ``[v; r_m]``; then integrate ``q(t+1) = q(t) + y_m(t) - r_m(t)`` with the *measured* ``y_m``.
-    With an (Nr, ny) reference preview, ``r(t)`` is taken as its first row. The integral and
-    the estimate live in the controller; use one controller per loop and ``replace()`` for a
-    fresh one. Constraints that bind for long let ``q`` wind up (no anti-windup is applied).
+    With an observer ``y`` is the measured outputs at time t, (ny,) (unmeasured entries ignored)
+    or (len(measured),); without (``observer=None``) the plant state, (nx,). With an (Nr, ny)
+    reference preview, ``r(t)`` is taken as its first row. The Solution is the inner LinearMPC's
+    (its ``X`` holds ``[x; q]``). The integral and the estimate live in the controller; use one
+    controller per loop, ``reset()`` to start a new one, and ``replace()`` for a fresh copy.
+    Constraints that bind for long let ``q`` wind up (no anti-windup is applied).
     """
 
-    __slots__ = ("_args", "model", "extended", "observer", "mpc", "measured", "Qi", "_Cm", "_Dvm", "_memory")
-    _args: dict[str, Any]
+    __slots__ = ("model", "extended", "observer", "mpc", "measured", "Qi", "_Cm", "_Dvm")
     model: LinearSystem
     extended: LinearSystem
     observer: Any
@@ -147,7 +156,8 @@ class IntegralMPC:
     _Dvm: FloatArray
     _memory: _Memory
 
-    @checked_keywords
+    _parts: ClassVar[tuple[str, ...]] = ("mpc",)
+
     def __init__(
         self,
         model: LinearSystem,
@@ -163,9 +173,6 @@ class IntegralMPC:
         on_failure: str = "raise",
         u_ref: Any = None,
     ) -> None:
-        args = dict(model=model, horizon=horizon, integral_weight=integral_weight, measured=measured,
-                    observer=observer, noise=noise, control_horizon=control_horizon, weights=weights,
-                    constraints=constraints, on_failure=on_failure, u_ref=u_ref)
         if isinstance(constraints, Constraints) and isinstance(constraints.terminal_set, str):
             raise InvalidParameterError(
                 f"terminal_set='mpi' is not supported by {_OWNER}: the integral states are unbounded. Pass a "
@@ -173,7 +180,6 @@ class IntegralMPC:
         lqr = isinstance(weights, Weights) and isinstance(weights.terminal, str)
         # every design argument checked at the plant's sizes ("lqr" is resolved later, on the extended model)
         checked = weights.replace(terminal=None) if isinstance(weights, Weights) and lqr else weights
-        as_choice(on_failure, "on_failure", owner=_OWNER, choices=("raise", "fallback"))
         plant = resolve_design(_OWNER, model, horizon, control_horizon, checked, constraints, 0,
                                u_ref, None)
         Ru = plant.problem.Ru
@@ -209,47 +215,17 @@ class IntegralMPC:
         inner = LinearMPC(extended, horizon, control_horizon=control_horizon, weights=inner_weights,
                           constraints=inner_constraints, on_failure=on_failure, u_ref=u_ref)
         obs = _observer(observer, noise, model, indices)
-        put = object.__setattr__
-        for key, value in (("_args", args), ("model", model), ("extended", extended), ("observer", obs),
-                           ("mpc", inner), ("measured", indices), ("Qi", Qi), ("_Cm", Cm), ("_Dvm", Dvm),
-                           ("_memory", _Memory(nm))):
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
-            put(self, key, value)
+        self._set(model=model, extended=extended, observer=obs, mpc=inner, measured=indices, Qi=Qi, _Cm=Cm,
+                  _Dvm=Dvm)
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{_OWNER} is immutable; use ctrl.replace(...) for a changed design.")
+    def _new_memory(self) -> _Memory:
+        return _Memory(len(self.measured))
 
     # -- sizes and views -------------------------------------------------------------------------
     @property
-    def measures_outputs(self) -> bool:
+    def measures_outputs(self) -> bool:  # type: ignore[override]
         """True when ``solve`` takes measured outputs (an observer is used), False for plant states."""
         return self.observer is not None
-
-    @property
-    def nx(self) -> int:
-        """Number of plant states (the inner MPC has ``nx + len(measured)``)."""
-        return int(self.model.nx)
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return int(self.model.nu)
-
-    @property
-    def ny(self) -> int:
-        """Number of outputs."""
-        return int(self.model.ny)
-
-    @property
-    def nv(self) -> int:
-        """Number of measured disturbances of the plant (the reference is added inside)."""
-        return int(self.model.nv)
-
-    @property
-    def dt(self) -> float:
-        """Sample time in seconds."""
-        return float(self.model.dt)
 
     @property
     def horizon(self) -> int:
@@ -260,11 +236,6 @@ class IntegralMPC:
     def control_horizon(self) -> int:
         """Number of free moves Nu."""
         return self.mpc.control_horizon
-
-    @property
-    def on_failure(self) -> str:
-        """Failure policy of the inner LinearMPC."""
-        return self.mpc.on_failure
 
     @property
     def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
@@ -309,24 +280,6 @@ class IntegralMPC:
         """The filtered plant state ``x(t|t)`` after the last call; None before it (or without observer)."""
         filtered = self._memory.filtered
         return None if filtered is None else filtered.x.copy()
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle as the constructor arguments: unpickling rebuilds a fresh controller (no estimate)."""
-        return rebuild_controller, (type(self), self._args)
-
-    def replace(self, **changes: Any) -> IntegralMPC:
-        """A new controller with some constructor arguments changed (fresh integral, estimate, solver state).
-
-        Parameters
-        ----------
-        **changes
-            Constructor arguments to change.
-
-        Returns
-        -------
-        IntegralMPC
-        """
-        return IntegralMPC(**{**self._args, **changes})
 
     # -- per-step path ---------------------------------------------------------------------------
     def _reference(self, r: Any) -> tuple[FloatArray, FloatArray | None]:
@@ -379,29 +332,9 @@ class IntegralMPC:
                                         "(nv = 0).")
         return table
 
-    def solve(self, y: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """Update the estimate with the measurement (or take the state), solve, then integrate the error.
-
-        Parameters
-        ----------
-        y : array_like
-            With an observer: the measured outputs at time t, (ny,) (unmeasured entries ignored)
-            or (len(measured),). Without (``observer=None``): the plant state, (nx,).
-        r : array_like, optional
-            Output reference, (ny,) held or an (Nr, ny) preview (r(t) is its first row); zeros if omitted.
-        u_prev : array_like, optional
-            The input applied at t-1, (nu,): the time update and the input-increment terms; the
-            controller's own last move if omitted (zeros at the first call).
-        v : array_like, optional
-            Measured disturbance, (nv,) held or an (Nv, nv) preview; zeros if omitted.
-
-        Returns
-        -------
-        Solution
-            The inner LinearMPC's solution; its ``X`` holds ``[x; q]`` and ``v`` rows ``[v; r_m]``.
-        """
-        if unknown:
-            reject_keywords(f"{_OWNER}.solve", unknown)
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """Update the estimate with the measurement ``x`` (or take the state), the inner LinearMPC's step (its
+        own failure policy applied) at ``[x_hat; q(t)]``, then integrate the error."""
         memory = self._memory
         nu, nv = self.nu, self.nv
         u_applied = None
@@ -412,7 +345,7 @@ class IntegralMPC:
         v_now = table[0, :nv] if nv else None
         filtered = None
         if self.observer is None:
-            x_hat = as_vector(y, "x", owner=f"{_OWNER}.solve", size=self.nx, label="nx", broadcast=False)
+            x_hat = as_vector(x, "x", owner=f"{_OWNER}.solve", size=self.nx, label="nx", broadcast=False)
             y_meas = self._Cm @ x_hat + (self._Dvm @ v_now if v_now is not None else 0.0)
         else:
             obs = self.observer
@@ -422,47 +355,37 @@ class IntegralMPC:
                 u_used = u_applied if u_applied is not None else memory.u_last
                 prior = obs.predict(memory.filtered, np.zeros(nu) if u_used is None else u_used,
                                     v=memory.v_last)
-            filtered = obs.update(prior, y, v=v_now)
+            filtered = obs.update(prior, x, v=v_now)
             x_hat = filtered.x
-            y_meas = obs._measurement(y, "update")
+            y_meas = obs._measurement(x, "update")
         theta_x = np.concatenate([x_hat, memory.q])
-        solution = self.mpc.solve(theta_x, r=r, u_prev=u_applied, v=table)
+        inner = self.mpc
+        step = inner._policy.settle(inner, inner._step(theta_x, r, u_applied, table, detail), u_applied)
         memory.filtered = filtered
         memory.q = memory.q + y_meas - r_now
-        memory.u_last = solution.u.copy() if solution.usable else u_applied
+        usable = step.status is Status.OPTIMAL or step.status is Status.FALLBACK
+        memory.u_last = step.u.copy() if usable and step.u is not None else u_applied
         memory.v_last = v_now
-        return solution
+        if detail and step.predict is None:  # NaN predictions of the extended model's sizes, as the inner's
+            step = step._replace(predict=inner.design.prediction.of(None, step.context))
+        return step
 
-    def __call__(self, y: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move to apply after measuring ``y``: ``solve(y, ...).u``, checked.
+    # -- the protocol ------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The inner LinearMPC's quadratic cost at the plant's sizes: ``Qy``, ``Ru``, ``Rdu``, and the plant
+        blocks of ``Qx`` and ``P`` (the integral weight ``Qi`` on the controller's own states is left out):
+        what the closed loop of the plant is judged against."""
+        return plant_cost_terms(self.mpc.cost_terms(), self.nx)
 
-        Parameters
-        ----------
-        y, r, u_prev, v : array_like
-            As in :meth:`solve`.
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """The inner LinearMPC's constraints at the plant's sizes (the integral states are free)."""
+        return plant_constraint_specs(self.mpc.constraint_specs(), self.nx)
 
-        Returns
-        -------
-        ndarray, shape (nu,)
-            The first planned move (or the fallback move with ``on_failure="fallback"``).
-
-        Raises
-        ------
-        InfeasibleError, SolverError
-            When the solve is neither OPTIMAL nor a FALLBACK.
-        """
-        if unknown:
-            reject_keywords(f"{_OWNER}.__call__", unknown)
-        solution = self.solve(y, r=r, u_prev=u_prev, v=v)
-        if not solution.usable:
-            solution.raise_for_status()
-        return solution.u
-
-    def __repr__(self) -> str:
+    def _summary(self) -> str:
         kind = "state feedback" if self.observer is None else type(self.observer).__name__
-        return (f"IntegralMPC(nx={self.nx}, nq={len(self.measured)}, nu={self.nu}, ny={self.ny}, nv={self.nv}, "
+        return (f"nx={self.nx}, nq={len(self.measured)}, nu={self.nu}, ny={self.ny}, nv={self.nv}, "
                 f"measured={self.measured}, horizon={self.horizon}, control_horizon={self.control_horizon}, "
-                f"observer={kind}, on_failure={self.on_failure!r})")
+                f"observer={kind}, on_failure={self.on_failure!r}")
 
 
 def extended_model(model: LinearSystem, measured: tuple[int, ...]) -> LinearSystem:

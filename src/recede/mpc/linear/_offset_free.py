@@ -265,24 +265,12 @@ class OffsetFreeMPC(Controller):
     def cost_terms(self) -> CostTerms:
         """The inner LinearMPC's quadratic cost at the plant's sizes (``Qx`` and ``P`` without the zero rows
         and columns of the disturbance states): what the closed loop of the plant is judged against."""
-        inner = self.mpc.cost_terms()
-        n = self.nx
-        weights = {name: (W[:n, :n] if name in ("Qx", "P") else W) for name, W in inner.weights.items()}
-        x_ref = None if inner.x_ref is None else inner.x_ref[:n]
-        return CostTerms(inner.kind, weights, inner.u_ref, x_ref)
+        return plant_cost_terms(self.mpc.cost_terms(), self.nx)
 
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """The inner LinearMPC's constraints at the plant's sizes (state bounds, polytopes and the terminal set
         without the disturbance states, which are free)."""
-        n = self.nx
-        specs = []
-        for spec in self.mpc.constraint_specs():
-            if spec.signal in ("x", "x_N"):
-                spec = dataclasses.replace(
-                    spec, lo=None if spec.lo is None else spec.lo[:n], hi=None if spec.hi is None else spec.hi[:n],
-                    set=None if spec.set is None else Polytope(spec.set.A[:, :n], spec.set.b))
-            specs.append(spec)
-        return tuple(specs)
+        return plant_constraint_specs(self.mpc.constraint_specs(), self.nx)
 
     def export(self) -> Export:
         """The inner LinearMPC's export (its QP over theta at the augmented state), with the observer in
@@ -300,6 +288,30 @@ class OffsetFreeMPC(Controller):
         return (f"nx={self.nx}, nxd={d.nxd}, nxm={d.nxm}, nu={self.nu}, ny={self.ny}, nv={self.nv}, "
                 f"measured={self.measured}, horizon={self.horizon}, control_horizon={self.control_horizon}, "
                 f"on_failure={self.on_failure!r}")
+
+
+def plant_cost_terms(inner: CostTerms, n: int) -> CostTerms:
+    """An augmented model's cost terms restricted to its first ``n`` (plant) states: ``Qx``, ``P`` and ``x_ref``
+    cut to the plant block, blocks that are then zero left out."""
+    weights = {}
+    for name, W in inner.weights.items():
+        W = W[:n, :n] if name in ("Qx", "P") else W
+        if np.any(W):
+            weights[name] = W
+    return CostTerms(inner.kind, weights, inner.u_ref, None if inner.x_ref is None else inner.x_ref[:n])
+
+
+def plant_constraint_specs(specs: tuple[ConstraintSpec, ...], n: int) -> tuple[ConstraintSpec, ...]:
+    """An augmented model's constraints on its first ``n`` (plant) states: the extra states are free (infinite
+    bounds, zero columns), so the state bounds, polytopes and terminal set are cut to the plant's."""
+    out = []
+    for spec in specs:
+        if spec.signal in ("x", "x_N"):
+            spec = dataclasses.replace(
+                spec, lo=None if spec.lo is None else spec.lo[:n], hi=None if spec.hi is None else spec.hi[:n],
+                set=None if spec.set is None else Polytope(spec.set.A[:, :n], spec.set.b))
+        out.append(spec)
+    return tuple(out)
 
 
 def _noise(noise: Any, nx: int, n_aug: int) -> tuple[Any, Any]:
