@@ -13,21 +13,20 @@ variable, 1 where a variable has no finite bound.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar, Self
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._controller import ConstraintSpec, Controller, CostTerms, FailurePolicy, Step
 from ..._validate import checked_keywords, describe
 from ...errors import InvalidParameterError
 from ...sets import Polytope
 from ...systems import Scaling, scale
 from ...systems._scaling import scale_factors
 from .._constraints import Constraints
-from .._predictive import reject_keywords
-from ._linear import LinearMPC
-from .._solution import Solution
 from .._weights import Weights
+from ._linear import LinearMPC
 
 FloatArray = NDArray[np.float64]
 
@@ -82,7 +81,7 @@ class _ScaledPredictor:
         return out
 
 
-class ScaledMPC:
+class ScaledMPC(Controller):
     """A LinearMPC solved in scaled units behind a physical-units interface.
 
     Parameters
@@ -103,6 +102,8 @@ class ScaledMPC:
     predictions in physical units, like ``mpc``; ``controller`` is the scaled LinearMPC, ``qp`` its
     QP and ``scaling`` the :class:`recede.systems.Scaling`. With ``input_delay`` d the queued
     inputs in the state are scaled by the input factors. Measured disturbances are not scaled.
+    The failure policy is ``mpc``'s (``on_failure``). ``replace(**changes)`` takes this class's
+    arguments and the LinearMPC's (those go to ``mpc.replace``, keeping the scale factors in force).
     """
 
     __slots__ = ("source", "controller", "scaling", "_theta_x", "_su", "_sy", "_predict_factors")
@@ -114,7 +115,8 @@ class ScaledMPC:
     _sy: FloatArray
     _predict_factors: dict[str, FloatArray]
 
-    @checked_keywords
+    _parts: ClassVar[tuple[str, ...]] = ("controller",)
+
     def __init__(self, mpc: LinearMPC, *, x: Any = "auto", u: Any = "auto", y: Any = "auto") -> None:
         if not isinstance(mpc, LinearMPC):
             raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got {describe(mpc)}.")
@@ -150,27 +152,15 @@ class ScaledMPC:
         args.update(model=scaling.system, weights=weights, constraints=constraints,
                     u_ref=mpc.u_ref / su, x_ref=mpc.x_ref / sx)
         controller = LinearMPC(**args)
-        put = object.__setattr__
-        put(self, "source", mpc)
-        put(self, "controller", controller)
-        put(self, "scaling", scaling)
-        put(self, "_theta_x", np.concatenate([sx, np.tile(su, mpc.input_delay)]))
-        put(self, "_su", su)
-        put(self, "_sy", sy)
-        put(self, "_predict_factors", {"X": sx, "Y": sy})
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("ScaledMPC is immutable; use ctrl.replace(...) for a changed design.")
+        self._set(source=mpc, controller=controller, scaling=scaling,
+                  _theta_x=np.concatenate([sx, np.tile(su, mpc.input_delay)]), _su=su, _sy=sy,
+                  _predict_factors={"X": sx, "Y": sy},
+                  _policy=FailurePolicy(mpc.on_failure, "ScaledMPC"))  # the inner controller's policy decides
 
     # -- what simulate and reports read: the physical-units design --------------------------------
     model = property(lambda self: self.source.model, doc="The prediction model in physical units.")
     horizon = property(lambda self: self.source.horizon, doc="Prediction horizon N.")
     control_horizon = property(lambda self: self.source.control_horizon, doc="Control horizon Nu.")
-    nx = property(lambda self: self.source.nx, doc="Length of the state solve expects.")
-    nu = property(lambda self: self.source.nu, doc="Number of inputs.")
-    ny = property(lambda self: self.source.ny, doc="Number of outputs.")
-    nv = property(lambda self: self.source.nv, doc="Number of measured disturbances.")
-    dt = property(lambda self: self.source.dt, doc="Sample time in seconds.")
     bounds = property(lambda self: self.source.bounds, doc="Resolved bounds in physical units.")
     Qy = property(lambda self: self.source.Qy, doc="Output weight in physical units.")
     Qx = property(lambda self: self.source.Qx, doc="State weight in physical units.")
@@ -180,10 +170,30 @@ class ScaledMPC:
     u_ref = property(lambda self: self.source.u_ref, doc="Input target in physical units.")
     qp = property(lambda self: self.controller.qp, doc="The scaled controller's QP (what the solver sees).")
 
-    def replace(self, **changes: Any) -> ScaledMPC:
-        """A new scaled controller: ``mpc.replace(**changes)`` with the same scale factors."""
-        s = self.scaling
-        return ScaledMPC(self.source.replace(**changes), x=s.x, u=s.u, y=s.y)
+    @property
+    def nx(self) -> int:
+        """Length of the state ``solve`` expects (``mpc.nx``)."""
+        return self.source.nx
+
+    def replace(self, **changes: Any) -> Self:
+        """A new scaled controller; LinearMPC arguments go to ``mpc.replace`` (the scale factors in force kept).
+
+        Parameters
+        ----------
+        **changes
+            ``mpc``, ``x``, ``u``, ``y``, or any argument of :class:`LinearMPC` (``horizon=4``).
+
+        Returns
+        -------
+        ScaledMPC
+        """
+        own = {k: v for k, v in changes.items() if k in self._params}
+        design = {k: v for k, v in changes.items() if k not in self._params}
+        if design:  # an unknown name raises UnknownParameterError in LinearMPC.replace
+            s = self.scaling
+            mpc = own.pop("mpc", self.source)
+            own = {"x": s.x, "u": s.u, "y": s.y, **own, "mpc": mpc.replace(**design)}
+        return super().replace(**own)
 
     def _scaled_args(self, x: Any, r: Any, u_prev: Any) -> tuple[Any, Any, Any]:
         xs = np.asarray(x, dtype=np.float64)
@@ -199,50 +209,31 @@ class ScaledMPC:
             ups = ups / self._su
         return xs, rs, ups  # shapes that do not fit are passed on, for the inner controller to reject
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """Solve at the physical state ``x``; the Solution is in physical units.
-
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`recede.LinearMPC.solve`, in physical units.
-
-        Returns
-        -------
-        Solution
-            Move, plan, predictions (physical units), the same cost, status and statistics.
-        """
-        if unknown:
-            reject_keywords("ScaledMPC.solve", unknown)
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """The scaled LinearMPC's step (its own failure policy applied), mapped back to physical units."""
         xs, rs, ups = self._scaled_args(x, r, u_prev)
-        inner = self.controller.solve(xs, r=rs, u_prev=ups, v=v)
-        U = inner.U * self._su
-        U.flags.writeable = False
-        return Solution(inner.u * self._su, U, inner.cost, inner.status, inner.iterations, inner.solve_time,
-                        inner.active_set, inner.slack, inner.message, inner.cause,
-                        _ScaledPredictor(inner._predict, self._predict_factors))
+        inner = self.controller
+        step = inner._policy.settle(inner, inner._step(xs, rs, ups, v, detail), ups)
+        su = self._su
+        U = None
+        if step.U is not None:
+            U = step.U * su
+            U.flags.writeable = False
+        return step._replace(u=None if step.u is None else step.u * su, U=U, plan=U,
+                             predict=None if step.predict is None
+                             else _ScaledPredictor(step.predict, self._predict_factors))
 
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move to apply at the physical state ``x``, checked (raises as LinearMPC does).
+    # -- the protocol ------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """``mpc``'s cost, in physical units (the scaled problem is the same one)."""
+        return self.source.cost_terms()
 
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`solve`.
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """``mpc``'s constraints, in physical units."""
+        return self.source.constraint_specs()
 
-        Returns
-        -------
-        ndarray, shape (nu,)
-            The move in physical units.
-        """
-        if unknown:
-            reject_keywords("ScaledMPC.__call__", unknown)
-        xs, rs, ups = self._scaled_args(x, r, u_prev)
-        u: FloatArray = self.controller(xs, r=rs, u_prev=ups, v=v) * self._su
-        return u
-
-    def __repr__(self) -> str:
-        return f"ScaledMPC({self.source!r}, {self.scaling!r})"
+    def _summary(self) -> str:
+        return f"{self.source!r}, {self.scaling!r}"
 
 
 @checked_keywords
