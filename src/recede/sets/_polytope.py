@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from .._validate import as_float, as_matrix, as_vector
 from ..errors import DimensionError, InfeasibleError, InvalidParameterError
 from . import _polytope_ops as ops
+from ._tolerance import TOL, check_tol, passes, point_margins, value_margins
 
 FloatArray = NDArray[np.float64]
 
@@ -59,8 +60,10 @@ class Polytope:
     (``P - t`` translation), ``M @ P`` linear map (a scalar too), ``P & Q`` intersection,
     ``x in P``, ``P <= Q`` / ``P >= Q`` inclusion. Empty results are represented by the
     canonical empty polytope ``{x : 0 x <= -1}``. Vertex-based operations (vertices, volume,
-    bounded Minkowski sums, hulls, non-invertible maps, vertex projection, plots) use Qhull and
-    are limited to ``dim <= 10`` (practical up to about 6).
+    bounded Minkowski sums, hulls, non-invertible maps, vertex projection, plots) use Qhull's
+    proposals, re-solved and checked (``recede.sets._enumeration``), and are limited to
+    ``dim <= 10``; they are exercised up to 8-D. Membership, inclusion and emptiness use the
+    relative tolerance policy of ``recede.sets._tolerance`` (default ``1e-7`` of the data's size).
     """
 
     __slots__ = ("_A", "_b", "_cache")
@@ -132,16 +135,20 @@ class Polytope:
         return Polytope(*ops.empty_hrep(dim))
 
     @classmethod
-    def _irredundant(cls, A: FloatArray, b: FloatArray, vertices: FloatArray | None = None) -> Polytope:
+    def _irredundant(cls, A: FloatArray, b: FloatArray, vertices: FloatArray | None = None,
+                     tight: Any = None) -> Polytope:
         """A Polytope whose rows the caller knows to be irredundant, finite and of unit norm.
 
         It is its own ``minimal()`` (at the default tolerance); with ``vertices`` (the caller
-        computed them exactly) it is also known to be nonempty and bounded.
+        computed them exactly) it is also known to be nonempty and bounded, and ``tight`` (vertices x
+        rows, boolean) is their incidence with the rows.
         """
         P = cls(A, b)
         P._cache[f"minimal{1e-9}"] = P
         if vertices is not None:
             P._cache.update(vertices=_frozen(vertices), empty=False, bounded=True, ready=True)
+            if tight is not None:
+                P._cache["enumeration"] = (P._A, P._b, tight)
         return P
 
     # ------------------------------------------------------------------ attributes
@@ -166,28 +173,35 @@ class Polytope:
         return int(self._A.shape[0])
 
     # ------------------------------------------------------------------ membership, LPs
-    def contains(self, x: Any, tol: float = 1e-9) -> Any:
-        """Whether points satisfy every halfspace to within ``tol``.
+    def contains(self, x: Any, tol: float | None = None) -> Any:
+        """Whether points lie in the set, to the tolerance of ``recede.sets`` (relative to the data).
+
+        Point x passes when every row's unit margin ``(b_i - a_i' x) / |a_i|`` is at least
+        ``-tol * scale``, with ``scale = max(max_i |b_i| / |a_i|, |x|_inf)`` (module ``_tolerance``).
 
         Parameters
         ----------
         x : array_like, shape (dim,) or (k, dim)
             One point, or ``k`` points as rows.
-        tol : float, default 1e-9
-            Slack allowed on each row.
+        tol : float, optional
+            Relative tolerance, default ``1e-7``; 0 compares exactly; a negative value asks for a margin
+            of ``|tol| * scale`` inside every row.
 
         Returns
         -------
         bool or ndarray of bool, shape (k,)
         """
         owner = f"{type(self).__name__}.contains"
+        tol_ = check_tol(tol, owner, signed=True)
         arr = np.asarray(x) if not isinstance(x, (str, bytes)) else x
         if isinstance(arr, np.ndarray) and arr.ndim == 2 and arr.shape[1] == self.dim and not (
                 arr.shape[0] == self.dim and arr.shape[1] == 1 and self.dim > 1):
             pts = as_matrix(arr, "x", owner=owner, shape=(None, self.dim), labels=("k", "dim"))
-            return np.all(pts @ self._A.T <= self._b + tol, axis=1)
+            margins, scale = point_margins(self._A, self._b, pts)
+            return np.asarray(passes(margins, scale, tol_), dtype=bool).reshape(pts.shape[0])
         point = as_vector(x, "x", owner=owner, size=self.dim, label="dim")
-        return bool(np.all(self._A @ point <= self._b + tol))
+        margins, scale = point_margins(self._A, self._b, point[None, :])
+        return bool(np.all(margins[0] >= -tol_ * float(scale[0])))
 
     def __contains__(self, x: Any) -> bool:
         return bool(self.contains(x))
@@ -238,7 +252,12 @@ class Polytope:
         return bool(self._cache["ready"])
 
     def is_empty(self) -> bool:
-        """True if no point satisfies all rows (one feasibility LP; lower-dimensional sets are not empty)."""
+        """True if no point satisfies all rows to the tolerance of ``recede.sets`` (one LP).
+
+        The LP finds the depth ``t* = max_x min_i (b_i - a_i' x) / |a_i|`` (negative: the least uniform
+        violation); the set is empty when ``t* < -1e-7 * scale``, ``scale`` the largest of
+        ``|b_i| / |a_i|`` and the LP point's coordinates. Lower-dimensional sets are not empty.
+        """
         if "empty" not in self._cache:
             self._cache["empty"] = ops.is_empty(self._A, self._b)
         return bool(self._cache["empty"])
@@ -298,10 +317,14 @@ class Polytope:
                 f"this set has dim={self.dim}.")
 
     def vertices(self) -> FloatArray:
-        """The vertices, one per row (Qhull ``HalfspaceIntersection`` from the Chebyshev centre).
+        """The vertices, one per row.
 
-        Lower-dimensional sets are first reduced to their affine hull (implicit equalities found
-        by LPs), so their vertices are exact too. An empty set gives shape ``(0, dim)``.
+        Qhull's halfspace intersection about the Chebyshev centre proposes them; each is then solved
+        again from its own rows and the whole set is checked (feasibility, rank, every edge of every
+        simple vertex leads to a vertex found), with Qhull's joggle and an exhaustive search as
+        fallbacks (``recede.sets._enumeration``). Lower-dimensional sets are first reduced to their
+        affine hull (implicit equalities found by LPs), so their vertices are exact too. An empty set
+        gives shape ``(0, dim)``.
 
         Raises
         ------
@@ -309,6 +332,8 @@ class Polytope:
             If the set is unbounded.
         DimensionError
             If ``dim > 10``.
+        SolverError
+            If no enumeration route passes the checks (a numerically degenerate set).
         """
         cached = self._cache.get("vertices")
         if cached is None:
@@ -319,17 +344,20 @@ class Polytope:
                 raise InvalidParameterError(
                     f"{self!r} is unbounded: it has no vertex representation; intersect it with a Box first.")
             else:
-                cached = ops.vertices(self._A, self._b)
+                cached, found = ops.enumerate_set(self._A, self._b)
+                if found is not None:
+                    self._cache["enumeration"] = found
             cached = _frozen(cached)
             self._cache["vertices"] = cached
         verts: FloatArray = cached
         return verts
 
     def volume(self) -> float:
-        """The ``dim``-dimensional volume: Qhull volume of the vertices (``dim <= 10``).
+        """The ``dim``-dimensional volume, from the verified vertices (``dim <= 10``).
 
-        0 for empty and lower-dimensional sets; ``inf`` for unbounded nonempty sets with an
-        interior; in 1-D the length.
+        Up to 4-D, Qhull's ConvexHull volume of the vertices; from 5-D, or when Qhull fails, an exact
+        pulling decomposition over the faces (``recede.sets._volume``). 0 for empty and
+        lower-dimensional sets; ``inf`` for unbounded nonempty sets with an interior; in 1-D the length.
         """
         if self.is_empty():
             return 0.0
@@ -338,12 +366,23 @@ class Polytope:
         verts = self.vertices()
         if self.dim == 1:
             return float(np.ptp(verts[:, 0])) if verts.shape[0] else 0.0
-        red = ops.affine_reduction(self._A, self._b)
-        if red is None or red[1].shape[1] < self.dim or verts.shape[0] <= self.dim:
-            return 0.0
-        from scipy.spatial import ConvexHull
+        found = self._cache.get("enumeration")
+        if found is None:  # lower-dimensional, or vertices handed over without their incidence
+            red = ops.affine_reduction(self._A, self._b)
+            if red is None or red[1].shape[1] < self.dim or verts.shape[0] <= self.dim:
+                return 0.0
+            found = ops.incidence(red[2], red[3], verts)
+            self._cache["enumeration"] = found
+        from ._volume import polytope_volume
 
-        return float(ConvexHull(verts).volume)
+        if self.dim <= 4:
+            from scipy.spatial import ConvexHull, QhullError
+
+            try:
+                return float(ConvexHull(verts).volume)
+            except QhullError:
+                pass
+        return polytope_volume(verts, *found)
 
     # ------------------------------------------------------------------ set algebra
     def __and__(self, other: Any) -> Polytope:
@@ -564,25 +603,30 @@ class Polytope:
         if A.shape[0] == 0:
             return True
         h = np.asarray(other.support(A), dtype=np.float64).reshape(-1)
-        return bool(np.all(h <= b + 1e-9 * np.maximum(1.0, np.abs(b))))
+        margins, scale = value_margins(A, b, h)
+        return passes(margins, scale, TOL)
 
-    def is_subset(self, other: Any, tol: float = 1e-9) -> bool:
+    def is_subset(self, other: Any, tol: float | None = None) -> bool:
         """True if this set lies inside ``other``: ``h_P(a_i) <= b_i`` for every row of ``other``.
+
+        Passes when every unit margin ``(b_i - h_P(a_i)) / |a_i|`` is at least ``-tol * scale``, the
+        scale being the largest ``|b_i| / |a_i|`` and ``|h_P(a_i)| / |a_i|`` (module ``_tolerance``).
 
         Parameters
         ----------
         other : Polytope
             The candidate superset.
-        tol : float, default 1e-9
-            Relative slack ``tol max(1, |b_i|)`` allowed on each row.
+        tol : float, optional
+            Relative tolerance (default ``1e-7``).
         """
         Q = _as_set(other, "other", "Polytope.is_subset", self.dim)
-        tol_ = as_float(tol, "tol", owner="Polytope.is_subset", minimum=0.0)
+        tol_ = check_tol(tol, "Polytope.is_subset")
         A, b = ops.finite_rows(Q._A, Q._b)
         if A.shape[0] == 0:
             return True
         h = self._support(A)
-        return bool(np.all(h <= b + tol_ * np.maximum(1.0, np.abs(b))))
+        margins, scale = value_margins(A, b, h)
+        return passes(margins, scale, tol_)
 
     # ------------------------------------------------------------------ plotting
     def plot(self, ax: Any = None, **style: Any) -> Any:
