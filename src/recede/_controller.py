@@ -339,6 +339,9 @@ class Controller:
     solution_type: ClassVar[type[Solution]] = Solution
     #: Attributes that hold inner controllers or estimators, reset with this controller.
     _parts: ClassVar[tuple[str, ...]] = ()
+    #: The constructor argument holding an inner controller that takes the ``replace`` keywords this class does
+    #: not (``empc.replace(horizon=7)`` builds ``ExplicitMPC(mpc.replace(horizon=7), ...)``); None: no such.
+    _replace_through: ClassVar[str | None] = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
@@ -382,12 +385,24 @@ class Controller:
         return dict(self._params)
 
     def replace(self, **changes: Any) -> Self:
-        """A new controller with some constructor arguments changed (fresh per-loop state)."""
-        unknown = set(changes) - set(self._params)
+        """A new controller with some constructor arguments changed (fresh per-loop state); with
+        ``_replace_through``, the inner controller's arguments too (they go to its ``replace``)."""
+        params, through = self._params, self._replace_through
+        unknown = {k: v for k, v in changes.items() if k not in params}
+        if unknown and through is not None:
+            own = {k: v for k, v in changes.items() if k not in unknown}
+            inner = own.get(through, params[through])
+            if isinstance(inner, Controller):  # an unknown name raises UnknownParameterError in its replace
+                return type(self)(**{**params, **self._replace_kept(), **own, through: inner.replace(**unknown)})
+            type(self)(**{**params, **own})  # the constructor names the bad inner argument
         if unknown:
-            reject_unknown_keywords(f"{type(self).__name__}.replace", {k: changes[k] for k in unknown},
-                                    self._params)
-        return type(self)(**{**self._params, **changes})
+            reject_unknown_keywords(f"{type(self).__name__}.replace", unknown, params)
+        return type(self)(**{**params, **changes})
+
+    def _replace_kept(self) -> dict[str, Any]:
+        """Arguments held at the values in force when ``replace`` changes the inner controller's design (default
+        none; ScaledMPC keeps its scale factors)."""
+        return {}
 
     def reset(self) -> None:
         """Forget the per-loop state (the fallback plan, estimates): as a new controller, but keeping the

@@ -13,7 +13,7 @@ variable, 1 where a variable has no finite bound.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Self
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -116,6 +116,7 @@ class ScaledMPC(Controller):
     _predict_factors: dict[str, FloatArray]
 
     _parts: ClassVar[tuple[str, ...]] = ("controller",)
+    _replace_through: ClassVar[str] = "mpc"
 
     def __init__(self, mpc: LinearMPC, *, x: Any = "auto", u: Any = "auto", y: Any = "auto") -> None:
         if not isinstance(mpc, LinearMPC):
@@ -157,7 +158,8 @@ class ScaledMPC(Controller):
                   _predict_factors={"X": sx, "Y": sy},
                   _policy=FailurePolicy(mpc.on_failure, "ScaledMPC"))  # the inner controller's policy decides
 
-    # -- what simulate and reports read: the physical-units design --------------------------------
+    # -- the physical-units design. bounds, Qy, Qx, Ru, Rdu and u_ref are read by sim.simulate (getattr) until it
+    # reads cost_terms() / constraint_specs(); they are also public attributes of this class ------------
     model = property(lambda self: self.source.model, doc="The prediction model in physical units.")
     horizon = property(lambda self: self.source.horizon, doc="Prediction horizon N.")
     control_horizon = property(lambda self: self.source.control_horizon, doc="Control horizon Nu.")
@@ -175,25 +177,10 @@ class ScaledMPC(Controller):
         """Length of the state ``solve`` expects (``mpc.nx``)."""
         return self.source.nx
 
-    def replace(self, **changes: Any) -> Self:
-        """A new scaled controller; LinearMPC arguments go to ``mpc.replace`` (the scale factors in force kept).
-
-        Parameters
-        ----------
-        **changes
-            ``mpc``, ``x``, ``u``, ``y``, or any argument of :class:`LinearMPC` (``horizon=4``).
-
-        Returns
-        -------
-        ScaledMPC
-        """
-        own = {k: v for k, v in changes.items() if k in self._params}
-        design = {k: v for k, v in changes.items() if k not in self._params}
-        if design:  # an unknown name raises UnknownParameterError in LinearMPC.replace
-            s = self.scaling
-            mpc = own.pop("mpc", self.source)
-            own = {"x": s.x, "u": s.u, "y": s.y, **own, "mpc": mpc.replace(**design)}
-        return super().replace(**own)
+    def _replace_kept(self) -> dict[str, Any]:
+        """The scale factors in force, kept when ``replace`` changes ``mpc``'s design."""
+        s = self.scaling
+        return {"x": s.x, "u": s.u, "y": s.y}
 
     def _scaled_args(self, x: Any, r: Any, u_prev: Any) -> tuple[Any, Any, Any]:
         xs = np.asarray(x, dtype=np.float64)
