@@ -7,31 +7,35 @@ tree over region facets, or a sequential search) and evaluates ``z = F theta + g
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
-from ..._validate import as_choice, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Signals, Step
+from ..._validate import as_choice, describe
 from ...errors import DimensionError, InfeasibleError, InvalidParameterError
 from ...qp import Status
 from ...sets import Polytope
-from .._predictive import _Predictor, reject_keywords
-from ..linear._linear import LinearMPC
+from ..linear import LinearMPC
 from ._mpqp import CriticalRegion, _vertices, solve_mpqp
-from .._solution import Solution
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["ExplicitMPC", "Region", "parameter_bound"]
 
 _OWNER = "ExplicitMPC"
+_OPTIMAL, _INFEASIBLE = Status.OPTIMAL, Status.INFEASIBLE
+_NAN = float("nan")
+_OUTSIDE = ("outside every region of the explicit law (the QP is infeasible here, or theta lies outside the "
+            "region the law was computed on)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,7 +182,7 @@ def _compile_point(tree: _Tree, regions: tuple[Region, ...], n: int, tol: float)
     return point
 
 
-class ExplicitMPC:
+class ExplicitMPC(Controller):
     """The explicit (piecewise-affine) form of a condensed LinearMPC, exact on a bounded parameter region.
 
     Parameters
@@ -213,12 +217,14 @@ class ExplicitMPC:
     InfeasibleError. Points within ``1e-8 (1 + max |theta| over the bound)`` of a region count as inside.
     The controller keeps no state between calls. ``replace(**changes)`` takes this class's arguments and
     the LinearMPC's (``horizon=``, ``weights=``, ...; those go to ``mpc.replace``) and builds a new law.
+    Pickling ships the partition (unpickling does not recompute it).
     """
 
-    __slots__ = ("_args", "mpc", "regions", "bound", "build_time", "location", "_critical", "_members", "_stack",
+    __slots__ = ("mpc", "regions", "bound", "build_time", "location", "_critical", "_members", "_stack",
                  "_tree", "_tol", "_point", "_x_only")
-    _loop_state: tuple[str, ...] = ()  # no per-loop state (read by monte_carlo)
-    _args: dict[str, Any]
+    # read by sim._mc_runner (the per-loop state it restores between runs) until monte_carlo calls reset()
+    _loop_state: ClassVar[tuple[str, ...]] = ("_memory",)
+    _replace_through: ClassVar[str] = "mpc"
     mpc: LinearMPC
     regions: tuple[Region, ...]
     bound: Polytope
@@ -232,12 +238,9 @@ class ExplicitMPC:
     _point: Callable[..., Any]
     _x_only: bool
 
-    @checked_keywords
     def __init__(self, mpc: LinearMPC, region: Polytope | None = None, *, parameter_region: Polytope | None = None,
                  merge: bool = False, location: str = "tree",
                  progress: bool | Callable[[int, int], None] | None = None) -> None:
-        args = dict(mpc=mpc, region=region, parameter_region=parameter_region, merge=merge, location=location,
-                    progress=progress)
         if not isinstance(mpc, LinearMPC):
             raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got {describe(mpc)}.")
         if mpc.formulation != "condensed":
@@ -254,7 +257,7 @@ class ExplicitMPC:
         sol = solve_mpqp(mpc.qp, bound, progress=_progress_printer() if progress is True else progress or None)
         if progress is True:
             print(file=sys.stderr)
-        first = mpc._u_index[0]
+        first = mpc.design.u_index[0]
         regions = []
         for cr in sol.regions:
             gain, offset = cr.F[first].copy(), cr.g[first].copy()
@@ -271,44 +274,26 @@ class ExplicitMPC:
         tree = _Tree([r.polytope for r in regions], 1e-9, centers)
         extent = sol.bound.support(np.vstack([np.eye(bound.dim), -np.eye(bound.dim)]))
         tol = 1e-8 * (1.0 + float(np.max(np.abs(extent))))
-        fields = dict(_args=args, mpc=mpc, regions=tuple(regions), bound=sol.bound, location=location,
-                      _critical=sol.regions, _members=tuple(members), _stack=(A, b, starts), _tree=tree, _tol=tol,
-                      _x_only=bool(mpc.layout.size == mpc.nx))
-        for name, value in fields.items():
-            object.__setattr__(self, name, value)
-        object.__setattr__(self, "_point", _compile_point(tree, self.regions, bound.dim, tol))
-        object.__setattr__(self, "build_time", time.perf_counter() - start)
+        self._set(mpc=mpc, regions=tuple(regions), bound=sol.bound, location=location, _critical=sol.regions,
+                  _members=tuple(members), _stack=(A, b, starts), _tree=tree, _tol=tol,
+                  _x_only=bool(mpc.layout.size == mpc.nx))
+        self._set(_point=_compile_point(tree, self.regions, bound.dim, tol))
+        self._set(build_time=time.perf_counter() - start)
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{_OWNER} is immutable; use empc.replace(...) for a changed design.")
+    def _portable_fields(self) -> dict[str, Any]:
+        """The computed partition (unpickling does not rebuild it; the compiled locator is regenerated on first
+        use, see ``__getattr__``)."""
+        fields = {name: getattr(self, name) for name in self.__slots__ if name != "_point"}
+        return {**fields, "_params": self._params, "_policy": self._policy, "_memory": self._new_memory()}
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle the computed partition (unpickling does not rebuild it; the compiled locator is regenerated)."""
-        return _restore, (tuple(getattr(self, name) for name in self.__slots__ if name != "_point"),)
-
-    def replace(self, **changes: Any) -> ExplicitMPC:
-        """A new ExplicitMPC with some arguments changed; the LinearMPC's own arguments go to ``mpc.replace``.
-
-        Parameters
-        ----------
-        **changes
-            ``mpc``, ``region``, ``parameter_region``, ``merge``, ``location``, ``progress``, or any
-            argument of :class:`LinearMPC` (``horizon=7``, ``weights=...``); the law is computed anew.
-
-        Returns
-        -------
-        ExplicitMPC
-        """
-        own = {k: v for k, v in changes.items() if k in self._args}
-        design = {k: v for k, v in changes.items() if k not in self._args}
-        args = {**self._args, **own}
-        if design:  # an unknown name raises UnknownParameterError in LinearMPC.__init__
-            mpc = args["mpc"]
-            if not isinstance(mpc, LinearMPC):
-                raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got "
-                                            f"{describe(mpc)}.")
-            args["mpc"] = mpc.replace(**design)
-        return ExplicitMPC(**args)
+    def __getattr__(self, name: str) -> Any:
+        """Only for ``_point`` of an unpickled controller (a generated function does not pickle): compiled anew
+        from the tree and the regions, once."""
+        if name != "_point":
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        point = _compile_point(self._tree, self.regions, self.bound.dim, self._tol)
+        object.__setattr__(self, "_point", point)
+        return point
 
     # -- views used by simulate and friends ---------------------------------------------------------
     @property
@@ -345,6 +330,11 @@ class ExplicitMPC:
     def layout(self) -> Any:
         """Where each block sits in theta (``mpc.layout``)."""
         return self.mpc.layout
+
+    @property
+    def signals(self) -> Signals:
+        """The signal names and time unit of ``mpc``."""
+        return self.mpc.signals
 
     @property
     def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
@@ -398,7 +388,7 @@ class ExplicitMPC:
         """
         how = self.location if method is None else as_choice(method, "method", owner=f"{_OWNER}.locate",
                                                              choices=("tree", "sequential"))
-        return self._locate(self.mpc._theta(x, r, u_prev, v), how)
+        return self._locate(self.mpc.design.parameters.build(x, r, u_prev, v), how)
 
     def evaluate(self, theta: Any) -> FloatArray:
         """The move at a ready parameter vector: the lean per-step path (about a microsecond of lookup).
@@ -443,79 +433,59 @@ class ExplicitMPC:
                               "was computed on).")
 
     # -- per-step path ------------------------------------------------------------------------------
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """Evaluate the explicit law at ``x``; never raises for infeasibility (see ``status``).
-
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`LinearMPC.solve`.
-
-        Returns
-        -------
-        Solution
-            OPTIMAL with the plan, predictions and cost of the region's law (``message`` names the
-            region), or INFEASIBLE (NaN move) outside the partition.
-        """
-        if unknown:
-            reject_keywords(f"{_OWNER}.solve", unknown)
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """Locate theta and evaluate the region's law: with ``detail`` the whole plan, cost and predictions of
+        the critical region holding theta; without, the first move ``gain @ theta + offset`` alone."""
+        if not detail:
+            if self._x_only and r is None and u_prev is None and v is None and self.location == "tree":
+                xa = np.asarray(x, dtype=np.float64)  # theta = x (bad input: the builder says why)
+                if xa.shape == (self.bound.dim,):
+                    k, u = self._point(*xa.tolist())
+                    if k >= 0:
+                        return Step.brief(_OPTIMAL, np.array(u), None, None, None, "")
+            theta = self.mpc.design.parameters.build(x, r, u_prev, v, False)  # the scratch theta: nothing keeps it
+            k = self._locate(theta, self.location)
+            if k >= 0:
+                reg = self.regions[k]
+                return Step.brief(_OPTIMAL, reg.gain @ theta + reg.offset, None, None, theta, "")
+            return self._step(x, r, u_prev, v, True)  # outside: the detailed failure (its message, its timing)
         start = time.perf_counter()
         mpc = self.mpc
-        theta = mpc._theta(x, r, u_prev, v)
+        theta = mpc.design.parameters.build(x, r, u_prev, v)
         k = self._locate(theta, self.location)
+        prediction = mpc.design.prediction
         if k < 0:
-            elapsed = time.perf_counter() - start
-            N, nu = mpc.horizon, mpc.nu
-            nan_plan = np.full((N, nu), np.nan)
-            nan_plan.flags.writeable = False
-            return Solution(np.full(nu, np.nan), nan_plan, float("nan"), Status.INFEASIBLE, 0, elapsed, (),
-                            float("nan"), "outside every region of the explicit law (the QP is infeasible "
-                            "here, or theta lies outside the region the law was computed on)", None,
-                            _Predictor(mpc, None, theta))
+            return Step(_INFEASIBLE, None, None, None, theta, _OUTSIDE, 0, time.perf_counter() - start, _NAN, (),
+                        _NAN, prediction.of(None, theta))
         cr = self._critical[self._member(k, theta)]
         z = cr.F @ theta + cr.g
         elapsed = time.perf_counter() - start
-        U = z[mpc._u_index]
+        U = z[mpc.design.u_index]
         U.flags.writeable = False
         qp = mpc.qp
         cost = float(0.5 * z @ (qp.H @ z) + (qp.f0 + theta @ qp.F) @ z + 0.5 * theta @ qp.Y @ theta
                      + qp.y0 @ theta + qp.c0)
-        slack = float(z[-1]) if mpc._resolved.soft else 0.0
-        return Solution(U[0].copy(), U, cost, Status.OPTIMAL, 0, elapsed, cr.active_set, slack,
-                        f"explicit law, region {k}", None, _Predictor(mpc, z, theta))
+        slack = float(z[-1]) if mpc.design.resolved.soft else 0.0
+        return Step(_OPTIMAL, U[0].copy(), U, U, theta, f"explicit law, region {k}", 0, elapsed, cost,
+                    cr.active_set, slack, prediction.of(z, theta))
 
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move at ``x``: ``gain @ theta + offset`` of the region holding theta.
+    # -- the protocol ---------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """``mpc``'s quadratic cost: the law is that QP's solution, exactly, inside the partition."""
+        return self.mpc.cost_terms()
 
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`LinearMPC.solve`.
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """``mpc``'s constraints (every move of the law satisfies them; outside the partition there is none)."""
+        return self.mpc.constraint_specs()
 
-        Returns
-        -------
-        ndarray, shape (nu,)
-
-        Raises
-        ------
-        InfeasibleError
-            Outside every region.
-        """
-        if unknown:
-            reject_keywords(f"{_OWNER}.__call__", unknown)
-        if self._x_only and r is None and u_prev is None and v is None and self.location == "tree":
-            xa = np.asarray(x, dtype=np.float64)  # theta = x: no assembly; bad input falls through to _theta
-            if xa.shape == (self.bound.dim,):
-                k, u = self._point(*xa.tolist())
-                if k >= 0:
-                    return np.array(u)
-        theta = self.mpc._theta(x, r, u_prev, v)
-        k = self._locate(theta, self.location)
-        if k < 0:
-            self.solve(x, r=r, u_prev=u_prev, v=v).raise_for_status()
-        reg = self.regions[k]
-        move: FloatArray = reg.gain @ theta + reg.offset
-        return move
+    def export(self) -> Export:
+        """The parametric QP the law was computed from (``mpc.export()``), with the law in ``extra``:
+        ``"regions"`` (the :class:`Region` tuple, first-move laws over theta), ``"critical_regions"`` (the
+        unmerged partition with its whole-plan laws ``z = F theta + g``) and ``"bound"`` (the theta-polytope
+        partitioned)."""
+        inner = self.mpc.export()
+        return dataclasses.replace(inner, extra={**inner.extra, "regions": self.regions,
+                                                 "critical_regions": self._critical, "bound": self.bound})
 
     # -- figures ------------------------------------------------------------------------------------
     def plot(self, ax: Any = None, *, trajectory: Any = None, fixed: Any = None, alpha: float = 0.8) -> Any:
@@ -571,18 +541,10 @@ class ExplicitMPC:
         ax.autoscale_view()
         return ax
 
-    def __repr__(self) -> str:
-        return (f"ExplicitMPC(nx={self.nx}, nu={self.nu}, n_theta={self.bound.dim}, horizon={self.horizon}, "
+    def _summary(self) -> str:
+        return (f"nx={self.nx}, nu={self.nu}, n_theta={self.bound.dim}, horizon={self.horizon}, "
                 f"regions={len(self.regions)}, tree_depth={self._tree.depth}, location={self.location!r}, "
-                f"build_time={self.build_time:.3g} s)")
-
-
-def _restore(values: tuple[Any, ...]) -> ExplicitMPC:
-    obj = ExplicitMPC.__new__(ExplicitMPC)
-    for name, value in zip([n for n in ExplicitMPC.__slots__ if n != "_point"], values):
-        object.__setattr__(obj, name, value)
-    object.__setattr__(obj, "_point", _compile_point(obj._tree, obj.regions, obj.bound.dim, obj._tol))
-    return obj
+                f"build_time={self.build_time:.3g} s")
 
 
 def _progress_printer() -> Callable[[int, int], None]:
