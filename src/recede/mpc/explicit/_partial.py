@@ -3,42 +3,47 @@ enumeration, after Pannocchia, Rawlings and Wright 2007)."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import OrderedDict
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._validate import as_int, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, FailurePolicy, Memory, Signals, Step
+from ..._validate import as_int, describe
 from ...errors import InvalidParameterError
 from ...qp import Status
 from ...sets import Polytope
-from .._predictive import _Predictor, rebuild_controller, reject_keywords
+from ..linear import LinearMPC
 from ._explicit import parameter_bound
-from ..linear._linear import LinearMPC
 from ._mpqp import CriticalRegion, _Solver
-from .._solution import Solution
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["PartialEnumerationMPC"]
 
 _OWNER = "PartialEnumerationMPC"
+_OPTIMAL = Status.OPTIMAL
 
 
-class _Table:
-    """Mutable per-controller state: the cached regions (least recently used first) and the counters."""
+class _Table(Memory):
+    """Per-loop state: the last plan (Memory's), the cached regions (least recently used first) and the
+    counters."""
 
     __slots__ = ("regions", "stack", "hits", "misses", "evictions", "infeasible")
+    regions: OrderedDict[tuple[tuple[int, int], ...], CriticalRegion]
+    stack: tuple[FloatArray, FloatArray, NDArray[np.intp], list[Any]] | None
 
-    def __init__(self) -> None:
-        self.regions: OrderedDict[tuple[tuple[int, int], ...], CriticalRegion] = OrderedDict()
-        self.stack: tuple[FloatArray, FloatArray, NDArray[np.intp], list[Any]] | None = None
+    def reset(self) -> None:
+        super().reset()
+        self.regions = OrderedDict()
+        self.stack = None
         self.hits = self.misses = self.evictions = self.infeasible = 0
 
 
-class PartialEnumerationMPC:
+class PartialEnumerationMPC(Controller):
     """A LinearMPC evaluated through a table of the critical regions it has met (partial enumeration).
 
     At each call the parameter theta (``mpc.parameters(x, r=, u_prev=, v=)``) is looked up in the table of
@@ -62,22 +67,25 @@ class PartialEnumerationMPC:
 
     Notes
     -----
-    The table lives in the controller (it learns along the loop, the controller's only per-loop state);
-    ``statistics`` reports hits, misses, QP solves, evictions and the table size. ``replace(**changes)``
-    takes this class's arguments and the LinearMPC's (those go to ``mpc.replace``) and starts with an
-    empty table; pickling does the same (the table is not shipped).
+    The table lives in the controller (it learns along the loop, the controller's only per-loop state besides
+    ``mpc``'s fallback plan); ``statistics`` reports hits, misses, QP solves, evictions and the table size;
+    ``reset()`` empties it. ``replace(**changes)`` takes this class's arguments and the LinearMPC's (those go
+    to ``mpc.replace``) and starts with an empty table; pickling does the same (the table is not shipped).
+    The failure policy is ``mpc``'s (``on_failure``): it decides where the QP is solved.
     """
 
-    __slots__ = ("_args", "mpc", "bound", "max_regions", "_solver", "_table")
-    _loop_state: tuple[str, ...] = ("_table",)  # per-loop state, reset between Monte Carlo runs
-    _args: dict[str, Any]
+    __slots__ = ("mpc", "bound", "max_regions", "_solver")
     mpc: LinearMPC
     bound: Polytope
     max_regions: int
     _solver: _Solver
-    _table: _Table
+    _memory: _Table
 
-    @checked_keywords
+    _parts: ClassVar[tuple[str, ...]] = ("mpc",)
+    _replace_through: ClassVar[str] = "mpc"
+    # read by sim._mc_runner (the per-loop state it restores between runs) until monte_carlo calls reset()
+    _loop_state: ClassVar[tuple[str, ...]] = ("_memory", "mpc._memory")
+
     def __init__(self, mpc: LinearMPC, region: Polytope | None = None, *, parameter_region: Polytope | None = None,
                  max_regions: int = 100) -> None:
         if not isinstance(mpc, LinearMPC) or mpc.formulation != "condensed":
@@ -86,39 +94,11 @@ class PartialEnumerationMPC:
         size = as_int(max_regions, "max_regions", owner=_OWNER, minimum=1)
         bound = parameter_bound(mpc, region, parameter_region, _OWNER)
         solver = _Solver(mpc.qp, bound, 1e-8)
-        args = dict(mpc=mpc, region=region, parameter_region=parameter_region, max_regions=max_regions)
-        for name, value in dict(_args=args, mpc=mpc, bound=solver.bound, max_regions=size, _solver=solver,
-                                _table=_Table()).items():
-            object.__setattr__(self, name, value)
+        self._set(mpc=mpc, bound=solver.bound, max_regions=size, _solver=solver,
+                  _policy=FailurePolicy(mpc.on_failure, _OWNER))  # the inner controller's policy decides
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{_OWNER} is immutable apart from its table; use replace(...) for a changed design.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle as the constructor arguments: unpickling gives a fresh controller with an empty table."""
-        return rebuild_controller, (type(self), self._args)
-
-    def replace(self, **changes: Any) -> PartialEnumerationMPC:
-        """A new controller (empty table) with some arguments changed; LinearMPC arguments go to ``mpc.replace``.
-
-        Parameters
-        ----------
-        **changes
-            ``mpc``, ``region``, ``parameter_region``, ``max_regions``, or any argument of :class:`LinearMPC`.
-
-        Returns
-        -------
-        PartialEnumerationMPC
-        """
-        own = {k: v for k, v in changes.items() if k in self._args}
-        design = {k: v for k, v in changes.items() if k not in self._args}
-        args = {**self._args, **own}
-        if design:  # an unknown name raises UnknownParameterError in LinearMPC.__init__
-            if not isinstance(args["mpc"], LinearMPC):
-                raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a condensed LinearMPC; got "
-                                            f"{describe(args['mpc'])}.")
-            args["mpc"] = args["mpc"].replace(**design)
-        return PartialEnumerationMPC(**args)
+    def _new_memory(self) -> _Table:
+        return _Table()
 
     nx = property(lambda self: self.mpc.nx, doc="Length of the state solve expects.")
     nu = property(lambda self: self.mpc.nu, doc="Number of inputs.")
@@ -126,18 +106,24 @@ class PartialEnumerationMPC:
     nv = property(lambda self: self.mpc.nv, doc="Number of measured disturbances.")
     horizon = property(lambda self: self.mpc.horizon, doc="Prediction horizon N.")
     dt = property(lambda self: self.mpc.dt, doc="Sample time in seconds.")
+    # read by sim.simulate (getattr) until it reads constraint_specs()
     bounds = property(lambda self: self.mpc.bounds, doc="The MPC's resolved bounds.")
+
+    @property
+    def signals(self) -> Signals:
+        """The signal names and time unit of ``mpc``."""
+        return self.mpc.signals
 
     @property
     def statistics(self) -> dict[str, int]:
         """``calls``, ``hits`` (served by the table), ``misses`` (QP solved), ``infeasible``, ``evictions`` and
         ``regions`` (the table's size now)."""
-        t = self._table
+        t = self._memory
         return {"calls": t.hits + t.misses, "hits": t.hits, "misses": t.misses, "infeasible": t.infeasible,
                 "evictions": t.evictions, "regions": len(t.regions)}
 
     def _lookup(self, theta: FloatArray) -> CriticalRegion | None:
-        t = self._table
+        t = self._memory
         if not t.regions:
             return None
         if t.stack is None:
@@ -151,7 +137,7 @@ class PartialEnumerationMPC:
         return regs[int(hit[0])] if hit.size else None
 
     def _remember(self, cr: CriticalRegion) -> None:
-        t = self._table
+        t = self._memory
         key = cr.sides
         if key in t.regions:
             t.regions.move_to_end(key)
@@ -162,30 +148,22 @@ class PartialEnumerationMPC:
             t.evictions += 1
         t.stack = None
 
-    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:
-        """The MPC's solution at ``x``, from the table when theta lies in a cached region.
-
-        Parameters
-        ----------
-        x, r, u_prev, v : array_like
-            As in :meth:`LinearMPC.solve`.
-
-        Returns
-        -------
-        Solution
-            ``message`` says ``"cached law"`` (a hit), ``"new region, QP solved"`` (a miss, now cached) or is the
-            QP's own (infeasible, a degenerate active set, or theta outside the bound).
-        """
-        if unknown:
-            reject_keywords(f"{_OWNER}.solve", unknown)
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+        """The law of a cached region holding theta; else the QP, whose active set's region is then cached; else
+        (infeasible, degenerate, or theta outside the bound) ``mpc``'s own step, its failure policy applied.
+        The message says ``"cached law"`` (a hit), ``"new region, QP solved"`` (a miss, now cached) or is the
+        QP's own."""
         start = time.perf_counter()
         mpc = self.mpc
-        theta = mpc._theta(x, r, u_prev, v)
-        t = self._table
+        theta = mpc.design.parameters.build(x, r, u_prev, v)
+        t = self._memory
         cr = self._lookup(theta)
         if cr is not None:
             t.hits += 1
             t.regions.move_to_end(cr.sides)
+            if not detail:  # the first move of the cached law, no plan
+                first = mpc.design.u_index[0]
+                return Step.brief(_OPTIMAL, cr.F[first] @ theta + cr.g[first], None, None, theta, "cached law")
             return self._from_law(cr, theta, start, "cached law")
         t.misses += 1
         if self.bound.contains(theta, tol=0.0):
@@ -193,42 +171,39 @@ class PartialEnumerationMPC:
             if isinstance(found, CriticalRegion):
                 self._remember(found)
                 return self._from_law(found, theta, start, "new region, QP solved")
-        sol = mpc.solve(x, r=r, u_prev=u_prev, v=v)  # infeasible, degenerate or outside the bound
-        if not sol.ok:
+        step = mpc._policy.settle(mpc, mpc._step(x, r, u_prev, v, True), u_prev)  # infeasible, degenerate, outside
+        if step.status is not _OPTIMAL:
             t.infeasible += 1
-        return sol
+        return step
 
-    def _from_law(self, cr: CriticalRegion, theta: FloatArray, start: float, message: str) -> Solution:
-        mpc = self.mpc
+    def _from_law(self, cr: CriticalRegion, theta: FloatArray, start: float, message: str) -> Step:
+        design = self.mpc.design
         z = cr.F @ theta + cr.g
-        U = z[mpc._u_index]
+        U = z[design.u_index]
         U.flags.writeable = False
-        qp = mpc.qp
+        qp = design.qp
         cost = float(0.5 * z @ (qp.H @ z) + (qp.f0 + theta @ qp.F) @ z + 0.5 * theta @ qp.Y @ theta
                      + qp.y0 @ theta + qp.c0)
-        slack = float(z[-1]) if mpc._resolved.soft else 0.0
-        return Solution(U[0].copy(), U, cost, Status.OPTIMAL, 0, time.perf_counter() - start, cr.active_set,
-                        slack, message, None, _Predictor(mpc, z, theta))
+        slack = float(z[-1]) if design.resolved.soft else 0.0
+        return Step(_OPTIMAL, U[0].copy(), U, U, theta, message, 0, time.perf_counter() - start, cost,
+                    cr.active_set, slack, design.prediction.of(z, theta))
 
-    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> FloatArray:
-        """The move at ``x`` (see :meth:`solve`); raises InfeasibleError / SolverError as the MPC would."""
-        if unknown:
-            reject_keywords(f"{_OWNER}.__call__", unknown)
-        theta = self.mpc._theta(x, r, u_prev, v)
-        cr = self._lookup(theta)
-        if cr is not None:  # a hit: the first move of the cached law, no Solution built
-            t = self._table
-            t.hits += 1
-            t.regions.move_to_end(cr.sides)
-            first = self.mpc._u_index[0]
-            move: FloatArray = cr.F[first] @ theta + cr.g[first]
-            return move
-        sol = self.solve(x, r=r, u_prev=u_prev, v=v)
-        if not sol.usable:
-            sol.raise_for_status()
-        return sol.u
+    # -- the protocol ------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """``mpc``'s quadratic cost (the cached laws are that QP's solutions)."""
+        return self.mpc.cost_terms()
 
-    def __repr__(self) -> str:
+    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
+        """``mpc``'s constraints."""
+        return self.mpc.constraint_specs()
+
+    def export(self) -> Export:
+        """The parametric QP the table is built from (``mpc.export()``), with ``extra["bound"]``, the
+        theta-polytope the cached regions are clipped to."""
+        inner = self.mpc.export()
+        return dataclasses.replace(inner, extra={**inner.extra, "bound": self.bound})
+
+    def _summary(self) -> str:
         s = self.statistics
-        return (f"{_OWNER}(regions={s['regions']}/{self.max_regions}, calls={s['calls']}, hits={s['hits']}, "
-                f"misses={s['misses']}, evictions={s['evictions']})")
+        return (f"regions={s['regions']}/{self.max_regions}, calls={s['calls']}, hits={s['hits']}, "
+                f"misses={s['misses']}, evictions={s['evictions']}")
