@@ -295,3 +295,38 @@ def test_three_state_partition_with_state_constraints():
     assert 300 < np.isnan(online[:, 0]).sum() < 9700
     np.testing.assert_array_equal(np.isnan(explicit), np.isnan(online))
     np.testing.assert_allclose(explicit, online, atol=TIGHT_AGREEMENT, equal_nan=True)
+
+
+def test_protocol_and_export_are_the_qp_the_law_was_built_from(constrained):
+    mpc, empc = constrained
+    terms, ref = empc.cost_terms(), mpc.cost_terms()
+    assert terms.kind == "quadratic" and terms.weights.keys() == ref.weights.keys()
+    for name in ref.weights:
+        np.testing.assert_array_equal(terms.weights[name], ref.weights[name])
+    assert [(s.signal, s.kind) for s in empc.constraint_specs()] == [(s.signal, s.kind)
+                                                                    for s in mpc.constraint_specs()]
+    exported = empc.export()
+    assert exported.qp is mpc.qp and exported.layout is mpc.layout and exported.extra["bound"] is empc.bound
+    # the exported regions are the law of the exported QP: checked against the online QP, asked for the
+    # mpQP's tolerance, at sampled states (theta = x here)
+    X = np.random.default_rng(21).uniform(-10, 10, (300, 2))
+    online = moves(tight(mpc), X)
+    found = 0
+    for x, u in zip(X, online):
+        inside = [reg for reg in exported.extra["regions"] if reg.polytope.contains(x, tol=1e-9)]
+        assert bool(inside) == bool(np.isfinite(u).all())
+        if inside:
+            found += 1
+            np.testing.assert_allclose(inside[0].gain @ x + inside[0].offset, u, atol=TIGHT_AGREEMENT)
+    assert 0 < found < X.shape[0]  # both sides of the feasible set are sampled
+    with pytest.raises(InvalidParameterError, match="no parametric QP"):
+        rc.mpc.ScaledMPC(mpc).export()  # a wrapper whose QP is in other units exports none
+
+
+def test_unpickling_keeps_the_computed_partition(constrained):
+    _, empc = constrained
+    copy = pickle.loads(pickle.dumps(empc))
+    assert copy.build_time == empc.build_time  # shipped, not rebuilt (a rebuild measures its own time)
+    assert all(a.active_set == b.active_set for a, b in zip(copy.regions, empc.regions))
+    assert copy.replace(location="sequential").location == "sequential"  # its arguments travel too
+    assert copy.solve([1.0, 0.0]).ok and "region" in copy.solve([1.0, 0.0]).message

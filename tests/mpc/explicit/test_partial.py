@@ -56,3 +56,34 @@ def test_simulate_drives_it_and_bad_input_is_named():
         rc.mpc.PartialEnumerationMPC(mpc, rc.Box(-np.ones(2), np.ones(2)), max_regions=0)
     with pytest.raises(rc.errors.InvalidParameterError, match="region"):
         rc.mpc.PartialEnumerationMPC(mpc)
+
+
+def test_reset_empties_the_table_and_the_protocol_is_the_mpcs():
+    _, mpc = regulator()
+    box = rc.Box(-10 * np.ones(2), 10 * np.ones(2))
+    pe = rc.mpc.PartialEnumerationMPC(mpc, box)
+    for x in ([3.0, 1.0], [3.0, 1.0], [-2.0, 0.5]):
+        pe(np.array(x))
+    assert pe.statistics["hits"] == 1 and pe.statistics["regions"] >= 1
+    pe.reset()
+    assert pe.statistics == {"calls": 0, "hits": 0, "misses": 0, "infeasible": 0, "evictions": 0, "regions": 0}
+    pe(np.array([3.0, 1.0]))
+    assert pe.statistics["misses"] == 1  # a state met before the reset is a miss again
+    exported = pe.export()
+    assert exported.qp is mpc.qp and exported.extra["bound"] is pe.bound
+    assert pe.cost_terms().weights.keys() == mpc.cost_terms().weights.keys()
+
+
+def test_the_inner_failure_policy_decides_where_the_qp_is_solved():
+    _, mpc = regulator()
+    pe = rc.mpc.PartialEnumerationMPC(mpc.replace(on_failure="fallback"), rc.Box(-10 * np.ones(2), 10 * np.ones(2)))
+    reference = mpc.replace(on_failure="fallback")
+    assert pe.on_failure == "fallback"
+    outside = np.array([10.5, -2.0])  # beyond the table's bound but feasible (x_0 is not constrained): the QP's step
+    far = np.array([9.5, 9.5])  # infeasible: the QP's own step, its fallback applied
+    for x in (outside, far, far):
+        got, expected = pe.solve(x), reference.solve(x)
+        assert got.status is expected.status
+        np.testing.assert_allclose(got.u, expected.u, atol=1e-8)
+    assert got.status is rc.Status.FALLBACK and "applied move 2 of the plan made 2 step(s) ago" in got.message
+    assert pe.statistics["infeasible"] == 2

@@ -138,3 +138,31 @@ def test_bad_arguments() -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         scaled_mpc(mpc)  # the scaled QP raises no conditioning warning
+
+
+def test_protocol_pickling_and_reset_follow_the_physical_controller() -> None:
+    import pickle
+
+    plant = _ill_scaled_plant()
+    mpc = _mpc(plant, on_failure="fallback")
+    scaled = scaled_mpc(mpc)
+    # the cost and the constraints reported are the physical design's (the scaled problem is the same one)
+    terms, ref = scaled.cost_terms(), mpc.cost_terms()
+    assert terms.kind == ref.kind == "quadratic" and terms.weights.keys() == ref.weights.keys()
+    for name in ref.weights:
+        np.testing.assert_array_equal(terms.weights[name], ref.weights[name])
+    assert [(s.signal, s.kind) for s in scaled.constraint_specs()] == [(s.signal, s.kind)
+                                                                      for s in mpc.constraint_specs()]
+    assert scaled.on_failure == "fallback"
+    x, r = X_UNIT * np.array([0.5, 0.2, -0.4, 0.1]), 0.2 * Y_MAX
+    copy = pickle.loads(pickle.dumps(scaled))  # as its arguments: the same design rebuilt
+    assert_allclose(copy(x, r=r) / U_MAX, scaled(x, r=r) / U_MAX, atol=DAQP_AGREEMENT)
+    # u_prev far outside the input range: the increment bounds cannot reach it, so the QP is infeasible
+    stuck = 10.0 * U_MAX
+    assert scaled.solve(x, r=r).ok
+    after_plan = scaled.solve(x, r=r, u_prev=stuck)
+    assert after_plan.status is rc.Status.FALLBACK and "of the plan made" in after_plan.message
+    scaled.reset()  # forgets the inner controller's plan: the fallback then holds u_prev within the bounds
+    fresh = scaled.solve(x, r=r, u_prev=stuck)
+    assert fresh.status is rc.Status.FALLBACK and "no earlier plan" in fresh.message
+    assert_allclose(fresh.u, U_MAX, rtol=1e-12)  # u_prev = 10 u_max projected onto the input bounds
