@@ -1,0 +1,431 @@
+"""The controller battery: every public controller, found by itself, through the same checks.
+
+scikit-learn's ``parametrize_with_checks`` idea: ``discover()`` walks the public namespaces and collects
+every controller class; ``test_every_controller_has_an_example`` fails for a class without an entry in
+``controllers/examples.py``'s ``EXAMPLES``, so a new controller gets these checks without anyone listing
+it in this module. Each check runs on every example; a check that cannot apply to an example is declared
+there with a reason (``Example.not_applicable``), and ``test_not_applicable_reason_holds`` checks that
+the reason is true.
+
+Tolerances: the same QP solved twice by the same deterministic solver agrees to ~1e-9 (an active-set
+solver, DAQP or HiGHS, ends at the same active set and solves the same linear system, so its answers
+agree to rounding, ~1e-15, whatever the warm start); ``Example.tolerance`` widens this where the solver is
+iterative to a tolerance (OSQP, SQP, Clarabel) and says so.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import pickle
+
+import numpy as np
+import pytest
+from controllers.examples import (CONSISTENT_SUCCESSORS_FEASIBLE, EXAMPLES, FIRST_SOLVE_AT_ESTIMATE, NO_POLICY,
+                                  RECURSIVELY_FEASIBLE, UNCONSTRAINED)
+
+import recede as rc
+from recede._controller import Controller
+from recede.errors import DimensionError, InfeasibleError, InvalidParameterError, SolverError
+
+_NOT_ON_BASE = "not yet on the Controller base"
+
+# -- expected failures: (example, check) -> reason. Delete an entry when its class is ported. -------------
+# strict: an entry whose check starts passing fails the run, so the table cannot go stale.
+XFAIL: dict[tuple[str, str], str] = {
+    # pickle: a compiled controller's repr names its temporary library, so the recompiled clone prints differently
+    ("CompiledMPC", "pickle"): _NOT_ON_BASE,
+    ("CompiledExplicitMPC", "pickle"): _NOT_ON_BASE,
+    # pickle: FrozenInstanceError ('system'): ScaledMPC pickles its fields, and recede.systems.Scaling (a frozen
+    # dataclass with __slots__) cannot be unpickled; on the base it travels as its constructor arguments
+    ("ScaledMPC", "pickle"): _NOT_ON_BASE,
+    # replace: the repr carries build_time, so two builds of one design print differently
+    ("ExplicitMPC", "replace"): _NOT_ON_BASE,
+    # replace: AttributeError, no replace()
+    ("CompiledMPC", "replace"): _NOT_ON_BASE,
+    ("CompiledExplicitMPC", "replace"): _NOT_ON_BASE,
+    # fallback: the moves are right; AttributeError, no on_failure attribute (the policy is the source's)
+    ("ScaledMPC", "fallback_first"): _NOT_ON_BASE,
+    ("ScaledMPC", "fallback_plan"): _NOT_ON_BASE,
+    ("CompiledMPC", "fallback_first"): _NOT_ON_BASE,
+    ("CompiledMPC", "fallback_plan"): _NOT_ON_BASE,
+    # reset: AttributeError, no reset() (the per-loop state is reset by monte_carlo through _loop_state)
+    ("OffsetFreeMPC", "reset"): _NOT_ON_BASE,
+    ("IntegralMPC", "reset"): _NOT_ON_BASE,
+    ("ExplicitMPC", "reset"): _NOT_ON_BASE,
+    ("PartialEnumerationMPC", "reset"): _NOT_ON_BASE,
+    ("TubeMPC", "reset"): _NOT_ON_BASE,
+    ("RobustMPC", "reset"): _NOT_ON_BASE,
+    ("ConstraintTighteningMPC", "reset"): _NOT_ON_BASE,
+    ("DisturbanceFeedbackMPC", "reset"): _NOT_ON_BASE,
+    ("OutputFeedbackTubeMPC", "reset"): _NOT_ON_BASE,
+    ("AdaptiveRobustMPC", "reset"): _NOT_ON_BASE,
+    ("AdaptiveTighteningMPC", "reset"): _NOT_ON_BASE,
+    ("StochasticMPC", "reset"): _NOT_ON_BASE,
+    ("ScenarioMPC", "reset"): _NOT_ON_BASE,
+    ("NonlinearMPC", "reset"): _NOT_ON_BASE,
+    ("DCTubeMPC", "reset"): _NOT_ON_BASE,
+    ("HybridMPC", "reset"): _NOT_ON_BASE,
+    ("ScaledMPC", "reset"): _NOT_ON_BASE,
+    ("SampledController-MRAC", "reset"): _NOT_ON_BASE,
+    ("SampledController-L1", "reset"): _NOT_ON_BASE,
+    # monte_carlo: InvalidParameterError, "must be a callable controller with replace()"
+    ("CompiledMPC", "monte_carlo"): _NOT_ON_BASE,
+    ("CompiledExplicitMPC", "monte_carlo"): _NOT_ON_BASE,
+}
+
+CHECKS = ("pickle", "replace", "repr", "solve_call", "dimension", "nonfinite", "raise_policy", "fallback_first",
+          "fallback_plan", "reset", "simulate", "monte_carlo")
+NAMESPACES = ("recede", "recede.mpc", "recede.sim", "recede.codegen", "recede.control", "recede.examples")
+
+
+# -- discovery ----------------------------------------------------------------------------------------------
+def _public_names(module):
+    names = getattr(module, "__all__", None)
+    return list(names) if names is not None else [n for n in dir(module) if not n.startswith("_")]
+
+
+def _is_controller_class(obj):
+    """A subclass of the Controller base, or any class with a callable ``solve`` and its own ``__call__``."""
+    if not inspect.isclass(obj):
+        return False
+    if issubclass(obj, Controller):
+        return True
+    has_call = any("__call__" in vars(k) for k in obj.__mro__ if k is not object)
+    return callable(getattr(obj, "solve", None)) and has_call
+
+
+def discover():
+    """Every controller class reachable from the public namespaces: {class: [public names]}."""
+    found: dict[type, list[str]] = {}
+    for name in NAMESPACES:
+        module = importlib.import_module(name)
+        for attr in _public_names(module):
+            obj = getattr(module, attr)
+            if _is_controller_class(obj):
+                found.setdefault(obj, []).append(f"{name}.{attr}")
+    return found
+
+
+DISCOVERED = discover()
+
+
+def _qualname(cls):
+    return f"{cls.__module__}.{cls.__qualname__}"
+
+
+def test_discovery_finds_the_known_families():
+    """Discovery is not vacuous: it reaches each namespace's controllers (a renamed namespace fails here)."""
+    names = {cls.__name__ for cls in DISCOVERED}
+    assert {"LinearMPC", "TubeMPC", "PartialEnumerationMPC", "ScaledMPC", "SampledController", "CompiledMPC",
+            "CompiledExplicitMPC"} <= names
+    assert not {"MRAC", "L1AdaptiveController", "LinearSystem", "Polytope", "KalmanFilter"} & names
+
+
+@pytest.mark.parametrize("cls", sorted(DISCOVERED, key=_qualname), ids=lambda c: c.__name__)
+def test_every_controller_has_an_example(cls):
+    examples = [ex.name for ex in EXAMPLES if ex.cls is cls]
+    assert examples, (
+        f"{_qualname(cls)} (public as {', '.join(DISCOVERED[cls])}) is a controller without an example: add an "
+        f"Example(name={cls.__name__!r}, cls=..., make=..., plant=..., x0=...) to EXAMPLES in "
+        f"tests/controllers/examples.py (a small, fast design; declare in not_applicable, with a reason, "
+        f"any check that cannot apply).")
+
+
+def test_every_example_is_of_a_discovered_class():
+    assert {ex.cls for ex in EXAMPLES} <= set(DISCOVERED)
+    assert len({ex.name for ex in EXAMPLES}) == len(EXAMPLES)
+
+
+# -- parametrization ----------------------------------------------------------------------------------------
+def _cases(check):
+    params = []
+    for ex in EXAMPLES:
+        marks = []
+        if check in ex.not_applicable:
+            marks.append(pytest.mark.skip(reason=f"not applicable: {ex.not_applicable[check]} "
+                                                 "(checked by test_not_applicable_reason_holds)"))
+        elif (ex.name, check) in XFAIL:
+            marks.append(pytest.mark.xfail(strict=True, reason=XFAIL[ex.name, check]))
+        params.append(pytest.param(ex, id=ex.name, marks=marks))
+    return params
+
+
+def _run(ex, ctrl, act, steps=3):
+    """First arguments and moves of ``steps`` closed-loop steps from ``ex.x0`` (``act(first, u_prev) -> u``)."""
+    plant = ex.plant
+    x, u_prev = np.array(ex.x0, dtype=np.float64), np.zeros(plant.nu)
+    firsts, moves = [], []
+    for _ in range(steps):
+        first = plant.output(x) if ex.measures_outputs else x
+        u = np.asarray(act(first, u_prev), dtype=np.float64)
+        firsts.append(first)
+        moves.append(u)
+        x, u_prev = plant.step(x, u), u
+    return np.array(firsts), np.array(moves)
+
+
+def _solves(ex, ctrl):
+    return _run(ex, ctrl, lambda first, u_prev: _ok(ctrl.solve(first, u_prev=u_prev, **ex.ref)).u)
+
+
+def _calls(ex, ctrl):
+    return _run(ex, ctrl, lambda first, u_prev: ctrl(first, u_prev=u_prev, **ex.ref))
+
+
+def _ok(sol):
+    assert sol.status is rc.Status.OPTIMAL, sol
+    return sol
+
+
+def _failed(status):
+    return status not in (rc.Status.OPTIMAL, rc.Status.FALLBACK)
+
+
+# -- the checks ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("ex", _cases("pickle"))
+def test_pickle_round_trip(ex):
+    ctrl = ex.make()
+    clone = pickle.loads(pickle.dumps(ctrl))
+    assert type(clone) is type(ctrl)
+    np.testing.assert_allclose(_solves(ex, clone)[1], _solves(ex, ctrl)[1], rtol=0, atol=ex.tolerance)
+    assert repr(clone) == repr(ctrl)
+
+
+@pytest.mark.parametrize("ex", _cases("replace"))
+def test_replace_without_changes(ex):
+    ctrl = ex.make()
+    fresh_text = repr(ctrl)
+    replaced = []
+
+    def act(first, u_prev):  # the loop of ctrl, replace() called on it after its first step
+        u = _ok(ctrl.solve(first, u_prev=u_prev, **ex.ref)).u
+        if not replaced:
+            other = ctrl.replace()
+            replaced.append((other, repr(other)))
+        return u
+
+    moves = _run(ex, ctrl, act)[1]
+    other, other_text = replaced[0]
+    assert type(other) is type(ctrl) and other is not ctrl
+    # the original went on as if replace had not been called, and the replaced one is an equal design with
+    # fresh per-loop state: both ran the loop of a new controller
+    reference = _solves(ex, ex.make())[1]
+    np.testing.assert_allclose(moves, reference, rtol=0, atol=ex.tolerance)
+    np.testing.assert_allclose(_solves(ex, other)[1], reference, rtol=0, atol=ex.tolerance)
+    assert other_text == fresh_text
+
+
+@pytest.mark.parametrize("ex", _cases("repr"))
+def test_repr(ex):
+    ctrl = ex.make()
+    assert type(ctrl) is ex.cls  # the example builds what it stands for
+    assert bool(getattr(ctrl, "measures_outputs", False)) is ex.measures_outputs
+    text = repr(ctrl)
+    assert text.startswith(f"{ex.cls.__name__}(") and text.endswith(")"), text
+    assert " object at 0x" not in text, text
+
+
+@pytest.mark.parametrize("ex", _cases("solve_call"))
+def test_solve_equals_call(ex):
+    a, b = ex.make(), ex.make()
+    firsts_a, moves_a = _solves(ex, a)
+    firsts_b, moves_b = _calls(ex, b)
+    np.testing.assert_allclose(moves_b, moves_a, rtol=0, atol=ex.tolerance)
+    assert np.abs(moves_a).max() > 0  # the loop moves: the agreement is not of zeros
+
+
+def _argument(ex):
+    return "y" if ex.measures_outputs else "x"
+
+
+@pytest.mark.parametrize("ex", _cases("dimension"))
+def test_wrong_length_state_raises_dimension_error(ex):
+    ctrl = ex.make()
+    first = ex.first()
+    for bad in (np.zeros(first.size + 1), np.zeros((first.size, 2))):
+        with pytest.raises(DimensionError, match=rf"\b{_argument(ex)}\b"):
+            ctrl.solve(bad, **ex.ref)
+        with pytest.raises(DimensionError, match=rf"\b{_argument(ex)}\b"):
+            ctrl(bad, **ex.ref)
+    _ok(ctrl.solve(first, **ex.ref))  # and the controller still works
+
+
+@pytest.mark.parametrize("ex", _cases("nonfinite"))
+def test_nonfinite_state_raises(ex):
+    ctrl = ex.make()
+    for value in (np.nan, np.inf, -np.inf):
+        bad = ex.first()
+        bad[-1] = value
+        with pytest.raises(InvalidParameterError, match=rf"\b{_argument(ex)}\b"):
+            ctrl.solve(bad, **ex.ref)
+        with pytest.raises(InvalidParameterError, match=rf"\b{_argument(ex)}\b"):
+            ctrl(bad, **ex.ref)
+    _ok(ctrl.solve(ex.first(), **ex.ref))  # and the controller still works
+
+
+def _raising(ex):
+    return ex.make(on_failure="raise") if ex.policy else ex.make()
+
+
+@pytest.mark.parametrize("ex", _cases("raise_policy"))
+def test_raise_policy(ex):
+    ctrl = _raising(ex)
+    for first in ex.lead_in:
+        _ok(ctrl.solve(first, **ex.ref))
+    sol = ctrl.solve(ex.infeasible, **ex.ref)
+    assert _failed(sol.status) and not sol.usable, sol
+    assert sol.cause is None
+    if sol.status is not rc.Status.INACCURATE:
+        assert np.all(np.isnan(sol.u)), sol  # no move is offered
+    with pytest.raises((InfeasibleError, SolverError)):  # and the call, at the same (still infeasible) state
+        ctrl(ex.infeasible, **ex.ref)
+
+
+@pytest.mark.parametrize("ex", _cases("fallback_first"))
+def test_fallback_without_an_earlier_plan(ex):
+    """No earlier plan: the base's fallback holds u_prev within the input bounds; the robust family has none."""
+    u_prev = np.full(ex.plant.nu, 0.1)  # inside every example's input bounds
+    ctrl = ex.make(on_failure="fallback")
+    sol = ctrl.solve(ex.infeasible, u_prev=u_prev, **ex.ref)
+    if ex.fallback_holds:
+        assert sol.status is rc.Status.FALLBACK and sol.usable, sol
+        assert _failed(sol.cause), sol
+        np.testing.assert_allclose(sol.u, u_prev, rtol=0, atol=1e-12)
+        # the call, at the same state and still without a plan, holds u_prev too
+        np.testing.assert_allclose(ctrl(ex.infeasible, u_prev=u_prev, **ex.ref), sol.u, rtol=0, atol=1e-12)
+    else:  # the failure stands, as with "raise"
+        assert _failed(sol.status) and not sol.usable and np.all(np.isnan(sol.u)), sol
+        with pytest.raises((InfeasibleError, SolverError)):
+            ctrl(ex.infeasible, u_prev=u_prev, **ex.ref)
+    assert ctrl.on_failure == "fallback"  # the protocol's policy attribute
+
+
+def _expected_fallback(ex, ctrl, last, age, first):
+    if ex.fallback == "policy":  # the plan's own gains are not public: the move is checked along __call__
+        return None
+    if ex.fallback == "plan":
+        return last.U[age]
+    assert ex.fallback == "feedback"
+    x = ctrl.estimate if ex.measures_outputs else first
+    return last.U[age] + ctrl.K @ (x - last.X[age])
+
+
+@pytest.mark.parametrize("ex", _cases("fallback_plan"))
+def test_fallback_after_a_successful_solve(ex):
+    """After an optimal solve, failures give FALLBACK with the documented move of the last plan."""
+    ctrl, other = ex.make(on_failure="fallback"), ex.make(on_failure="fallback")
+    last = None
+    for first in (ex.first(), *ex.lead_in):
+        last = _ok(ctrl.solve(first, **ex.ref))
+        other(first, **ex.ref)
+    for age in (1, 2):  # two failures in a row: moves 1 and 2 of the plan
+        sol = ctrl.solve(ex.infeasible, **ex.ref)
+        assert sol.status is rc.Status.FALLBACK and sol.usable, sol
+        assert _failed(sol.cause), sol
+        assert sol.u.shape == (ex.plant.nu,) and np.all(np.isfinite(sol.u))
+        expected = _expected_fallback(ex, ctrl, last, age, ex.infeasible)
+        if expected is not None:  # the move is computed from the plan, not solved for: it agrees to rounding
+            np.testing.assert_allclose(sol.u, expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(other(ex.infeasible, **ex.ref), sol.u, rtol=0, atol=1e-12)
+    assert ctrl.on_failure == "fallback"
+
+
+@pytest.mark.parametrize("ex", _cases("reset"))
+def test_reset_forgets_the_loop(ex):
+    ctrl = ex.make()
+    moves = _solves(ex, ctrl)[1]  # leaves a plan, estimates, learned parameters, warm starts
+    ctrl.reset()
+    # the loop again, as a new controller runs it (warm starts kept by reset() only speed the solver up)
+    np.testing.assert_allclose(_solves(ex, ctrl)[1], moves, rtol=0, atol=ex.tolerance)
+    np.testing.assert_allclose(_solves(ex, ex.make())[1], moves, rtol=0, atol=ex.tolerance)
+
+
+@pytest.mark.parametrize("ex", _cases("simulate"))
+def test_simulate(ex):
+    ctrl = ex.make()
+    res = rc.simulate(ex.plant, ctrl, ex.x0, steps=5, **ex.ref)
+    plant = ex.plant
+    assert res.x.shape == (6, plant.nx) and res.u.shape == (5, plant.nu) and res.y.shape == (6, plant.ny)
+    assert all(np.all(np.isfinite(a)) for a in (res.x, res.u, res.y))
+    assert all(s is rc.Status.OPTIMAL for s in res.status), res.status
+    # the simulated loop is the loop of solve calls
+    np.testing.assert_allclose(res.u[:3], _solves(ex, ex.make())[1], rtol=0, atol=ex.tolerance)
+
+
+@pytest.mark.parametrize("ex", _cases("monte_carlo"))
+def test_monte_carlo(ex):
+    ctrl = ex.make()
+    mc = rc.monte_carlo(ex.plant, ctrl, ex.x0, steps=3, runs=2, disturbance=ex.disturbance, keep="all", **ex.ref)
+    assert not mc.failures, mc.failures
+    assert np.all(mc.completed == 3) and np.all(mc.status == 0)
+    assert all(np.all(np.isfinite(a)) for a in (mc.x, mc.u, mc.x_final, mc.cost))
+    # monte_carlo never mutates the controller it is given: its loop is a new controller's
+    reference = _solves(ex, ex.make())[1]
+    np.testing.assert_allclose(_solves(ex, ctrl)[1], reference, rtol=0, atol=ex.tolerance)
+    if ex.disturbance is None:  # both runs start from x0 with fresh controller state and w = 0: that loop
+        np.testing.assert_allclose(mc.u[0], reference, rtol=0, atol=ex.tolerance)
+        np.testing.assert_allclose(mc.u[1], reference, rtol=0, atol=ex.tolerance)
+    else:  # the runs see different disturbances
+        assert np.abs(mc.x[1] - mc.x[0]).max() > 0
+
+
+# -- the declared exceptions hold ---------------------------------------------------------------------------
+def _claim_no_policy(ex, check):
+    assert not ex.policy
+    assert "on_failure" not in inspect.signature(ex.cls).parameters
+    assert getattr(ex.make(), "on_failure", "raise") == "raise"
+
+
+def _claim_unconstrained(ex, check):
+    assert ex.infeasible is None and not ex.policy
+    ctrl = ex.make()
+    first = ex.first()
+    for scale in (1.0, -1.0, 5.0):  # states far apart: each is OPTIMAL
+        _ok(ctrl.solve(scale * first + 0.1, **ex.ref))
+
+
+def _claim_first_solve_at_estimate(ex, check):
+    sol = _ok(ex.make().solve(ex.infeasible, **ex.ref))
+    np.testing.assert_allclose(sol.u, _ok(ex.make().solve(np.zeros_like(ex.infeasible), **ex.ref)).u,
+                               rtol=0, atol=ex.tolerance)  # the first measurement does not enter
+
+
+def _claim_recursively_feasible(ex, check):
+    ctrl = ex.make()
+    _ok(ctrl.solve(ex.first(), **ex.ref))
+    _ok(ctrl.solve(ex.infeasible, **ex.ref))  # infeasible for a fresh controller, not after a first solve
+    assert _failed(ex.make().solve(ex.infeasible, **ex.ref).status)
+
+
+def _claim_consistent_successors(ex, check):
+    ctrl = ex.make()
+    _ok(ctrl.solve(ex.first(), **ex.ref))
+    with pytest.raises(InfeasibleError, match="explained by no parameter"):
+        ctrl.solve(ex.infeasible, **ex.ref)
+
+
+CLAIMS = {NO_POLICY: _claim_no_policy, UNCONSTRAINED: _claim_unconstrained,
+          FIRST_SOLVE_AT_ESTIMATE: _claim_first_solve_at_estimate, RECURSIVELY_FEASIBLE: _claim_recursively_feasible,
+          CONSISTENT_SUCCESSORS_FEASIBLE: _claim_consistent_successors}
+
+
+@pytest.mark.parametrize(("ex", "check"), [pytest.param(ex, check, id=f"{ex.name}-{check}")
+                                           for ex in EXAMPLES for check in ex.not_applicable])
+def test_not_applicable_reason_holds(ex, check):
+    assert check in CHECKS
+    assert ex.not_applicable[check] in CLAIMS, "a new reason needs a claim function that checks it"
+    CLAIMS[ex.not_applicable[check]](ex, check)
+
+
+@pytest.mark.parametrize("ex", [pytest.param(ex, id=ex.name) for ex in EXAMPLES])
+def test_example_declarations_are_complete(ex):
+    """Every check applies, or is declared not applicable; the XFAIL table names real examples and checks."""
+    if ex.infeasible is None:
+        assert {"raise_policy", "fallback_first", "fallback_plan"} <= set(ex.not_applicable)
+    if not ex.policy:
+        assert {"fallback_first", "fallback_plan"} <= set(ex.not_applicable)
+    if ex.lead_in:
+        assert "fallback_first" in ex.not_applicable
+    names = {e.name for e in EXAMPLES}
+    assert all(name in names and check in CHECKS for name, check in XFAIL)
