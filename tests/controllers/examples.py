@@ -211,6 +211,20 @@ def adaptive_tightening_mpc(**kw):
                                     **_ADAPTIVE_DESIGN, **kw)
 
 
+# the robust and stochastic examples on the scalar integrator x+ = x + u + w, |x| <= 1, |u| <= 0.5, |w| <= 0.02
+# (their set computations are intervals: 4-7x faster to build than on the double integrator)
+_SCALAR = rc.LinearSystem([[1.0]], [[1.0]], dt=1.0)
+_W1 = rc.Box([-0.02], [0.02])
+_GAUSS1 = rc.Gaussian([0.0], 1e-4 * np.eye(1))
+_SCALAR_DESIGN = dict(weights=rc.Weights(x=[1.0], u=1.0, terminal="lqr"),
+                      constraints=rc.Constraints(u=(-0.5, 0.5), x=(-1.0, 1.0)))
+
+
+def scalar_robust(cls, **kw):
+    disturbance = _GAUSS1 if cls in (rc.StochasticMPC, rc.ScenarioMPC) else _W1
+    return cls(_SCALAR, disturbance, 5, **_SCALAR_DESIGN, **kw)
+
+
 def offset_free_mpc(**kw):
     return rc.OffsetFreeMPC(double_integrator(), 5, weights=rc.Weights(y=1.0, du=0.1),
                             constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0)), **kw)
@@ -222,11 +236,8 @@ def integral_mpc(**kw):
 
 
 def output_feedback_tube_mpc(**kw):
-    # tests/mpc/robust/test_output_feedback.py's design, horizon 5
-    plant = rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], [[1.0], [0.5]], C=[[1.0, 0.0]], dt=1.0)
-    return rc.OutputFeedbackTubeMPC(plant, rc.Box([-0.01, -0.01], [0.01, 0.01]), rc.Box([-0.01], [0.01]), 5,
-                                    weights=rc.Weights(x=[1.0, 1.0], u=[10.0], terminal="lqr"),
-                                    constraints=rc.Constraints(u=(-1.0, 1.0), x=(-5.0, 5.0)), **kw)
+    # the scalar integrator measured with noise |v| <= 0.01
+    return rc.OutputFeedbackTubeMPC(_SCALAR, _W1, rc.Box([-0.01], [0.01]), 5, **_SCALAR_DESIGN, **kw)
 
 
 def explicit_mpc(**kw):
@@ -264,10 +275,9 @@ def compiled_explicit_mpc():
 
 
 _DI = double_integrator()
-_DI2 = rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], _B2, [[1.0, 0.0]], dt=1.0)
 _R0 = {"r": [0.0]}
-_BOX = rc.Box([-0.02, -0.02], [0.02, 0.02])
 _X0 = np.array([0.5, 0.0])
+_X1, _BAD1 = np.array([0.5]), np.array([3.0])
 _POLICY_NA = {"fallback_first": NO_POLICY, "fallback_plan": NO_POLICY}
 _TUBE = dict(fallback="feedback", fallback_holds=False)  # robust/_base.py: the plan with its feedback, if any
 _SAMPLED_NA = {"raise_policy": UNCONSTRAINED, "fallback_first": UNCONSTRAINED, "fallback_plan": UNCONSTRAINED}
@@ -290,30 +300,29 @@ EXAMPLES = [
     _example("ExplicitMPC", rc.ExplicitMPC, explicit_mpc, ref={}, policy=False, not_applicable=_POLICY_NA),
     _example("PartialEnumerationMPC", rc.mpc.PartialEnumerationMPC, partial_enumeration_mpc, ref={}, policy=False,
              not_applicable=_POLICY_NA),
-    _example("TubeMPC", rc.TubeMPC, lambda **kw: robust(rc.TubeMPC, **kw), _DI2, ref={}, disturbance=_BOX,
-             **_TUBE),
-    _example("RobustMPC", rc.RobustMPC, lambda **kw: robust(rc.RobustMPC, **kw), _DI2, ref={}, disturbance=_BOX,
-             fallback_holds=False),  # an open-loop plan: its fallback is the plan's move
+    _example("TubeMPC", rc.TubeMPC, lambda **kw: scalar_robust(rc.TubeMPC, **kw), _SCALAR, _X1, {}, _BAD1,
+             disturbance=_W1, **_TUBE),
+    _example("RobustMPC", rc.RobustMPC, lambda **kw: scalar_robust(rc.RobustMPC, **kw), _SCALAR, _X1, {}, _BAD1,
+             disturbance=_W1, fallback_holds=False),  # an open-loop plan: its fallback is the plan's move
     _example("ConstraintTighteningMPC", rc.ConstraintTighteningMPC,
-             lambda **kw: robust(rc.ConstraintTighteningMPC, **kw), _DI2, ref={}, disturbance=_BOX, **_TUBE),
+             lambda **kw: scalar_robust(rc.ConstraintTighteningMPC, **kw), _SCALAR, _X1, {}, _BAD1, disturbance=_W1,
+             **_TUBE),
     _example("DisturbanceFeedbackMPC", rc.DisturbanceFeedbackMPC,
-             lambda **kw: robust(rc.DisturbanceFeedbackMPC, **kw), _DI2, ref={}, disturbance=_BOX,
+             lambda **kw: scalar_robust(rc.DisturbanceFeedbackMPC, **kw), _SCALAR, _X1, {}, _BAD1, disturbance=_W1,
              fallback="policy", fallback_holds=False),
     # y = 40 enters the estimate at the second solve, which is then infeasible
-    _example("OutputFeedbackTubeMPC", rc.OutputFeedbackTubeMPC, output_feedback_tube_mpc,
-             rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], [[1.0], [0.5]], C=[[1.0, 0.0]], dt=1.0), ref={},
-             infeasible=np.array([40.0]), lead_in=(np.array([40.0]),), measures_outputs=True, disturbance=_V,
-             **_TUBE, not_applicable={"fallback_first": FIRST_SOLVE_AT_ESTIMATE}),
+    _example("OutputFeedbackTubeMPC", rc.OutputFeedbackTubeMPC, output_feedback_tube_mpc, _SCALAR, _X1, {},
+             np.array([40.0]), lead_in=(np.array([40.0]),), measures_outputs=True, disturbance=_W1, **_TUBE,
+             not_applicable={"fallback_first": FIRST_SOLVE_AT_ESTIMATE}),
     _example("AdaptiveRobustMPC", rc.AdaptiveRobustMPC, adaptive_robust_mpc, _ADAPTIVE_PLANT, np.array([1.0, 0.2]),
              {}, np.array([0.0, 2.9]), disturbance=_V, **_TUBE,
              not_applicable={"fallback_plan": CONSISTENT_SUCCESSORS_FEASIBLE}),
     _example("AdaptiveTighteningMPC", rc.AdaptiveTighteningMPC, adaptive_tightening_mpc, _ADAPTIVE_PLANT,
              np.array([1.0, 0.2]), {}, np.array([0.0, 2.9]), disturbance=_V, **_TUBE),
-    _example("StochasticMPC", rc.StochasticMPC, lambda **kw: robust(stochastic, **kw), _DI2, ref={},
-             disturbance=_BOX, **_TUBE,
-             not_applicable={"fallback_plan": RECURSIVELY_FEASIBLE}),
-    _example("ScenarioMPC", rc.ScenarioMPC, lambda **kw: robust(scenario, **kw), _DI2, ref={}, disturbance=_BOX,
-             **_TUBE),
+    _example("StochasticMPC", rc.StochasticMPC, lambda **kw: scalar_robust(rc.StochasticMPC, **kw), _SCALAR, _X1,
+             {}, _BAD1, disturbance=_W1, **_TUBE, not_applicable={"fallback_plan": RECURSIVELY_FEASIBLE}),
+    _example("ScenarioMPC", rc.ScenarioMPC, lambda **kw: scalar_robust(rc.ScenarioMPC, **kw), _SCALAR, _X1, {},
+             _BAD1, disturbance=_W1, **_TUBE),
     _example("NonlinearMPC", rc.NonlinearMPC, nonlinear_mpc),
     # the DC model's outputs are its states; its fallback is the plan with its feedback, if there is one
     _example("DCTubeMPC", rc.DCTubeMPC, dc_tube_mpc, rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], [[0.0], [1.0]], dt=1.0),

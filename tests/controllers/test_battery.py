@@ -8,9 +8,11 @@ there with a reason (``Example.not_applicable``), and ``test_not_applicable_reas
 the reason is true.
 
 Tolerances: the same QP solved twice by the same deterministic solver agrees to ~1e-9 (an active-set
-solver, DAQP or HiGHS, ends at the same active set and solves the same linear system, so its answers
-agree to rounding, ~1e-15, whatever the warm start); ``Example.tolerance`` widens this where the solver is
-iterative to a tolerance (OSQP, SQP, Clarabel) and says so.
+solver, DAQP or HiGHS, ends at the same active set and solves the same linear system, so its answers agree
+to rounding, ~1e-15; an iterative one, OSQP, SQP or Clarabel, given the same sequence of problems and warm
+starts, repeats its iterates to rounding as well). ``Example.tolerance`` (1e-9 for every example today)
+is where an example would widen this, saying why. A fallback move is computed from a stored plan, not
+solved for: it is checked to 1e-12.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ XFAIL: dict[tuple[str, str], str] = {
     ("CompiledExplicitMPC", "monte_carlo"): _NOT_ON_BASE,
 }
 
-CHECKS = ("pickle", "replace", "repr", "solve_call", "dimension", "nonfinite", "raise_policy", "fallback_first",
+CHECKS = ("pickle", "replace", "repr", "solve_call", "bad_state", "raise_policy", "fallback_first",
           "fallback_plan", "reset", "simulate", "monte_carlo")
 NAMESPACES = ("recede", "recede.mpc", "recede.sim", "recede.codegen", "recede.control", "recede.examples")
 
@@ -119,7 +121,9 @@ def test_discovery_finds_the_known_families():
     names = {cls.__name__ for cls in DISCOVERED}
     assert {"LinearMPC", "TubeMPC", "PartialEnumerationMPC", "ScaledMPC", "SampledController", "CompiledMPC",
             "CompiledExplicitMPC"} <= names
-    assert not {"MRAC", "L1AdaptiveController", "LinearSystem", "Polytope", "KalmanFilter"} & names
+    # and only controllers: public classes of the same namespaces that are not
+    assert not {"MRAC", "L1AdaptiveController", "LinearSystem", "Polytope", "Weights", "SimulationResult",
+                "MonteCarloResult", "PIDMatching", "Example"} & names
 
 
 @pytest.mark.parametrize("cls", sorted(DISCOVERED, key=_qualname), ids=lambda c: c.__name__)
@@ -151,26 +155,38 @@ def _cases(check):
     return params
 
 
-def _run(ex, ctrl, act, steps=3):
-    """First arguments and moves of ``steps`` closed-loop steps from ``ex.x0`` (``act(first, u_prev) -> u``)."""
+def _run(ex, act, steps=3):
+    """The moves, shape (steps, nu), of a closed loop from ``ex.x0`` with ``u = act(first, u_prev)``, ``first``
+    the state or the measured outputs (as ``simulate`` passes them, with ``u_{-1} = 0``)."""
     plant = ex.plant
     x, u_prev = np.array(ex.x0, dtype=np.float64), np.zeros(plant.nu)
-    firsts, moves = [], []
+    moves = []
     for _ in range(steps):
         first = plant.output(x) if ex.measures_outputs else x
         u = np.asarray(act(first, u_prev), dtype=np.float64)
-        firsts.append(first)
         moves.append(u)
         x, u_prev = plant.step(x, u), u
-    return np.array(firsts), np.array(moves)
+    return np.array(moves)
 
 
 def _solves(ex, ctrl):
-    return _run(ex, ctrl, lambda first, u_prev: _ok(ctrl.solve(first, u_prev=u_prev, **ex.ref)).u)
+    """The loop of ``ctrl.solve`` (each step OPTIMAL)."""
+    return _run(ex, lambda first, u_prev: _ok(ctrl.solve(first, u_prev=u_prev, **ex.ref)).u)
+
+
+_REFERENCE: dict[str, np.ndarray] = {}
+
+
+def _reference(ex):
+    """The moves of a new controller's loop (computed once per example, on a controller built for it)."""
+    if ex.name not in _REFERENCE:
+        _REFERENCE[ex.name] = _solves(ex, ex.make())
+    return _REFERENCE[ex.name]
 
 
 def _calls(ex, ctrl):
-    return _run(ex, ctrl, lambda first, u_prev: ctrl(first, u_prev=u_prev, **ex.ref))
+    """The loop of ``ctrl(...)``."""
+    return _run(ex, lambda first, u_prev: ctrl(first, u_prev=u_prev, **ex.ref))
 
 
 def _ok(sol):
@@ -188,8 +204,10 @@ def test_pickle_round_trip(ex):
     ctrl = ex.make()
     clone = pickle.loads(pickle.dumps(ctrl))
     assert type(clone) is type(ctrl)
-    np.testing.assert_allclose(_solves(ex, clone)[1], _solves(ex, ctrl)[1], rtol=0, atol=ex.tolerance)
-    assert repr(clone) == repr(ctrl)
+    texts = repr(clone), repr(ctrl)  # both before any solve
+    np.testing.assert_allclose(_solves(ex, clone), _reference(ex), rtol=0, atol=ex.tolerance)
+    np.testing.assert_allclose(_solves(ex, ctrl), _reference(ex), rtol=0, atol=ex.tolerance)  # still works
+    assert texts[0] == texts[1]
 
 
 @pytest.mark.parametrize("ex", _cases("replace"))
@@ -205,14 +223,13 @@ def test_replace_without_changes(ex):
             replaced.append((other, repr(other)))
         return u
 
-    moves = _run(ex, ctrl, act)[1]
+    moves = _run(ex, act)
     other, other_text = replaced[0]
     assert type(other) is type(ctrl) and other is not ctrl
     # the original went on as if replace had not been called, and the replaced one is an equal design with
     # fresh per-loop state: both ran the loop of a new controller
-    reference = _solves(ex, ex.make())[1]
-    np.testing.assert_allclose(moves, reference, rtol=0, atol=ex.tolerance)
-    np.testing.assert_allclose(_solves(ex, other)[1], reference, rtol=0, atol=ex.tolerance)
+    np.testing.assert_allclose(moves, _reference(ex), rtol=0, atol=ex.tolerance)
+    np.testing.assert_allclose(_solves(ex, other), _reference(ex), rtol=0, atol=ex.tolerance)
     assert other_text == fresh_text
 
 
@@ -228,40 +245,35 @@ def test_repr(ex):
 
 @pytest.mark.parametrize("ex", _cases("solve_call"))
 def test_solve_equals_call(ex):
-    a, b = ex.make(), ex.make()
-    firsts_a, moves_a = _solves(ex, a)
-    firsts_b, moves_b = _calls(ex, b)
-    np.testing.assert_allclose(moves_b, moves_a, rtol=0, atol=ex.tolerance)
-    assert np.abs(moves_a).max() > 0  # the loop moves: the agreement is not of zeros
+    moves = _calls(ex, ex.make())
+    np.testing.assert_allclose(moves, _reference(ex), rtol=0, atol=ex.tolerance)  # a new controller's solves
+    assert np.abs(moves).max() > 0  # the loop moves: the agreement is not of zeros
 
 
 def _argument(ex):
     return "y" if ex.measures_outputs else "x"
 
 
-@pytest.mark.parametrize("ex", _cases("dimension"))
-def test_wrong_length_state_raises_dimension_error(ex):
+@pytest.mark.parametrize("ex", _cases("bad_state"))
+def test_bad_state_raises(ex):
+    """A wrong-length state is a DimensionError, a NaN or infinite one an InvalidParameterError, each naming
+    the argument, along solve and __call__; the controller then works as a new one."""
     ctrl = ex.make()
+    name = rf"\b{_argument(ex)}\b"
     first = ex.first()
-    for bad in (np.zeros(first.size + 1), np.zeros((first.size, 2))):
-        with pytest.raises(DimensionError, match=rf"\b{_argument(ex)}\b"):
+    for bad in (np.zeros(first.size + 1), np.zeros(max(first.size - 1, 0)), np.zeros((first.size, 2))):
+        with pytest.raises(DimensionError, match=name):
             ctrl.solve(bad, **ex.ref)
-        with pytest.raises(DimensionError, match=rf"\b{_argument(ex)}\b"):
+        with pytest.raises(DimensionError, match=name):
             ctrl(bad, **ex.ref)
-    _ok(ctrl.solve(first, **ex.ref))  # and the controller still works
-
-
-@pytest.mark.parametrize("ex", _cases("nonfinite"))
-def test_nonfinite_state_raises(ex):
-    ctrl = ex.make()
     for value in (np.nan, np.inf, -np.inf):
-        bad = ex.first()
+        bad = first.copy()
         bad[-1] = value
-        with pytest.raises(InvalidParameterError, match=rf"\b{_argument(ex)}\b"):
+        with pytest.raises(InvalidParameterError, match=name):
             ctrl.solve(bad, **ex.ref)
-        with pytest.raises(InvalidParameterError, match=rf"\b{_argument(ex)}\b"):
+        with pytest.raises(InvalidParameterError, match=name):
             ctrl(bad, **ex.ref)
-    _ok(ctrl.solve(ex.first(), **ex.ref))  # and the controller still works
+    np.testing.assert_allclose(_solves(ex, ctrl), _reference(ex), rtol=0, atol=ex.tolerance)
 
 
 def _raising(ex):
@@ -334,11 +346,11 @@ def test_fallback_after_a_successful_solve(ex):
 @pytest.mark.parametrize("ex", _cases("reset"))
 def test_reset_forgets_the_loop(ex):
     ctrl = ex.make()
-    moves = _solves(ex, ctrl)[1]  # leaves a plan, estimates, learned parameters, warm starts
+    moves = _solves(ex, ctrl)  # leaves a plan, estimates, learned parameters, warm starts
     ctrl.reset()
     # the loop again, as a new controller runs it (warm starts kept by reset() only speed the solver up)
-    np.testing.assert_allclose(_solves(ex, ctrl)[1], moves, rtol=0, atol=ex.tolerance)
-    np.testing.assert_allclose(_solves(ex, ex.make())[1], moves, rtol=0, atol=ex.tolerance)
+    np.testing.assert_allclose(_solves(ex, ctrl), moves, rtol=0, atol=ex.tolerance)
+    np.testing.assert_allclose(moves, _reference(ex), rtol=0, atol=ex.tolerance)
 
 
 @pytest.mark.parametrize("ex", _cases("simulate"))
@@ -350,7 +362,7 @@ def test_simulate(ex):
     assert all(np.all(np.isfinite(a)) for a in (res.x, res.u, res.y))
     assert all(s is rc.Status.OPTIMAL for s in res.status), res.status
     # the simulated loop is the loop of solve calls
-    np.testing.assert_allclose(res.u[:3], _solves(ex, ex.make())[1], rtol=0, atol=ex.tolerance)
+    np.testing.assert_allclose(res.u[:3], _reference(ex), rtol=0, atol=ex.tolerance)
 
 
 @pytest.mark.parametrize("ex", _cases("monte_carlo"))
@@ -361,8 +373,8 @@ def test_monte_carlo(ex):
     assert np.all(mc.completed == 3) and np.all(mc.status == 0)
     assert all(np.all(np.isfinite(a)) for a in (mc.x, mc.u, mc.x_final, mc.cost))
     # monte_carlo never mutates the controller it is given: its loop is a new controller's
-    reference = _solves(ex, ex.make())[1]
-    np.testing.assert_allclose(_solves(ex, ctrl)[1], reference, rtol=0, atol=ex.tolerance)
+    reference = _reference(ex)
+    np.testing.assert_allclose(_solves(ex, ctrl), reference, rtol=0, atol=ex.tolerance)
     if ex.disturbance is None:  # both runs start from x0 with fresh controller state and w = 0: that loop
         np.testing.assert_allclose(mc.u[0], reference, rtol=0, atol=ex.tolerance)
         np.testing.assert_allclose(mc.u[1], reference, rtol=0, atol=ex.tolerance)
