@@ -289,6 +289,8 @@ def _example(name, cls, make, plant=_DI, x0=_X0, ref=_R0, infeasible=INFEASIBLE,
 
 EXAMPLES = [
     _example("LinearMPC", rc.LinearMPC, linear_mpc),
+    # the sparse formulation on OSQP: an iterative solver with a warm start that reset() keeps
+    _example("LinearMPC-sparse-osqp", rc.LinearMPC, lambda **kw: linear_mpc(formulation="sparse", solver="osqp", **kw)),
     _example("LPMPC", rc.LPMPC, lambda **kw: rc.LPMPC(_DI, 5, norm="inf", weights=rc.Weights(y=1.0, du=0.1),
                                                       constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0)),
                                                       **kw)),

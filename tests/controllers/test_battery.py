@@ -28,7 +28,7 @@ from controllers.examples import (CONSISTENT_SUCCESSORS_FEASIBLE, EXAMPLES, FIRS
 
 import recede as rc
 from recede._controller import Controller
-from recede.errors import DimensionError, InfeasibleError, InvalidParameterError, SolverError
+from recede.errors import DimensionError, InfeasibleError, InvalidParameterError, SolverError, UnknownParameterError
 
 _NOT_ON_BASE = "not yet on the Controller base"
 
@@ -46,6 +46,16 @@ XFAIL: dict[tuple[str, str], str] = {
     # replace: AttributeError, no replace()
     ("CompiledMPC", "replace"): _NOT_ON_BASE,
     ("CompiledExplicitMPC", "replace"): _NOT_ON_BASE,
+    # guards: attributes can be deleted (a __setattr__ guard without __delattr__): IntegralMPC and CompiledMPC
+    # lose _memory, NonlinearMPC and HybridMPC horizon, DCTubeMPC horizon and nu; SampledController has no guard
+    # at all, and takes unknown keywords of solve and __call__ as a TypeError
+    ("IntegralMPC", "guards"): _NOT_ON_BASE,
+    ("NonlinearMPC", "guards"): _NOT_ON_BASE,
+    ("DCTubeMPC", "guards"): _NOT_ON_BASE,
+    ("HybridMPC", "guards"): _NOT_ON_BASE,
+    ("SampledController-MRAC", "guards"): _NOT_ON_BASE,
+    ("SampledController-L1", "guards"): _NOT_ON_BASE,
+    ("CompiledMPC", "guards"): _NOT_ON_BASE,
     # fallback: the moves are right; AttributeError, no on_failure attribute (the policy is the source's)
     ("ScaledMPC", "fallback_first"): _NOT_ON_BASE,
     ("ScaledMPC", "fallback_plan"): _NOT_ON_BASE,
@@ -76,7 +86,7 @@ XFAIL: dict[tuple[str, str], str] = {
     ("CompiledExplicitMPC", "monte_carlo"): _NOT_ON_BASE,
 }
 
-CHECKS = ("pickle", "replace", "repr", "solve_call", "bad_state", "raise_policy", "fallback_first",
+CHECKS = ("pickle", "replace", "repr", "guards", "solve_call", "bad_state", "raise_policy", "fallback_first",
           "fallback_plan", "reset", "simulate", "monte_carlo")
 NAMESPACES = ("recede", "recede.mpc", "recede.sim", "recede.codegen", "recede.control", "recede.examples")
 
@@ -248,6 +258,23 @@ def test_solve_equals_call(ex):
     moves = _calls(ex, ex.make())
     np.testing.assert_allclose(moves, _reference(ex), rtol=0, atol=ex.tolerance)  # a new controller's solves
     assert np.abs(moves).max() > 0  # the loop moves: the agreement is not of zeros
+
+
+@pytest.mark.parametrize("ex", _cases("guards"))
+def test_immutable_and_strict_keywords(ex):
+    """The base's guards: no attribute can be set or deleted, and an unknown keyword of solve or __call__ is an
+    UnknownParameterError that suggests the right name."""
+    ctrl = ex.make()
+    for name in ("horizon", "nx", "brand_new_attribute"):
+        with pytest.raises(AttributeError):
+            setattr(ctrl, name, 3)
+    for name in ("horizon", "nu", "_memory"):
+        with pytest.raises(AttributeError):
+            delattr(ctrl, name)
+    for method in (ctrl.solve, ctrl):
+        with pytest.raises(UnknownParameterError, match="'rr'"):
+            method(ex.first(), rr=[0.0], **ex.ref)
+    np.testing.assert_allclose(_solves(ex, ctrl), _reference(ex), rtol=0, atol=ex.tolerance)  # still as new
 
 
 def _argument(ex):
