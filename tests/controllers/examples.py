@@ -138,8 +138,8 @@ class Example:
     feedback gains are not public, such as a disturbance-feedback policy: the move is checked finite and
     the same along ``solve`` and ``__call__``, not against a value); ``fallback_holds``: without an
     earlier plan the fallback holds ``u_prev`` within the input bounds (the base's), or, when False, there
-    is none and the failure stands (the robust family's). ``tolerance``: how closely two runs of the same problems by the
-    same solver agree. ``disturbance``: the set ``monte_carlo`` draws w from (None: w = 0).
+    is none and the failure stands (the robust family's). ``tolerance``: how closely two runs of the same
+    problems by the same solver agree. ``disturbance``: the set ``monte_carlo`` draws w from (None: w = 0).
     ``not_applicable`` maps a check of ``test_battery.py`` to one of the reasons below that it cannot
     apply; the battery then checks that the reason holds.
     """
@@ -290,7 +290,8 @@ def _example(name, cls, make, plant=_DI, x0=_X0, ref=_R0, infeasible=INFEASIBLE,
 EXAMPLES = [
     _example("LinearMPC", rc.LinearMPC, linear_mpc),
     # the sparse formulation on OSQP: an iterative solver with a warm start that reset() keeps
-    _example("LinearMPC-sparse-osqp", rc.LinearMPC, lambda **kw: linear_mpc(formulation="sparse", solver="osqp", **kw)),
+    _example("LinearMPC-sparse-osqp", rc.LinearMPC,
+             lambda **kw: linear_mpc(formulation="sparse", solver="osqp", **kw)),
     _example("LPMPC", rc.LPMPC, lambda **kw: rc.LPMPC(_DI, 5, norm="inf", weights=rc.Weights(y=1.0, du=0.1),
                                                       constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0)),
                                                       **kw)),
