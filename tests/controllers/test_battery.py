@@ -372,12 +372,23 @@ def test_fallback_after_a_successful_solve(ex):
 
 @pytest.mark.parametrize("ex", _cases("reset"))
 def test_reset_forgets_the_loop(ex):
-    ctrl = ex.make()
+    """After reset() the controller runs as a new one: the same loop, and a failure finds no earlier plan."""
+    plan_shows = ex.policy and "fallback_first" not in ex.not_applicable  # the memory shows in a failure
+    ctrl = ex.make(on_failure="fallback") if plan_shows else ex.make()
     moves = _solves(ex, ctrl)  # leaves a plan, estimates, learned parameters, warm starts
+    np.testing.assert_allclose(moves, _reference(ex), rtol=0, atol=ex.tolerance)
+    if plan_shows:
+        ctrl.reset()
+        u_prev = np.full(ex.plant.nu, 0.1)
+        sol = ctrl.solve(ex.infeasible, u_prev=u_prev, **ex.ref)  # as in test_fallback_without_an_earlier_plan
+        if ex.fallback_holds:
+            assert sol.status is rc.Status.FALLBACK, sol
+            np.testing.assert_allclose(sol.u, u_prev, rtol=0, atol=1e-12)
+        else:
+            assert _failed(sol.status), sol
     ctrl.reset()
     # the loop again, as a new controller runs it (warm starts kept by reset() only speed the solver up)
     np.testing.assert_allclose(_solves(ex, ctrl), moves, rtol=0, atol=ex.tolerance)
-    np.testing.assert_allclose(moves, _reference(ex), rtol=0, atol=ex.tolerance)
 
 
 @pytest.mark.parametrize("ex", _cases("simulate"))
