@@ -117,7 +117,7 @@ def _summary(metrics: Mapping[str, Mapping[str, Any]], result: SimulationResult,
         rows.append(_row(f"worst {kind} constraint violation", [_number(v) for v in values],
                          ["bad" if v else "good" for v in values]))
     rows.append(_row("closed-loop cost (controller's weights)",
-                     [_number(m["cost"]["total"]) for m in metrics.values()]))
+                     ["n/a" if m["cost"] is None else _number(m["cost"]["total"]) for m in metrics.values()]))
     statuses = []
     for m in metrics.values():
         counts = [f"{count} {name}" for name, count in m["status"].items() if count]
@@ -275,7 +275,8 @@ def render_report(spec: Spec, spec_text: str, results: Mapping[str, SimulationRe
         "<p class='note'>Errors are y − r at the samples; the steady-state window is the last "
         "20 % of the run. Violations are the largest excess over a controller bound (inputs as "
         "commanded, outputs and states as simulated); 0 means satisfied. The closed-loop cost "
-        "sums each controller's own stage cost along the run.</p>",
+        "sums each controller's own stage cost along the run (in its own norm for an LP controller); "
+        "n/a where the controller's cost is not a stage cost on x, u and y.</p>",
     ]
     if len(results) > 1:
         bands = _tightest(results.values())

@@ -1,9 +1,11 @@
 """The hard constraints a Monte Carlo run is checked against, as normalised rows ``G z <= g``.
 
-A controller may expose ``constraint_sets``: a mapping ``{"x", "u", "y", "du"} -> set`` of its ORIGINAL
-(untightened) constraint sets (the robust controllers do). Otherwise the rows come from
-``controller.bounds`` (``{"u", "du", "y", "x"} -> (lo, hi)``, infinite where absent): one row per finite
-bound. Every row is scaled to a unit normal, so a violation magnitude is the Euclidean distance of the
+The rows come from the controller's ``constraint_specs()`` (the protocol): every hard, soft or chance
+constraint on ``x``, ``u``, ``du`` or ``y``, a bound as one row per finite side (upper then lower, channel
+by channel), a set as its rows; a tightened set is the design's own margin and is not checked (the robust
+controllers report the constraints as given as hard ones). A foreign controller without the protocol may
+expose ``constraint_sets`` (a mapping ``{"x", "u", "y", "du"} -> set``) or ``bounds``
+(``{"u", "du", "y", "x"} -> (lo, hi)``). Every row is scaled to a unit normal, so a violation magnitude is the Euclidean distance of the
 sample outside the row's half-space (for a bound, simply the excess over it).
 
 What is checked (as in :func:`recede.simulate`'s metrics): ``x`` and ``y`` on samples 1..T of the
@@ -26,7 +28,10 @@ from ..errors import DimensionError, InvalidParameterError
 from ..sets import Polytope, Zonotope
 from ._metrics import VIOLATION_TOLERANCE
 
-__all__ = ["ConstraintRows", "constraint_rows", "KINDS"]
+#: The kinds of constraint a closed loop is judged against (a tightened set is the design's own margin).
+JUDGED = ("hard", "soft", "chance")
+
+__all__ = ["ConstraintRows", "constraint_rows", "KINDS", "JUDGED"]
 
 FloatArray = NDArray[np.float64]
 
@@ -127,6 +132,9 @@ def constraint_rows(controller: Any, sizes: Mapping[str, int], names: Mapping[st
                     owner: str) -> dict[str, ConstraintRows]:
     """The rows to check, per kind (kinds without rows are left out)."""
     result: dict[str, ConstraintRows] = {}
+    read = getattr(controller, "constraint_specs", None)
+    if callable(read):
+        return _from_specs(read(), sizes, names)
     sets = getattr(controller, "constraint_sets", None)
     if sets is not None:
         if not isinstance(sets, Mapping):
@@ -173,4 +181,36 @@ def constraint_rows(controller: Any, sizes: Mapping[str, int], names: Mapping[st
         rows = _rows(kind, G[order], g[order], names["u" if kind == "du" else kind], "bounds")
         if rows.n_rows:
             result[kind] = rows
+    return result
+
+
+def _bound_rows(lo: FloatArray, hi: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``G z <= g`` of ``lo <= z <= hi``, channel by channel: the upper bound, then the lower one."""
+    size = lo.shape[0]
+    eye = np.eye(size)
+    order = np.ravel(np.column_stack([np.arange(size), size + np.arange(size)]))
+    return np.vstack([eye, -eye])[order], np.concatenate([hi, -lo])[order]
+
+
+def _from_specs(specs: Sequence[Any], sizes: Mapping[str, int], names: Mapping[str, Sequence[str]]
+                ) -> dict[str, ConstraintRows]:
+    """The rows of the hard, soft and chance constraints of ``specs`` (ConstraintSpec), per kind."""
+    result: dict[str, ConstraintRows] = {}
+    for kind in KINDS:
+        size = sizes["u" if kind == "du" else kind]
+        blocks: list[tuple[FloatArray, FloatArray]] = []
+        for spec in specs:
+            if spec.signal != kind or spec.kind not in JUDGED:
+                continue
+            S = spec.set.to_polytope() if isinstance(spec.set, Zonotope) else spec.set
+            if isinstance(S, Polytope) and S.dim == size:
+                blocks.append((np.asarray(S.A, dtype=np.float64), np.asarray(S.b, dtype=np.float64)))
+            elif S is None and spec.lo is not None and np.size(spec.lo) == size:
+                blocks.append(_bound_rows(np.asarray(spec.lo, dtype=np.float64).reshape(size),
+                                          np.asarray(spec.hi, dtype=np.float64).reshape(size)))
+        if blocks:
+            rows = _rows(kind, np.vstack([G for G, _ in blocks]), np.concatenate([g for _, g in blocks]),
+                         names["u" if kind == "du" else kind], "constraint_specs")
+            if rows.n_rows:
+                result[kind] = rows
     return result

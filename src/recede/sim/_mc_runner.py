@@ -2,7 +2,7 @@
 
 Everything a worker needs travels in one picklable ``Task``. ``run_chunk(task, start, stop)`` builds a
 fresh controller with ``replace()`` once, then runs ``start..stop-1``, resetting the controller's
-per-loop state between runs (see ``StateReset``), and returns plain arrays. Run ``i`` depends only on
+per-loop state between runs with its ``reset()``, and returns plain arrays. Run ``i`` depends only on
 the task and ``i`` (its random stream is the ``i``-th child of the batch's SeedSequence) and on the
 solver's warm start left by the previous run of the same chunk; chunk boundaries depend only on
 ``runs`` and ``chunk_size``, so every executor computes the same numbers.
@@ -10,7 +10,6 @@ solver's warm start left by the previous run of the same chunk; chunk boundaries
 
 from __future__ import annotations
 
-import copy
 import io
 import pickle
 import time
@@ -22,14 +21,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InfeasibleError, InvalidParameterError, SolverError
-from ..mpc import LPMPC, LinearMPC, OffsetFreeMPC
 from .._controller import rebuild as rebuild_controller
 from ..qp import Status
 from ._constraint_rows import ConstraintRows
 from ._sampling import SetSampler
 
-__all__ = ["Task", "Checks", "stacked_samples", "run_chunk", "run_payload", "dumps", "StateReset", "Portable",
-           "state_paths", "OK", "FALLBACK", "FAILED", "NOT_RUN", "STATUS_NAMES"]
+__all__ = ["Task", "Checks", "stacked_samples", "run_chunk", "run_payload", "dumps", "Portable", "resets_in_place",
+           "OK", "FALLBACK", "FAILED", "NOT_RUN", "STATUS_NAMES"]
 
 FloatArray = NDArray[np.float64]
 
@@ -37,14 +35,10 @@ FloatArray = NDArray[np.float64]
 OK, FALLBACK, FAILED, NOT_RUN = 0, 1, 2, 3
 STATUS_NAMES = ("ok", "fallback", "failed", "not_run")
 
-# Where the per-loop (mutable) state of the controllers we know lives. A controller class may declare
-# its own with a class attribute ``_loop_state = ("_memory", "inner._memory", ...)``; any other
-# controller is rebuilt with replace() before every run.
-_KNOWN_STATE: dict[type, tuple[str, ...]] = {
-    LinearMPC: ("_memory",),
-    LPMPC: ("_memory",),
-    OffsetFreeMPC: ("_estimate", "mpc._memory"),
-}
+def resets_in_place(controller: Any) -> bool:
+    """Whether the controller forgets its per-loop state itself: the protocol's ``reset()`` (every recede
+    controller), which Monte Carlo calls between the runs of a chunk instead of rebuilding it."""
+    return callable(getattr(controller, "reset", None))
 
 
 class Portable:
@@ -120,57 +114,12 @@ def run_payload(token: str, payload: bytes, start: int, stop: int) -> dict[str, 
     return run_chunk(task, start, stop)
 
 
-def state_paths(controller: Any) -> tuple[str, ...] | None:
-    """Dotted paths of the controller's per-loop state objects, or None if unknown."""
-    declared = getattr(type(controller), "_loop_state", None)
-    if isinstance(declared, tuple) and all(isinstance(p, str) for p in declared):
-        return declared
-    return _KNOWN_STATE.get(type(controller))
-
-
-def _resolve(root: Any, path: str) -> Any:
-    obj = root
-    for part in path.split("."):
-        obj = getattr(obj, part)
-    return obj
-
-
 def _slot_names(obj: Any) -> list[str]:
     names: list[str] = []
     for cls in type(obj).__mro__:
         slots = cls.__dict__.get("__slots__", ())
         names.extend([slots] if isinstance(slots, str) else slots)
     return [n for n in names if n not in ("__dict__", "__weakref__")]
-
-
-class StateReset:
-    """Restores a fresh controller's per-loop state objects in place (cheaper than ``replace()``).
-
-    Taken on a controller that has not solved yet; ``restore()`` copies every attribute of each
-    state object back from that snapshot. The solver's own workspace (DAQP's working set) is not
-    reset: it only warm-starts the next solve.
-    """
-
-    __slots__ = ("_pairs",)
-
-    def __init__(self, controller: Any, paths: tuple[str, ...]) -> None:
-        pairs = []
-        for path in paths:
-            live = _resolve(controller, path)
-            pairs.append((live, copy.deepcopy(live)))
-        self._pairs = pairs
-
-    def restore(self) -> None:
-        for live, pristine in self._pairs:
-            if hasattr(pristine, "__dict__"):
-                live.__dict__.update(copy.deepcopy(pristine.__dict__))
-            for name in _slot_names(pristine):
-                if hasattr(pristine, name):
-                    value = getattr(pristine, name)
-                    setattr(live, name, value if value is None or isinstance(value, (int, float, str))
-                            else copy.deepcopy(value))
-                elif hasattr(live, name):
-                    delattr(live, name)
 
 
 @dataclass(eq=False)
@@ -227,13 +176,16 @@ class Checks:
 
     ``G z <= g`` holds every checked row (``slices[kind]`` picks a kind's rows); the closed-loop cost is
     ``sum_t (z_t - o_t)' Q (z_t - o_t)`` with ``Q = blkdiag(Qx, Ru, Rdu, Qy)`` (weights that do not fit
-    the plant left out, as in ``closed_loop_cost``) and ``o_t = [0, u_ref, 0, r_{t+1}]``.
+    the plant left out, as in ``closed_loop_cost``) and ``o_t = [0, u_ref, 0, r_{t+1}]``; for ``kind``
+    "1-norm" / "inf-norm" the sum over the terms of ``||W (z_t - o_t)||`` in that norm, and NaN when the
+    controller's cost is of none of these forms (``cost_kind`` None).
     """
 
-    __slots__ = ("G", "g", "tolerance", "slices", "Q", "offset")
+    __slots__ = ("G", "g", "tolerance", "slices", "Q", "offset", "kind", "terms")
 
     def __init__(self, rows: Mapping[str, ConstraintRows], weights: Mapping[str, FloatArray],
-                 u_ref: FloatArray | None, r_table: FloatArray, nx: int, nu: int, ny: int) -> None:
+                 u_ref: FloatArray | None, r_table: FloatArray, nx: int, nu: int, ny: int,
+                 cost_kind: str | None = "quadratic") -> None:
         columns = {"x": slice(0, nx), "u": slice(nx, nx + nu), "du": slice(nx + nu, nx + 2 * nu),
                    "y": slice(nx + 2 * nu, nx + 2 * nu + ny)}
         nz = nx + 2 * nu + ny
@@ -251,11 +203,15 @@ class Checks:
         self.tolerance = np.concatenate(tolerances) if tolerances else np.zeros(0)
         self.slices = slices
         Q = np.zeros((nz, nz))
-        for kind, key, size in (("x", "Qx", nx), ("u", "Ru", nu), ("du", "Rdu", nu), ("y", "Qy", ny)):
+        self.terms: list[tuple[slice, FloatArray]] = []  # (columns, W) of each norm term
+        for signal, key, size in (("x", "Qx", nx), ("u", "Ru", nu), ("du", "Rdu", nu), ("y", "Qy", ny)):
             W = weights.get(key)
             if W is not None and W.shape == (size, size):
-                Q[columns[kind], columns[kind]] = W
+                Q[columns[signal], columns[signal]] = W
+            if W is not None and W.size and W.shape[1] == size:
+                self.terms.append((columns[signal], W))
         self.Q = Q
+        self.kind = cost_kind
         steps = r_table.shape[0] - 1
         offset = np.zeros((steps, nz))
         if u_ref is not None:
@@ -273,8 +229,7 @@ def run_chunk(task: Task, start: int, stop: int) -> dict[str, Any]:
     cpu_start = time.process_time()
     template = _unwrap(task.controller)
     ctrl = template.replace()
-    paths = state_paths(ctrl) if task.reset == "auto" else None
-    reset = StateReset(ctrl, paths) if paths is not None else None
+    in_place = task.reset == "auto" and resets_in_place(ctrl)
     n, steps = stop - start, task.steps
     nx, nu = task.A.shape[0], task.B.shape[1]
     status = np.full((n, steps), NOT_RUN, dtype=np.int8)
@@ -286,8 +241,8 @@ def run_chunk(task: Task, start: int, stop: int) -> dict[str, Any]:
     V = None if task.v_sampler is None else np.zeros((n, steps, task.n_meas))
     for j, run in enumerate(range(start, stop)):
         if j:
-            if reset is not None:
-                reset.restore()
+            if in_place:
+                ctrl.reset()
             else:
                 ctrl = template.replace()
         rng = np.random.Generator(np.random.PCG64(task.seed_sequence(run)))
@@ -414,7 +369,15 @@ def _summarise(task: Task, X: FloatArray, U: FloatArray, completed: NDArray[np.i
     worst = np.max(np.where(bad, excess, 0.0), axis=1, initial=0.0)
     D = Z - checks.offset
     D[~valid] = 0.0
-    cost = np.einsum("ntk,ntk->n", D @ checks.Q, D)
+    if checks.kind == "quadratic":
+        cost = np.einsum("ntk,ntk->n", D @ checks.Q, D)
+    elif checks.kind is None:
+        cost = np.full(D.shape[0], np.nan)
+    else:
+        cost = np.zeros(D.shape[0])
+        for columns, W in checks.terms:
+            E = np.abs(D[..., columns] @ W.T)
+            cost += E.sum(axis=(1, 2)) if checks.kind == "1-norm" else E.max(axis=2, initial=0.0).sum(axis=1)
     return {
         "violation_count": {k: np.ascontiguousarray(count[:, sl]) for k, sl in checks.slices.items()},
         "violation_max": {k: np.ascontiguousarray(worst[:, sl]) for k, sl in checks.slices.items()},

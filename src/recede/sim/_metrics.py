@@ -68,6 +68,20 @@ def _quadratic(z: FloatArray, W: FloatArray | None) -> float:
     return float(np.einsum("ti,ij,tj->", z, W, z))
 
 
+def _one_norm(z: FloatArray, W: FloatArray | None) -> float:
+    """Sum over rows of ||W z_t||_1 (0 when W is absent or does not fit)."""
+    if W is None or W.size == 0 or W.shape[1] != z.shape[1]:
+        return 0.0
+    return float(np.abs(z @ W.T).sum())
+
+
+def _inf_norm(z: FloatArray, W: FloatArray | None) -> float:
+    """Sum over rows of ||W z_t||_inf (0 when W is absent or does not fit)."""
+    if W is None or W.size == 0 or W.shape[1] != z.shape[1]:
+        return 0.0
+    return float(np.abs(z @ W.T).max(axis=1, initial=0.0).sum())
+
+
 def closed_loop_cost(
     x: FloatArray,
     u: FloatArray,
@@ -76,20 +90,23 @@ def closed_loop_cost(
     u0: FloatArray,
     weights: Mapping[str, FloatArray],
     u_ref: FloatArray | None = None,
+    kind: str = "quadratic",
 ) -> dict[str, float]:
     """DESIGN.md's stage cost summed along the closed loop, with each term's share.
 
     ``sum_{t=0..T-1} (y_{t+1} - r_{t+1})' Qy (.) + x_{t+1}' Qx x_{t+1}
-    + (u_t - u_ref)' Ru (.) + du_t' Rdu du_t`` with ``du_t = u_t - u_{t-1}``, ``u_{-1} = u0``.
-    A weight whose size does not match the plant (a controller on an augmented model) is skipped.
+    + (u_t - u_ref)' Ru (.) + du_t' Rdu du_t`` with ``du_t = u_t - u_{t-1}``, ``u_{-1} = u0``; for
+    ``kind`` ``"1-norm"`` / ``"inf-norm"`` each term is ``||W e_t||_1`` / ``||W e_t||_inf`` instead (the LP
+    form). A weight whose size does not match the plant (a controller on an augmented model) is skipped.
     """
+    term = {"quadratic": _quadratic, "1-norm": _one_norm, "inf-norm": _inf_norm}[kind]
     du = np.diff(np.vstack([u0, u]), axis=0)
     offset = u if u_ref is None else u - u_ref
     terms = {
-        "y": _quadratic(y[1:] - r[1:], weights.get("Qy")),
-        "x": _quadratic(x[1:], weights.get("Qx")),
-        "u": _quadratic(offset, weights.get("Ru")),
-        "du": _quadratic(du, weights.get("Rdu")),
+        "y": term(y[1:] - r[1:], weights.get("Qy")),
+        "x": term(x[1:], weights.get("Qx")),
+        "u": term(offset, weights.get("Ru")),
+        "du": term(du, weights.get("Rdu")),
     }
     return {"total": float(sum(terms.values())), **terms}
 

@@ -19,10 +19,10 @@ from .._validate import as_choice, as_int, as_matrix, as_vector, checked_keyword
 from ..errors import DimensionError, InvalidParameterError
 from ..systems import LinearSystem
 from ._constraint_rows import constraint_rows
-from ._mc_runner import Checks, Portable, Task, dumps, run_chunk, run_payload, state_paths
+from ._mc_runner import Checks, Portable, Task, dumps, resets_in_place, run_chunk, run_payload
 from ._monte_carlo_result import MonteCarloResult
 from ._sampling import MODES, SetSampler
-from ._simulate import _controller_weights, _dimension, _signal_table
+from ._simulate import _dimension, _signal_table, controller_cost
 
 __all__ = ["monte_carlo"]
 
@@ -275,11 +275,10 @@ def monte_carlo(
         Runs per chunk (default ``ceil(runs / 32)`` clipped to 10..250). Each chunk builds its
         controller once. Results depend only on it, not on the executor.
     reset : {"auto", "replace"}, default "auto"
-        Fresh state per run: ``"auto"`` rebuilds the controller once per chunk and restores its
-        per-loop state (the last plan, an observer estimate) in place between runs, for the
-        controllers whose state is known (LinearMPC, LPMPC, OffsetFreeMPC, or a class declaring
-        ``_loop_state``), else rebuilds it with ``replace()`` for every run; ``"replace"`` always
-        rebuilds. With ``"auto"`` the solver's warm start (DAQP's working set) carries over between
+        Fresh state per run: ``"auto"`` rebuilds the controller once per chunk and calls its
+        ``reset()`` between runs (every recede controller has one: it forgets the last plan, an
+        observer estimate, a learned model), else rebuilds it with ``replace()`` for every run;
+        ``"replace"`` always rebuilds. With ``"auto"`` the solver's warm start (DAQP's working set) carries over between
         the runs of a chunk, which can move results at round-off level when ``chunk_size`` changes.
     progress : bool or callable, default False
         Show a progress bar (tqdm if installed, else a line on stderr), or call ``progress(done,
@@ -354,14 +353,15 @@ def monte_carlo(
         if len(names.get(key, ())) != size:
             names[key] = tuple(f"{key}{i + 1}" for i in range(size))
     rows = constraint_rows(controller, {"x": nx, "u": nu, "y": ny}, names, _OWNER)
-    weights = _controller_weights(controller, nu)
+    cost_kind, weights = controller_cost(controller, nu)
     root = _seed(seed)
     task = Task(
         controller=Portable(controller), A=np.array(plant.A) if linear else np.zeros((nx, nx)),
         B=np.array(plant.B) if linear else np.zeros((nx, nu)), C=np.array(plant.C) if linear else np.zeros((ny, nx)),
         x0s=x0_table, steps=steps, runs=runs, modes=modes, w_sampler=w_sampler, v_sampler=v_sampler,
         r_table=r_table, has_r=r is not None, u0=u_start, entropy=root.entropy, spawn_key=tuple(root.spawn_key),
-        pool_size=root.pool_size, keep=kept, checks=Checks(rows, weights, weights.get("u_ref"), r_table, nx, nu, ny),
+        pool_size=root.pool_size, keep=kept, checks=Checks(rows, weights, weights.get("u_ref"), r_table, nx, nu, ny,
+                                                              cost_kind),
         reset=reset, use_solve=getattr(controller, "on_failure", "raise") != "raise", measures=measures,
         n_meas=n_meas, plant=None if linear else plant,
     )
@@ -374,7 +374,7 @@ def monte_carlo(
     elapsed = time.perf_counter() - start
     merged = _merge(outputs, kept)
     X = merged.get("x")
-    fresh = "state" if reset == "auto" and state_paths(controller) is not None else "replace"
+    fresh = "state" if reset == "auto" and resets_in_place(controller) else "replace"
     run_index = np.arange(runs)
     return MonteCarloResult(
         runs=runs, steps=steps, dt=dt, modes=modes,

@@ -102,7 +102,7 @@ class SimulationResult:
     # __slots__ written out: dataclass(slots=True) with frozen=True raises TypeError instead of
     # AttributeError for an unknown attribute on Python 3.11.
     __slots__ = ("t", "x", "u", "u_commanded", "y", "r", "v", "status", "solve_time", "iterations",
-                 "cost", "slack", "bounds", "names", "weights", "u0", "actuator_limits", "dt")
+                 "cost", "slack", "bounds", "names", "weights", "cost_kind", "u0", "actuator_limits", "dt")
 
     t: FloatArray
     x: FloatArray
@@ -119,6 +119,7 @@ class SimulationResult:
     bounds: Mapping[str, Bounds]
     names: Mapping[str, tuple[str, ...]]
     weights: Mapping[str, FloatArray]
+    cost_kind: str | None
     u0: FloatArray
     actuator_limits: Bounds | None
     dt: float
@@ -154,7 +155,8 @@ class SimulationResult:
             ``steady_state_max_abs`` (over the last 20 % of the samples), ``final`` (signed
             error at the end) and ``weighted`` (whether ``Qy`` weighs it);
             ``cost``: the closed-loop sum of DESIGN.md's stage cost with the controller's own
-            weights (``total`` and the ``y``, ``x``, ``u``, ``du`` terms);
+            weights and norm (``total`` and the ``y``, ``x``, ``u``, ``du`` terms), None when the
+            controller's cost is not of those forms (``cost_kind`` None);
             ``violation``: worst excess over each bound kind ``u``, ``du``, ``y``, ``x``
             (0.0 when satisfied or unbounded, None if the bound does not fit the plant), and
             ``violation_by_channel``: the same per kind and channel name;
@@ -171,8 +173,8 @@ class SimulationResult:
             "dt": float(self.dt),
             "duration": float(self.steps * self.dt),
             "tracking": _metrics.tracking_errors(self.y, self.r, names["y"], self.weights.get("Qy")),
-            "cost": _metrics.closed_loop_cost(self.x, self.u, self.y, self.r, self.u0,
-                                              self.weights, u_ref),
+            "cost": None if self.cost_kind is None else _metrics.closed_loop_cost(
+                self.x, self.u, self.y, self.r, self.u0, self.weights, u_ref, self.cost_kind),
             "violation": _metrics.worst_violations(self.x, self.u_commanded, self.y, self.u0,
                                                    self.bounds),
             "violation_by_channel": _metrics.channel_violations(

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,8 +50,6 @@ class SampledController(Controller):
     """
 
     __slots__ = ("design", "substeps", "theta0", "_dt", "_nx")
-    # monte_carlo's StateReset still reads this (sim/_mc_runner.state_paths); drop when it calls reset()
-    _loop_state: ClassVar[tuple[str, ...]] = ("_memory",)
     design: Any
     substeps: int
     theta0: FloatArray | None

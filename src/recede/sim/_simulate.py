@@ -11,9 +11,10 @@ from numpy.typing import NDArray
 from .._validate import as_bounds, as_int, as_matrix, as_vector, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError, RecedeError, SolverError
 from ..qp import Status
+from ._constraint_rows import JUDGED
 from ._result import SimulationResult
 
-__all__ = ["simulate"]
+__all__ = ["simulate", "controller_cost", "controller_bounds"]
 
 FloatArray = NDArray[np.float64]
 _OWNER = "simulate"
@@ -110,19 +111,44 @@ def _dimension(controller: Any, attribute: str, plant_value: int, what: str) -> 
     return int(value)
 
 
-def _controller_weights(controller: Any, nu: int) -> dict[str, FloatArray]:
-    weights: dict[str, FloatArray] = {}
-    for key in _WEIGHT_NAMES:
-        value = getattr(controller, key, None)
-        if value is not None:
-            weights[key] = _frozen(np.array(value, dtype=np.float64, ndmin=2))
-    u_ref = getattr(controller, "u_ref", None)
+def controller_cost(controller: Any, nu: int) -> tuple[str | None, dict[str, FloatArray]]:
+    """``(kind, weights)`` of the cost the controller optimises, from its ``cost_terms()`` (the protocol):
+    kind ``"quadratic"``, ``"1-norm"``, ``"inf-norm"``, or None when its cost is of none of these forms (no
+    closed-loop cost is then computed); weights ``Qy``, ``Qx``, ``Ru``, ``Rdu`` as present and ``u_ref``.
+    A controller without ``cost_terms`` (a foreign object) may expose those weights as attributes."""
+    read = getattr(controller, "cost_terms", None)
+    if callable(read):
+        terms = read()
+        if terms is None:
+            return None, {}
+        kind, source, u_ref = terms.kind, terms.weights, terms.u_ref
+    else:
+        kind, source, u_ref = "quadratic", {k: getattr(controller, k, None) for k in _WEIGHT_NAMES}, \
+            getattr(controller, "u_ref", None)
+    weights = {key: _frozen(np.array(source[key], dtype=np.float64, ndmin=2))
+               for key in _WEIGHT_NAMES if source.get(key) is not None}
     if u_ref is not None and np.size(u_ref) == nu:
         weights["u_ref"] = _frozen(np.array(u_ref, dtype=np.float64).reshape(nu))
-    return weights
+    return kind, weights
 
 
-def _controller_bounds(controller: Any) -> dict[str, tuple[FloatArray, FloatArray]]:
+def controller_bounds(controller: Any, sizes: dict[str, int]) -> dict[str, tuple[FloatArray, FloatArray]]:
+    """Per signal (``u``, ``du``, ``y``, ``x``), the bounds a closed loop is judged against: from the hard,
+    soft and chance bounds of the controller's ``constraint_specs()`` (infinite for a signal without any
+    once the controller has some), else from a ``bounds`` mapping of a foreign object."""
+    read = getattr(controller, "constraint_specs", None)
+    if callable(read):
+        specs = [s for s in read() if s.kind in JUDGED and s.signal in sizes and s.lo is not None]
+        if not specs:
+            return {}
+        result = {}
+        for signal, n in sizes.items():
+            lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+            for spec in (s for s in specs if s.signal == signal and np.size(s.lo) == n):
+                lo = np.maximum(lo, np.asarray(spec.lo, dtype=np.float64).reshape(n))
+                hi = np.minimum(hi, np.asarray(spec.hi, dtype=np.float64).reshape(n))
+            result[signal] = (_frozen(lo), _frozen(hi))
+        return result
     raw = getattr(controller, "bounds", None)
     if not isinstance(raw, dict):
         return {}
@@ -132,6 +158,7 @@ def _controller_bounds(controller: Any) -> dict[str, tuple[FloatArray, FloatArra
         hi = _frozen(np.array(pair[1], dtype=np.float64).reshape(-1))
         result[str(key)] = (lo, hi)
     return result
+
 
 
 def _check_solution(solution: Any, t: int, dt: float) -> None:
@@ -312,6 +339,7 @@ def simulate(
         if len(names.get(key, ())) != size:
             names[key] = tuple(f"{key}{i + 1}" for i in range(size))
     iterations.flags.writeable = False
+    cost_kind, weights = controller_cost(controller, nu)
     return SimulationResult(
         t=_frozen(np.arange(steps + 1, dtype=np.float64) * dt),
         x=_frozen(x),
@@ -325,9 +353,10 @@ def simulate(
         iterations=iterations,
         cost=_frozen(cost),
         slack=_frozen(slack),
-        bounds=_controller_bounds(controller),
+        bounds=controller_bounds(controller, {"u": nu, "du": nu, "y": ny, "x": nx}),
         names=names,
-        weights=_controller_weights(controller, nu),
+        weights=weights,
+        cost_kind=cost_kind,
         u0=_frozen(first_input),
         actuator_limits=None if limits is None else (_frozen(limits[0]), _frozen(limits[1])),
         dt=dt,

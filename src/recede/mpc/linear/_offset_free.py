@@ -134,7 +134,6 @@ class OffsetFreeMPC(Controller):
     measures_outputs: ClassVar[bool] = True
     _parts: ClassVar[tuple[str, ...]] = ("mpc",)
     # read by sim._mc_runner (the per-loop state it restores between runs) until monte_carlo calls reset()
-    _loop_state: ClassVar[tuple[str, ...]] = ("_memory", "mpc._memory")
 
     def __init__(
         self,

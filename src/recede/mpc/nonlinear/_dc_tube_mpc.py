@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -228,8 +228,6 @@ class DCTubeMPC(Controller):
     __slots__ = ("model", "horizon", "K", "tube", "T", "disturbance", "parameter_set", "estimator", "x_ref", "u_ref",
                  "max_iterations", "tolerance", "max_rounds", "cut_tolerance", "solver", "_dt", "Qx", "Ru", "P",
                  "_data", "_bounds", "_polytopes", "_terminal", "_seed_inputs")
-    # monte_carlo's StateReset still reads this (sim/_mc_runner.state_paths); drop when it calls reset()
-    _loop_state: ClassVar[tuple[str, ...]] = ("_memory",)
     model: Any
     horizon: int
     K: FloatArray

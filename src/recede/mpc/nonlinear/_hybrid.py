@@ -150,8 +150,6 @@ class HybridMPC(Controller):
     __slots__ = ("model", "mld", "horizon", "norm", "solver", "warm_start", "problem", "_solver", "_f0", "_F", "_wl",
                  "_Sl", "_wu", "_Su", "_Sx", "_Tx", "_Yq", "_n_stage", "_nth", "_ny_r", "_resolved", "_weights",
                  "_n_dec", "_binary")
-    # monte_carlo's StateReset still reads this (sim/_mc_runner.state_paths); drop when it calls reset()
-    _loop_state: ClassVar[tuple[str, ...]] = ("_memory",)
     solution_type: ClassVar[type[Solution]] = HybridSolution
     model: Any
     mld: MLDSystem

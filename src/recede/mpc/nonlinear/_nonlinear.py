@@ -147,8 +147,6 @@ class NonlinearMPC(Controller):
     __slots__ = ("system", "horizon", "weights", "constraints", "mode", "hessian", "solver", "max_iter", "tol",
                  "regularization", "u_ref", "x_ref", "Qy", "Qx", "Ru", "Rdu", "P", "_resolved", "_tr", "_options",
                  "_keep", "n_nonlinear")
-    # monte_carlo's StateReset still reads this (sim/_mc_runner.state_paths); drop when it calls reset()
-    _loop_state: ClassVar[tuple[str, ...]] = ("_memory",)
     solution_type: ClassVar[type[Solution]] = NonlinearSolution
     system: NonlinearSystem
     horizon: int

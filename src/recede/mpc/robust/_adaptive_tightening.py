@@ -428,7 +428,6 @@ class AdaptiveTighteningMPC(Controller):
     """
 
     __slots__ = ("_core", "_learner", "terminal_set", "planned_input_set")
-    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
     _core: RobustCore
     _learner: Learner
     _memory: LearningMemory

@@ -70,7 +70,6 @@ class DisturbanceFeedbackMPC(Controller):
     """
 
     __slots__ = ("_core", "terminal_set", "_m_index", "_n_v")
-    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
     _core: RobustCore
     terminal_set: Polytope
     _m_index: dict[tuple[int, int], int]

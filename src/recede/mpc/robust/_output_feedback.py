@@ -123,7 +123,6 @@ class OutputFeedbackTubeMPC(Controller):
     """
 
     measures_outputs = True
-    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
 
     __slots__ = ("_core", "L", "x_hat0", "estimation_error_set", "control_error_set", "tightened_state_set",
                  "tightened_input_set", "terminal_set", "_noise", "_D_c")

@@ -111,7 +111,6 @@ class RobustMPC(Controller):
     """
 
     __slots__ = ("_core", "reachable_sets", "tightened_state_sets", "terminal_set", "terminal_law")
-    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
     _core: RobustCore
     reachable_sets: tuple[Any, ...]
     tightened_state_sets: tuple[Polytope, ...]
@@ -240,7 +239,6 @@ class ConstraintTighteningMPC(Controller):
 
     __slots__ = ("_core", "reachable_sets", "tightened_state_sets", "tightened_input_sets", "terminal_set",
                  "tightened_terminal_set")
-    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
     _core: RobustCore
     reachable_sets: tuple[Any, ...]
     tightened_state_sets: tuple[Polytope, ...]

@@ -74,7 +74,6 @@ class TubeMPC(Controller):
     """
 
     __slots__ = ("_core", "error_set", "tightened_state_set", "tightened_input_set", "terminal_set")
-    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
     _core: RobustCore
     error_set: Polytope | Zonotope
     tightened_state_set: Polytope

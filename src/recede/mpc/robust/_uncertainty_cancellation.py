@@ -107,7 +107,6 @@ class AdaptiveRobustMPC(Controller):
 
     __slots__ = ("_core", "_learner", "terminal_set", "planned_input_set", "B_pinv", "matched", "uncertainty",
                  "cost_model", "_scaled_parts", "_fixed_parts", "_rho0")
-    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
     _core: RobustCore
     _learner: Learner
     _memory: LearningMemory

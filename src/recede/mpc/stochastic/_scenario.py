@@ -137,7 +137,6 @@ class ScenarioMPC(Controller):
 
     __slots__ = ("_core", "risk", "confidence", "scenarios", "feedback", "achieved_confidence", "terminal_set",
                  "_law", "_rng", "_H", "_rows", "_A_F")
-    _loop_state = ("_memory",)  # what reset() covers (not the draws' rng), read by sim/_mc_runner.py
     _core: RobustCore
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     risk: float

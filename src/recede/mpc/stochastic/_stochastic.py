@@ -260,7 +260,6 @@ class StochasticMPC(Controller):
 
     __slots__ = ("_core", "_backend", "risk", "initialization", "method", "tightening", "tightened_state_set",
                  "tightened_input_set", "terminal_set", "_tau", "_ages", "_mean_error", "_powers", "_means")
-    _loop_state = ("_memory",)  # what reset() covers, read by sim/_mc_runner.py until it calls reset()
     _core: RobustCore
     _backend: QPBackend  # the core's backend, solved through this slot
     _memory: TrackMemory
