@@ -32,6 +32,7 @@ __all__ = [
     "reject_missing",
     "check_measured",
     "format_mode",
+    "as_factors",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -411,3 +412,15 @@ def format_mode(lam: complex) -> str:
     if abs(lam.imag) < 1e-12:
         return f"{lam.real:.4g}"
     return f"{lam.real:.4g}{lam.imag:+.4g}j"
+
+
+def as_factors(value: Any, name: str, size: int, label: str, owner: str) -> FloatArray:
+    """Positive finite factors of ``size`` entries: None means ones, a scalar broadcasts."""
+    if value is None:
+        return np.ones(size)
+    arr = as_vector(value, name, owner=owner, size=size, label=label)
+    if (arr <= 0).any():
+        raise InvalidParameterError(
+            f"{name} of {owner} must hold positive scale factors (physical = factor * scaled); "
+            f"got {describe(arr)}.")
+    return arr

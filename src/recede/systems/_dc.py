@@ -163,8 +163,9 @@ class DCModelBase:
         return f"{type(self).__name__}(n_inputs={self.n_inputs}, n_outputs={self.n_outputs})"
 
 
-def _parts_of(model: Any, Z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """``g, h, Jg, Jh`` of any DCModel on a batch (one pass for our own classes)."""
+def dc_parts(model: Any, Z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``(g, h, Jg, Jh)`` of any DCModel on a batch of points ``Z`` (rows): the convex and concave parts and
+    their Jacobians (one pass for recede's own models)."""
     if isinstance(model, DCModelBase):
         return model._parts(Z)
     return (np.asarray(model.convex(Z)), np.asarray(model.concave(Z)), np.asarray(model.convex_jacobian(Z)),
@@ -200,7 +201,7 @@ class DCCombination(DCModelBase):
         for model, w in zip(self.models, self.weights):
             if w == 0.0:
                 continue
-            gi, hi, jgi, jhi = _parts_of(model, Z)
+            gi, hi, jgi, jhi = dc_parts(model, Z)
             if w > 0:
                 g += w * gi
                 h += w * hi
@@ -290,7 +291,7 @@ class DCDynamics(DCModelBase):
         h = np.zeros((Z.shape[0], nx))
         jh = np.zeros_like(jg)
         if self.phi is not None:
-            pg, ph, pjg, pjh = _parts_of(self.phi, Z @ self.S.T + self.s)
+            pg, ph, pjg, pjh = dc_parts(self.phi, Z @ self.S.T + self.s)
             Ep, Em = np.maximum(self.E, 0.0), np.maximum(-self.E, 0.0)
             g += pg @ Ep.T + ph @ Em.T
             h += ph @ Ep.T + pg @ Em.T
@@ -452,7 +453,7 @@ class DCStack(DCModelBase):
     def _parts(self, Z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         parts = []
         for m, (S, s) in zip(self.models, self.maps):
-            g, h, jg, jh = _parts_of(m, Z @ S.T + s)
+            g, h, jg, jh = dc_parts(m, Z @ S.T + s)
             parts.append((g, h, jg @ S, jh @ S))
         return tuple(np.concatenate([p[i] for p in parts], axis=1) for i in range(4))  # type: ignore[return-value]
 

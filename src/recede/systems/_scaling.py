@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import as_vector, checked_keywords, describe
+from .._validate import as_factors, checked_keywords, describe
 from ..errors import InvalidParameterError
 from ._linear import LinearSystem
 
@@ -54,18 +54,6 @@ class Scaling:
                 f"u={text(self.u)}, y={text(self.y)})")
 
 
-def scale_factors(value: Any, name: str, size: int, label: str, owner: str) -> FloatArray:
-    """Positive finite factors of ``size`` entries: None means ones, a scalar broadcasts."""
-    if value is None:
-        return np.ones(size)
-    arr = as_vector(value, name, owner=owner, size=size, label=label)
-    if (arr <= 0).any():
-        raise InvalidParameterError(
-            f"{name} of {owner} must hold positive scale factors (physical = factor * scaled); "
-            f"got {describe(arr)}.")
-    return arr
-
-
 @checked_keywords
 def scale(system: LinearSystem, *, x: Any = None, u: Any = None, y: Any = None, v: Any = None) -> Scaling:
     """The system in scaled units ``x = Sx x_s``, ``u = Su u_s``, ``y = Sy y_s``, ``v = Sv v_s``.
@@ -99,10 +87,10 @@ def scale(system: LinearSystem, *, x: Any = None, u: Any = None, y: Any = None, 
     if not isinstance(system, LinearSystem):
         raise InvalidParameterError(f"The 'system' parameter of {_OWNER} must be a LinearSystem; "
                                     f"got {describe(system)}.")
-    sx = scale_factors(x, "x", system.nx, "nx", _OWNER)
-    su = scale_factors(u, "u", system.nu, "nu", _OWNER)
-    sy = scale_factors(y, "y", system.ny, "ny", _OWNER)
-    sv = scale_factors(v, "v", system.nv, "nv", _OWNER)
+    sx = as_factors(x, "x", system.nx, "nx", _OWNER)
+    su = as_factors(u, "u", system.nu, "nu", _OWNER)
+    sy = as_factors(y, "y", system.ny, "ny", _OWNER)
+    sv = as_factors(v, "v", system.nv, "nv", _OWNER)
     A = system.A * sx[None, :] / sx[:, None]
     B = system.B * su[None, :] / sx[:, None]
     C = system.C * sx[None, :] / sy[:, None]

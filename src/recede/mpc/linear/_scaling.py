@@ -19,11 +19,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, CostTerms, FailurePolicy, Step
-from ..._validate import checked_keywords, describe
+from ..._validate import as_factors, checked_keywords, describe
 from ...errors import InvalidParameterError
 from ...sets import Polytope
 from ...systems import Scaling, scale
-from ...systems._scaling import scale_factors
 from .._constraints import Constraints
 from .._weights import Weights
 from ._linear import LinearMPC
@@ -52,7 +51,7 @@ def _factors(value: Any, name: str, res: Any, size: int) -> FloatArray:
             raise InvalidParameterError(f"The '{name}' parameter of {_OWNER} must be 'auto', None or positive "
                                         f"factors; got {value!r}.")
         return _auto(res.bounds[name], res.polytopes.get(name))
-    return scale_factors(value, name, size, f"n{name}", _OWNER)
+    return as_factors(value, name, size, f"n{name}", _OWNER)
 
 
 def _scaled_bounds(bounds: tuple[FloatArray, FloatArray], s: FloatArray) -> tuple[FloatArray, FloatArray] | None:

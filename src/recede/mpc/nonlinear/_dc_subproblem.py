@@ -26,7 +26,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ...qp import Status, solve_lp
-from ...systems._dc import _parts_of
+from ...systems import dc_parts
 
 FloatArray = NDArray[np.float64]
 
@@ -170,7 +170,7 @@ def _facet_functions(parts: tuple[FloatArray, ...], C: FloatArray) -> tuple[Floa
 
 def model_parts(model: Any, P: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """g, h, Jg, Jh of a DC model on a batch of points."""
-    return _parts_of(model, P)
+    return dc_parts(model, P)
 
 
 @dataclass(frozen=True, eq=False)

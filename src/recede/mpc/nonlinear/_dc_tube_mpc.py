@@ -24,7 +24,7 @@ from ...errors import DimensionError, InfeasibleError, InvalidParameterError, Re
 from ...qp import Status
 from ...sets import Polytope
 from ...systems import ParametricDC
-from ...systems._dc import check_dc_model
+from ...systems import check_dc_model
 from .._constraints import Constraints
 from .._weights import Weights
 from ._constraint_specs import frozen_copy

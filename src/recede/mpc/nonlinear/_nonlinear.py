@@ -18,7 +18,7 @@ from ...control import dare
 from ...errors import DimensionError, InvalidParameterError, RecedeWarning
 from ...qp import Status
 from ...systems import NonlinearSystem
-from ...systems._nonlinear import casadi_function
+from ...systems import casadi_function
 from .._constraints import Constraints
 from .._weights import Weights
 from ._constraint_specs import resolved_specs
