@@ -162,6 +162,23 @@ def test_zonotope_certificate_accepts_the_error_set_and_agrees_with_lps() -> Non
         assert chk.tolerance == pytest.approx(CERTIFICATE_RTOL * (1.0 + t), rel=1e-12)
 
 
+def test_the_direct_certificate_of_an_mrpi_zonotope_is_one_the_lp_can_only_improve() -> None:
+    """minimal_invariant_set's zonotope is certified without the LP, by its generator structure; the same set
+    with its generators permuted (no structure to read) goes to the LP, whose optimum over all certificates is
+    at most the direct one's row sum, and both accept it."""
+    from recede.mpc.robust._design import zonotope_rpi_check
+    A_cl, W, E = _zonotope_case()
+    direct = zonotope_rpi_check("E", E, A_cl, W)
+    order = np.random.default_rng(0).permutation(E.n_generators)
+    same = rc.sets.Zonotope(E.center, E.generators[:, order])
+    by_lp = zonotope_rpi_check("E", same, A_cl, W)
+    assert direct.detail.startswith("zonotope containment by E's generator structure")
+    assert by_lp.detail.startswith("zonotope containment LP")
+    assert direct.ok and by_lp.ok
+    assert 1.0 - by_lp.margin <= 1.0 - direct.margin + 1e-9
+    assert _homothety_by_facets(E, A_cl, W) <= 1.0 - direct.margin + 1e-9  # sound: the facet LPs agree
+
+
 def test_zonotope_certificate_is_exact_for_a_parallelotope() -> None:
     """With as many generators as dimensions Gamma = G_E^-1 G_1 is the only certificate: t is the closed form
     max_i sum_j |[Gamma, beta]_ij|, and it equals the least homothety factor found over E's facets; so the
@@ -495,8 +512,12 @@ def test_check_details_say_what_was_checked() -> None:
     from recede.mpc.robust._design import inclusion_check, zonotope_rpi_check
     half, outer = rc.Box([-0.6, -0.6], [0.6, 0.6]), rc.Box([-1.0, -1.0], [1.0, 1.0])
     assert inclusion_check("i", [half, half], outer).detail == "support of a sum of 2 set(s) against 4 rows"
-    A_cl, W, E = _zonotope_case()
+    A_cl, W, E = _zonotope_case()  # minimal_invariant_set's zonotope: certified by its generator structure
     detail = zonotope_rpi_check("E", E, A_cl, W).detail
+    assert detail.startswith(f"zonotope containment by E's generator structure, {E.n_generators} generators, "
+                             "residual ")
+    skewed = rc.sets.Zonotope(E.center, E.generators @ np.diag(np.linspace(1.0, 1.2, E.n_generators)))
+    detail = zonotope_rpi_check("E", skewed, A_cl, W).detail  # no such structure: the LP
     assert detail.startswith(f"zonotope containment LP, {E.n_generators} generators, residual ")
     c = case("notes")
     ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())

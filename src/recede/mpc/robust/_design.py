@@ -404,13 +404,25 @@ def zonotope_rpi_check(name: str, E: Zonotope, A_cl: FloatArray, W: Any) -> Chec
     ``Z1 = (A_cl c_E + c_W, [A_cl G_E, G_W])`` and ``Z2 = E``; one HiGHS LP minimises the largest row sum
     ``t`` (``|.|`` through ``Gamma = Gamma+ - Gamma-`` with both parts nonnegative) and the margin is
     ``1 - t``. The data are divided by the largest ``|G_E|`` entry first (``Gamma`` and ``beta`` are
-    unchanged), so the equality residual, checked and reported, is relative to E's generators."""
+    unchanged), so the equality residual, checked and reported, is relative to E's generators.
+
+    When E has the generator structure of ``minimal_invariant_set``'s zonotope (``scale (W + A_cl W + ... +
+    A_cl^{s-1} W)``) a certificate is first written down directly (block i of the image onto block i + 1 of
+    E, the last block onto the first by least squares, the centre by least squares); when it holds, no LP is
+    needed (the LP over hundreds of generators takes minutes: 2 q^2 unknowns)."""
     Wz = Zonotope.from_box(W) if isinstance(W, Box) else W
     if not isinstance(Wz, Zonotope):
         return Check(name, False, float("-inf"), "W is not a Box or Zonotope")
     G2 = np.asarray(E.generators, dtype=np.float64)
     n, q = G2.shape
     size = max(float(np.abs(G2).max(initial=0.0)), np.finfo(np.float64).tiny)
+    direct = _structured_containment(E, A_cl, Wz, size)
+    if direct is not None:
+        t, residual = direct
+        tol = CERTIFICATE_RTOL * (1.0 + t)
+        if residual <= tol and 1.0 - t >= -tol:
+            return Check(name, True, 1.0 - t, f"zonotope containment by E's generator structure, {q} generators, "
+                                              f"residual {residual:.1e}", tol)
     # right-hand side [G1, c1 - c2] of G2 [Gamma, beta] = ..., one column per generator of Z1 and the centre
     M = np.column_stack([A_cl @ G2, np.asarray(Wz.generators), A_cl @ E.center + Wz.center - E.center]) / size
     cols = M.shape[1]
@@ -435,3 +447,34 @@ def zonotope_rpi_check(name: str, E: Zonotope, A_cl: FloatArray, W: Any) -> Chec
     tol = CERTIFICATE_RTOL * (1.0 + t)
     ok = residual <= tol and margin >= -tol
     return Check(name, ok, margin, f"zonotope containment LP, {q} generators, residual {residual:.1e}", tol)
+
+
+def _structured_containment(E: Zonotope, A_cl: FloatArray, Wz: Zonotope, size: float) -> tuple[float, float] | None:
+    """``(t, residual)`` of the direct containment certificate of ``A_cl E + W`` in ``E`` when
+    ``E = c + scale [G_W, A_cl G_W, ..., A_cl^{s-1} G_W]`` (None otherwise): ``Gamma`` maps block i of
+    ``A_cl G_E`` onto block i + 1 of E, the last one onto the first by least squares, ``G_W`` onto the first
+    block divided by scale, ``beta`` solves the centre by least squares; ``t`` is the largest row sum of
+    ``|[Gamma, beta]|`` and the residual (relative to ``size``, the largest ``|G_E|``) that of the equalities."""
+    G, GE = np.asarray(Wz.generators, dtype=np.float64), np.asarray(E.generators, dtype=np.float64)
+    k = G.shape[1]
+    if k == 0 or GE.shape[1] % k or not np.any(G):
+        return None
+    s = GE.shape[1] // k
+    blocks = [GE[:, i * k:(i + 1) * k] for i in range(s)]
+    scale = float(np.sum(blocks[0] * G) / np.sum(G * G))
+    if not scale > 0.0:
+        return None
+    residual = float(np.abs(blocks[0] - scale * G).max())
+    for i in range(s - 1):
+        residual = max(residual, float(np.abs(A_cl @ blocks[i] - blocks[i + 1]).max()))
+    if residual > 1e-6 * size:  # not that structure: leave it to the LP
+        return None
+    Lam, *_ = np.linalg.lstsq(blocks[0], A_cl @ blocks[-1], rcond=None)
+    residual = max(residual, float(np.abs(blocks[0] @ Lam - A_cl @ blocks[-1]).max()))
+    centre_gap = np.asarray(A_cl @ E.center + Wz.center - E.center, dtype=np.float64)
+    beta, *_ = np.linalg.lstsq(GE, centre_gap, rcond=None)
+    residual = max(residual, float(np.abs(GE @ beta - centre_gap).max()))
+    rows = np.ones(GE.shape[1])
+    rows[:k] = np.abs(Lam).sum(axis=1) + 1.0 / scale
+    rows += np.abs(beta)
+    return float(rows.max()), residual / size
