@@ -27,7 +27,6 @@ from ..._controller import ConstraintSpec, CostTerms, Export, Memory, Step
 from ..._validate import describe
 from ...errors import DimensionError, InvalidParameterError
 from ...qp import ParametricQP, QPBackend, Status, make_backend
-from ...sets import Polytope, feasible_set
 from .._formulation import Expression, ParameterLayout
 from ._design import RobustSetup, nominal_expressions, rollout, state_layout
 
@@ -209,7 +208,7 @@ class RobustCore:
             if status is Status.OPTIMAL:
                 plan = Plan(res.z, call.x, u)
                 if not detail:
-                    return Step(status, u, None, plan, call, res.message)
+                    return Step.brief(status, u, None, plan, call, res.message)
                 Xbar, Ubar = self.plan_nominal(plan)
                 active = res.active
             else:
@@ -311,16 +310,12 @@ class RobustCore:
             T[:, self.layout.x] = s.K
         return Expression(S, T, np.zeros(nu))
 
-    def export(self, extra: Mapping[str, Any]) -> Export:
+    def exported(self, extra: Mapping[str, Any]) -> Export:
         """The Export of a step that is this QP in ``theta = x``; ``extra`` holds ``"move"`` (the
         ``move_expression``: ``u = S z + T theta + c`` at the QP solution z), ``"K"`` and what ``extra`` adds."""
         s = self.setup
         return Export(self.qp, self.layout, self.u_index(), self.expressions(), s.model, s.horizon, 0, "condensed",
                       self.solver, {"move": self.move_expression(), "K": s.K, **extra})
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """The states where the QP is feasible (``recede.sets.feasible_set`` of its qp and layout)."""
-        return feasible_set(self, region)
 
     def summary(self, on_failure: str) -> str:
         """The text inside ``ClassName(...)`` of a robust controller's repr."""

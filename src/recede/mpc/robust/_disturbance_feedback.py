@@ -10,7 +10,7 @@ from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
 from ..._validate import as_choice
-from ...sets import Polytope
+from ...sets import Polytope, feasible_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
@@ -216,11 +216,11 @@ class DisturbanceFeedbackMPC(Controller):
     def export(self) -> Export:
         """The QP in ``theta = x`` over ``(v, M, multipliers)``; ``extra["move"]`` maps its solution z to ``u = v_0``,
         ``extra["m_index"]`` locates the blocks ``M_{i,j}`` in z (row-major (nu, nx) from that index)."""
-        return self._core.export({"controller": self, "m_index": dict(self._m_index)})
+        return self._core.exported({"controller": self, "m_index": dict(self._m_index)})
 
     def feasible_set(self, region: Any = None) -> Polytope:
         """The states where the robust QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return self._core.feasible_set(region)
+        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: Xf robustly invariant for ``A + B K`` with ``K Xf`` inside U, and Xf inside X."""

@@ -13,7 +13,7 @@ from ..._validate import as_float, as_matrix, as_vector
 from ...control import dlqr
 from ...errors import InvalidParameterError
 from ...qp import Status
-from ...sets import Box, Polytope, Zonotope, minimal_invariant_set
+from ...sets import Box, Polytope, Zonotope, feasible_set, minimal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._core import Call, RobustCore, robust_views, tightened_spec
@@ -273,11 +273,11 @@ class OutputFeedbackTubeMPC(Controller):
         """The tube QP in theta = the estimate ``x_hat``; ``extra["move"]`` maps its solution z to
         ``u = ubar_0 + K (x_hat - xbar_0)``; ``extra["observer"]`` holds the observer before it (``L``, ``x_hat0``:
         ``x_hat+ = A x_hat + B u + L (y - C x_hat)``, updated at each call with the previous y and u)."""
-        return self._core.export({"controller": self, "observer": {"L": self.L, "x_hat0": self.x_hat0}})
+        return self._core.exported({"controller": self, "observer": {"L": self.L, "x_hat0": self.x_hat0}})
 
     def feasible_set(self, region: Any = None) -> Polytope:
         """The estimates where the tube QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return self._core.feasible_set(region)
+        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: ``S_e`` and ``S_c`` robustly invariant for their error dynamics, the tightenings, and the

@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
 from ..._validate import as_choice
 from ...errors import RecedeWarning
-from ...sets import (Polytope, control_invariant_set, disturbance_reachable_sets, maximal_invariant_set,
+from ...sets import (Polytope, control_invariant_set, disturbance_reachable_sets, feasible_set, maximal_invariant_set,
                      pre_set)
 from ...systems import LinearSystem
 from .._constraints import Constraints
@@ -174,11 +174,11 @@ class RobustMPC(Controller):
     def export(self) -> Export:
         """The QP in ``theta = x`` over ``ubar_0..ubar_{N-1}``; ``extra["move"]`` maps its solution z to
         ``u = ubar_0``."""
-        return self._core.export({"controller": self})
+        return self._core.exported({"controller": self})
 
     def feasible_set(self, region: Any = None) -> Polytope:
         """The states where the robust QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return self._core.feasible_set(region)
+        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: each stage tightening, and the terminal conditions recursive feasibility needs."""
@@ -301,11 +301,11 @@ class ConstraintTighteningMPC(Controller):
     def export(self) -> Export:
         """The QP in ``theta = x`` over ``ubar_0..ubar_{N-1}``; ``extra["move"]`` maps its solution z to
         ``u = ubar_0``."""
-        return self._core.export({"controller": self})
+        return self._core.exported({"controller": self})
 
     def feasible_set(self, region: Any = None) -> Polytope:
         """The states where the robust QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return self._core.feasible_set(region)
+        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: Xf robustly invariant with K Xf inside U and Xf inside X, and each stage tightening."""

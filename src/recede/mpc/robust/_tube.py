@@ -12,7 +12,7 @@ from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
 from ..._validate import as_float
 from ...errors import InvalidParameterError
 from ...qp import ParametricQP
-from ...sets import Box, Polytope, Zonotope, minimal_invariant_set
+from ...sets import Box, Polytope, Zonotope, feasible_set, minimal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
@@ -141,11 +141,11 @@ class TubeMPC(Controller):
 
     def export(self) -> Export:
         """The tube QP in ``theta = x``; ``extra["move"]`` maps its solution z to ``u = ubar_0 + K (x - xbar_0)``."""
-        return self._core.export({"controller": self})
+        return self._core.exported({"controller": self})
 
     def feasible_set(self, region: Any = None) -> Polytope:
         """The states where the tube QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return self._core.feasible_set(region)
+        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: E robustly invariant, ``X - E + E`` inside X, ``U - K E + K E`` inside U, and Xf

@@ -17,7 +17,7 @@ from scipy.stats import binom
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
 from ..._validate import as_choice, as_float, as_int
 from ...errors import InvalidParameterError
-from ...sets import Polytope
+from ...sets import Polytope, feasible_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian
@@ -237,11 +237,11 @@ class ScenarioMPC(Controller):
         """The reduced scenario QP over ``v_0..v_{N-1}`` in ``theta = (x, tau)``: ``extra["move"]`` maps its
         solution to ``u = v_0``; tau is drawn at each step as the column maxima of ``W @ extra["scenario_map"]``
         (W the (S, N nx) draws, ``extra["scenarios"]`` = S)."""
-        return self._core.export({"controller": self, "scenario_map": self._H, "scenarios": self.scenarios})
+        return self._core.exported({"controller": self, "scenario_map": self._H, "scenarios": self.scenarios})
 
     def feasible_set(self, region: Any = None) -> Polytope:
         """``recede.sets.feasible_set`` of the QP and its layout (as for the robust controllers)."""
-        return self._core.feasible_set(region)
+        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """No invariance certificate exists for scenario MPC; this checks that the terminal set (if any) is in X."""

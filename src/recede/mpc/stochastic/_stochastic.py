@@ -22,7 +22,7 @@ from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Memory
 from ..._validate import as_choice, as_float, as_int
 from ...errors import InvalidParameterError
 from ...qp import QPBackend, Status
-from ...sets import Polytope
+from ...sets import Polytope, feasible_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian, check_distribution
@@ -498,7 +498,7 @@ class StochasticMPC(Controller):
 
     def feasible_set(self, region: Any = None) -> Polytope:
         """``recede.sets.feasible_set`` of the QP and its layout (as for the robust controllers)."""
-        return self._core.feasible_set(region)
+        return feasible_set(self, region)
 
 
 def _stochastic_qp(setup: RobustSetup, powers: FloatArray, mean_error: FloatArray, Zf: Polytope
