@@ -181,7 +181,7 @@ class CompiledMPC(Controller):
     __slots__ = ("controller", "mpc", "prefix", "float_type", "max_iter", "directory", "library", "files",
                  "data_hash", "_lib", "_solve", "_statistics", "_reset", "_estimate", "_q", "_views", "_cq", "_z",
                  "_active", "_ptr", "_info", "_origin", "_u0", "_x_hat", "_measured", "_finalizer", "_export",
-                 "_parameters", "_prediction", "_soft", "__weakref__")
+                 "_parameters", "_prediction", "_soft", "_layout", "_dims", "_keeps_plan", "__weakref__")
     controller: Any
     mpc: Any
     prefix: str
@@ -212,6 +212,9 @@ class CompiledMPC(Controller):
     _parameters: Any  # theta with the QP controller's checks and messages
     _prediction: Any  # the lazy X/Y of a QP point or an input plan
     _soft: bool  # the QP's last variable is the soft-constraint slack
+    _layout: Any  # where x, r, u_prev, v sit in theta
+    _dims: tuple[int, int, int]  # (ny, nu, nv) of the QP controller, read once for the per-step path
+    _keeps_plan: bool  # on_failure="fallback": ctrl(x) keeps the plan for the fallback
 
     def __init__(self, controller: Any, *, prefix: str = "mpc", float_type: str = "double",
                  max_iter: int | None = None) -> None:
@@ -261,6 +264,8 @@ class CompiledMPC(Controller):
                   _measured=controller.measured if observer else None, _export=export,
                   _parameters=export.extra["parameters"], _prediction=export.extra["prediction"],
                   _soft=bool(mpc.constraints.soft), _policy=FailurePolicy(mpc.on_failure, "CompiledMPC"),
+                  _layout=export.layout, _dims=(int(ny), int(nu), int(mpc.nv)),
+                  _keeps_plan=mpc.on_failure == "fallback",
                   _finalizer=weakref.finalize(self, shutil.rmtree, str(directory), True) if build.temporary
                   else None)
 
@@ -333,18 +338,19 @@ class CompiledMPC(Controller):
 
     def _call_c(self, x: Any, r: Any, u_prev: Any, v: Any) -> tuple[int, float]:
         """Check the arguments (the source controller's messages on bad input), fill the buffers, run the C."""
-        mpc, layout = self.mpc, self._export.layout
+        mpc, layout = self.mpc, self._layout
+        ny, nu, nv = self._dims
         first, qr, qu, qv = self._views
         xa = self._first(x)
         if xa.shape != first.shape:
             if self._measured is not None:
-                raise DimensionError(f"y of CompiledMPC.solve must have shape ({mpc.ny},) or "
+                raise DimensionError(f"y of CompiledMPC.solve must have shape ({ny},) or "
                                      f"({len(self._measured)},) (the measured outputs); got {np.shape(x)}.")
             self._check(x, r, u_prev, v)  # raises the LinearMPC's DimensionError
         first[:] = xa
         if self._measured is None:
-            fast = (r is None or (type(r) is np.ndarray and r.shape == (mpc.ny,) and layout.r is not None)) and \
-                (u_prev is None or (type(u_prev) is np.ndarray and u_prev.shape == (mpc.nu,))) and v is None
+            fast = (r is None or (type(r) is np.ndarray and r.shape == (ny,) and layout.r is not None)) and \
+                (u_prev is None or (type(u_prev) is np.ndarray and u_prev.shape == (nu,))) and v is None
             if not fast:
                 self._check(x, r, u_prev, v)  # the LinearMPC's checks
         else:
@@ -354,17 +360,17 @@ class CompiledMPC(Controller):
         nr = nvr = 1
         p_r = p_u = p_v = None
         if r is not None and layout.r is not None:
-            nr = self._table(r, qr, mpc.ny)
+            nr = self._table(r, qr, ny)
             p_r = self._ptr[1]
         if u_prev is not None and layout.u_prev is not None:
             qu[:] = u_prev
             p_u = self._ptr[2]
         elif u_prev is not None and self._measured is not None:  # the filter's time update uses it
-            qu[:] = as_vector(u_prev, "u_prev", owner="CompiledMPC.solve", size=mpc.nu, label="nu",
-                              broadcast=mpc.nu == 1)
+            qu[:] = as_vector(u_prev, "u_prev", owner="CompiledMPC.solve", size=nu, label="nu",
+                              broadcast=nu == 1)
             p_u = self._ptr[2]
-        if v is not None and mpc.nv:
-            nvr = self._table(v, qv, mpc.nv)
+        if v is not None and nv:
+            nvr = self._table(v, qv, nv)
             p_v = self._ptr[3]
         if self._cq is not self._q:
             self._cq[:] = self._q
@@ -383,15 +389,15 @@ class CompiledMPC(Controller):
     def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
         """One call of the generated C solver; the plan, cost and active set (``detail``) from its solution."""
         code, elapsed = self._call_c(x, r, u_prev, v)
-        p_iter, p_obj, p_active, iterations, objective = self._info
         if code == 0 and not detail:  # the ctrl(x) path: the move, and the plan only for the fallback
             u: FloatArray = self._z[self._u0].astype(np.float64)
-            if self._policy.mode != "fallback":
+            if not self._keeps_plan:
                 return Step.brief(Status.OPTIMAL, u, None, None, None, "")
             z = self._z[: self._export.qp.n_variables].astype(np.float64)
             U = z[self._export.u_index]
             U.flags.writeable = False
             return Step.brief(Status.OPTIMAL, u, U, U, None, "")
+        p_iter, p_obj, p_active, iterations, objective = self._info
         if code != 0 and not detail:
             self._statistics(p_iter, None, None)
         else:
@@ -414,7 +420,7 @@ class CompiledMPC(Controller):
 
     def _hold(self, u_prev: Any, failed: Step) -> FloatArray:
         """The previous input the QP used (zeros when it uses none), within the increment and input bounds."""
-        bounds, layout = self.mpc.bounds, self._export.layout
+        bounds, layout = self.mpc.bounds, self._layout
         lo, hi = bounds["u"]
         du_lo, du_hi = bounds["du"]
         theta = failed.context
