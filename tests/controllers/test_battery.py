@@ -30,60 +30,17 @@ import recede as rc
 from recede._controller import Controller
 from recede.errors import DimensionError, InfeasibleError, InvalidParameterError, SolverError, UnknownParameterError
 
-_NOT_ON_BASE = "not yet on the Controller base"
+_REPR_PATH = "the repr names the compiled library's temporary path, which a recompiled clone does not share"
+_REPR_TIME = "the repr reports the partition's build_time, which differs between two builds of one design"
 
-# -- expected failures: (example, check) -> reason. Delete an entry when its class is ported. -------------
-# strict: an entry whose check starts passing fails the run, so the table cannot go stale.
+# -- expected failures: (example, check) -> reason; strict, so an entry whose check starts passing fails
+# the run and the table cannot go stale. The checks compare reprs: these reprs carry run-dependent facts.
 XFAIL: dict[tuple[str, str], str] = {
-    # pickle: a compiled controller's repr names its temporary library, so the recompiled clone prints differently
-    ("CompiledMPC", "pickle"): _NOT_ON_BASE,
-    ("CompiledExplicitMPC", "pickle"): _NOT_ON_BASE,
-    # pickle: FrozenInstanceError ('system'): ScaledMPC pickles its fields, and recede.systems.Scaling (a frozen
-    # dataclass with __slots__) cannot be unpickled; on the base it travels as its constructor arguments
-    ("ScaledMPC", "pickle"): _NOT_ON_BASE,
-    # replace: the repr carries build_time, so two builds of one design print differently
-    ("ExplicitMPC", "replace"): _NOT_ON_BASE,
-    # replace: AttributeError, no replace()
-    ("CompiledMPC", "replace"): _NOT_ON_BASE,
-    ("CompiledExplicitMPC", "replace"): _NOT_ON_BASE,
-    # guards: attributes can be deleted (a __setattr__ guard without __delattr__): IntegralMPC and CompiledMPC
-    # lose _memory, NonlinearMPC and HybridMPC horizon, DCTubeMPC horizon and nu; SampledController has no guard
-    # at all, and takes unknown keywords of solve and __call__ as a TypeError
-    ("IntegralMPC", "guards"): _NOT_ON_BASE,
-    ("NonlinearMPC", "guards"): _NOT_ON_BASE,
-    ("DCTubeMPC", "guards"): _NOT_ON_BASE,
-    ("HybridMPC", "guards"): _NOT_ON_BASE,
-    ("SampledController-MRAC", "guards"): _NOT_ON_BASE,
-    ("SampledController-L1", "guards"): _NOT_ON_BASE,
-    ("CompiledMPC", "guards"): _NOT_ON_BASE,
-    # fallback: the moves are right; AttributeError, no on_failure attribute (the policy is the source's)
-    ("ScaledMPC", "fallback_first"): _NOT_ON_BASE,
-    ("ScaledMPC", "fallback_plan"): _NOT_ON_BASE,
-    ("CompiledMPC", "fallback_first"): _NOT_ON_BASE,
-    ("CompiledMPC", "fallback_plan"): _NOT_ON_BASE,
-    # reset: AttributeError, no reset() (the per-loop state is reset by monte_carlo through _loop_state)
-    ("OffsetFreeMPC", "reset"): _NOT_ON_BASE,
-    ("IntegralMPC", "reset"): _NOT_ON_BASE,
-    ("ExplicitMPC", "reset"): _NOT_ON_BASE,
-    ("PartialEnumerationMPC", "reset"): _NOT_ON_BASE,
-    ("TubeMPC", "reset"): _NOT_ON_BASE,
-    ("RobustMPC", "reset"): _NOT_ON_BASE,
-    ("ConstraintTighteningMPC", "reset"): _NOT_ON_BASE,
-    ("DisturbanceFeedbackMPC", "reset"): _NOT_ON_BASE,
-    ("OutputFeedbackTubeMPC", "reset"): _NOT_ON_BASE,
-    ("AdaptiveRobustMPC", "reset"): _NOT_ON_BASE,
-    ("AdaptiveTighteningMPC", "reset"): _NOT_ON_BASE,
-    ("StochasticMPC", "reset"): _NOT_ON_BASE,
-    ("ScenarioMPC", "reset"): _NOT_ON_BASE,
-    ("NonlinearMPC", "reset"): _NOT_ON_BASE,
-    ("DCTubeMPC", "reset"): _NOT_ON_BASE,
-    ("HybridMPC", "reset"): _NOT_ON_BASE,
-    ("ScaledMPC", "reset"): _NOT_ON_BASE,
-    ("SampledController-MRAC", "reset"): _NOT_ON_BASE,
-    ("SampledController-L1", "reset"): _NOT_ON_BASE,
-    # monte_carlo: InvalidParameterError, "must be a callable controller with replace()"
-    ("CompiledMPC", "monte_carlo"): _NOT_ON_BASE,
-    ("CompiledExplicitMPC", "monte_carlo"): _NOT_ON_BASE,
+    ("CompiledMPC", "pickle"): _REPR_PATH,
+    ("CompiledExplicitMPC", "pickle"): _REPR_PATH,
+    ("CompiledMPC", "replace"): _REPR_PATH,
+    ("CompiledExplicitMPC", "replace"): _REPR_PATH,
+    ("ExplicitMPC", "replace"): _REPR_TIME,
 }
 
 CHECKS = ("pickle", "replace", "repr", "guards", "solve_call", "bad_state", "raise_policy", "fallback_first",
@@ -409,7 +366,10 @@ def test_monte_carlo(ex):
     mc = rc.monte_carlo(ex.plant, ctrl, ex.x0, steps=3, runs=2, disturbance=ex.disturbance, keep="all", **ex.ref)
     assert not mc.failures, mc.failures
     assert np.all(mc.completed == 3) and np.all(mc.status == 0)
-    assert all(np.all(np.isfinite(a)) for a in (mc.x, mc.u, mc.x_final, mc.cost))
+    assert all(np.all(np.isfinite(a)) for a in (mc.x, mc.u, mc.x_final))
+    # a closed-loop cost exists exactly when the controller's cost is one of DESIGN.md's forms
+    has_cost = ctrl.cost_terms() is not None
+    assert np.all(np.isfinite(mc.cost)) if has_cost else np.all(np.isnan(mc.cost))
     # monte_carlo never mutates the controller it is given: its loop is a new controller's
     reference = _reference(ex)
     np.testing.assert_allclose(_solves(ex, ctrl), reference, rtol=0, atol=ex.tolerance)

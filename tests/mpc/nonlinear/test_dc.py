@@ -158,7 +158,7 @@ def test_controller_protocol(model):
     assert sol.X.shape == (9, 2) and sol.iterations >= 1 and sol.solve_time > 0
     np.testing.assert_allclose(ctrl.replace()(x), sol.u, atol=1e-8)
     np.testing.assert_allclose(pickle.loads(pickle.dumps(ctrl))(x), sol.u, atol=1e-8)
-    assert ctrl._loop_state == ("_memory",)
+    assert callable(ctrl.reset)
     sim = rc.simulate(Plant(), ctrl.replace(), [0.5, 0.0], 5)
     assert all(s is rc.Status.OPTIMAL for s in sim.status) and np.abs(sim.x[-1]).max() < 0.5
     with pytest.raises(AttributeError):

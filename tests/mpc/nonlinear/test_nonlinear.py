@@ -227,7 +227,7 @@ def test_failures_are_reported_and_fallback_replays_the_plan():
 
 def test_protocol_replace_pickle_and_determinism():
     mpc = quad_mpc(8, mode="rti")
-    assert (mpc.nx, mpc.nu, mpc.ny, mpc.horizon, mpc.nv) == (6, 2, 6, 8, 0) and mpc._loop_state == ("_memory",)
+    assert (mpc.nx, mpc.nu, mpc.ny, mpc.horizon, mpc.nv) == (6, 2, 6, 8, 0) and callable(mpc.reset)
     assert mpc.bounds["x"][1][5] == 1.0 and "NonlinearMPC(nx=6" in repr(mpc)
     copy = pickle.loads(pickle.dumps(mpc))
     first = [mpc(X0), mpc(X0 * 0.5)]
@@ -239,12 +239,10 @@ def test_protocol_replace_pickle_and_determinism():
         mpc.horizon = 3
     sol = mpc.replace().solve(X0)
     assert isinstance(sol, rc.Solution) and sol.X.shape == (9, 6) and sol.Y.shape == (9, 6) and sol.U.shape == (8, 2)
-    # the warm start lives in _loop_state: restoring it (as monte_carlo does between runs) repeats a loop exactly
-    from recede.sim._mc_runner import StateReset, state_paths
+    # the warm start is per-loop state: reset() (what monte_carlo calls between runs) repeats a loop exactly
     fresh = mpc.replace()
-    reset = StateReset(fresh, state_paths(fresh))
     loop = [fresh(X0), fresh(X0 * 0.9)]
-    reset.restore()
+    fresh.reset()
     np.testing.assert_array_equal([fresh(X0), fresh(X0 * 0.9)], loop)
 
 
