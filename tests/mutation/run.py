@@ -53,6 +53,29 @@ def _mutmut_section(settings: dict, group: dict) -> str:
     ])
 
 
+def _refresh_unmutated(group: dict, work: Path) -> None:
+    """Bring the copies of the modules a group does not mutate in ``<work>/mutants`` up to date.
+
+    mutmut copies such a module into ``mutants/`` only when it is absent there, so a resumed run would
+    otherwise test the mutants against the other modules as they were at the first run. Mutated modules
+    are left to mutmut (it regenerates a module whose source is newer than its mutants).
+    """
+    mutants = work / "mutants"
+    if not mutants.exists():
+        return
+    mutated = {p.resolve() for pattern in group["mutate"] for p in work.glob(pattern)}
+    for source in (work / "src").rglob("*.py"):
+        if source.resolve() in mutated:
+            continue
+        target = mutants / source.relative_to(work)
+        if not target.exists() or target.read_bytes() != source.read_bytes():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
+    for target in (mutants / "src").rglob("*.py"):
+        if not (work / target.relative_to(mutants)).exists():
+            target.unlink()
+
+
 def prepare(group: dict, settings: dict, work: Path, fresh: bool) -> None:
     """Copy the repository into ``work`` and write the group's mutmut configuration."""
     if fresh and work.exists():
@@ -63,6 +86,7 @@ def prepare(group: dict, settings: dict, work: Path, fresh: bool) -> None:
         if target.exists():
             shutil.rmtree(target)
         shutil.copytree(ROOT / name, target, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    _refresh_unmutated(group, work)
     text = (ROOT / "pyproject.toml").read_text()
     text = re.sub(r"(?ms)^\[tool\.mutmut\].*?(?=^\[|\Z)", "", text)  # the group's section replaces any other
     (work / "pyproject.toml").write_text(text.rstrip() + "\n\n" + _mutmut_section(settings, group))

@@ -478,3 +478,79 @@ def test_repr_states_the_design():
     assert text.startswith("StochasticMPC(nx=2, nu=1, horizon=8, risk=(0.1, 0.1), initialization='indirect', "
                            "method='gaussian'; QP: 8 variables, ")
     assert text.endswith(" rows)")
+
+
+# -- survivors of the mutation run (docs/testing.md) ---------------------------------------------------------
+def test_gaussian_tightening_with_a_mean_shifts_by_the_propagated_mean():
+    """w with a non-zero mean: row t is H m_t + z sqrt(diag(H S_t H')) with m_t = sum_{j<t} A_K^j mean, and the
+    last row is the supremum over every age (the sums written out to 400 terms, and their limit)."""
+    law = _mean_law()
+    ctrl = smpc(disturbance=law)
+    A_K = PLANT.A + PLANT.B @ ctrl.K
+    H = np.vstack([ctrl.constraint_sets["x"].A, ctrl.constraint_sets["u"].A @ ctrl.K])
+    z = norm.ppf(1 - RISK)
+    table = np.hstack([ctrl.tightening["x"], ctrl.tightening["u"]])
+
+    def row(t):
+        powers = [np.linalg.matrix_power(A_K, j) for j in range(t)]
+        m = sum((Pj @ law.mean for Pj in powers), np.zeros(2))
+        S = sum((Pj @ law.covariance @ Pj.T for Pj in powers), np.zeros((2, 2)))
+        return H @ m + z * np.sqrt(np.diag(H @ S @ H.T))
+    for t in range(table.shape[0] - 1):
+        np.testing.assert_allclose(table[t], row(t), rtol=1e-9, atol=1e-12)
+    far = [row(t) for t in range(table.shape[0] - 1, 400, 7)] + [row(400)]
+    np.testing.assert_allclose(table[-1], np.max(far, axis=0), rtol=1e-9, atol=1e-12)
+    zero = smpc()
+    zero_mean = np.hstack([zero.tightening["x"], zero.tightening["u"]])
+    assert np.max(np.abs(table[-1] - zero_mean[-1])) > 1e-3  # the mean is felt
+
+
+class _OffPpf:
+    """scipy.stats.binom with a ppf off by ``offset`` steps (its cdf exact): order_statistic must not rely on ppf."""
+
+    def __init__(self, offset):
+        from scipy.stats import binom
+        self.binom, self.offset = binom, offset
+
+    def ppf(self, q, n, p):
+        return max(0.0, float(self.binom.ppf(q, n, p)) + self.offset)
+
+    def cdf(self, k, n, p):
+        return self.binom.cdf(k, n, p)
+
+
+@pytest.mark.parametrize("offset", [-3, -1, 1, 3])
+def test_order_statistic_is_the_least_k_whatever_the_error_of_ppf(offset, monkeypatch):
+    from recede.mpc.stochastic import _stochastic
+    cases = [(100, 0.1, 0.9), (1000, 0.05, 0.99), (50, 0.3, 0.5), (3, 0.5, 0.5), (3, 0.9, 0.729), (2, 0.5, 0.75),
+             (44, 0.1, 0.99), (200, 0.2, 0.95)]
+    expected = [order_statistic(*case) for case in cases]
+    monkeypatch.setattr(_stochastic, "binom", _OffPpf(offset))
+    for case, k in zip(cases, expected):
+        M, eps, conf = case
+        assert _stochastic.order_statistic(*case) == k, (case, offset)
+        # k is the least with P[Bin(M, 1 - eps) <= k - 1] >= conf, summed term by term
+        cover = [sum(math.comb(M, i) * (1 - eps) ** i * eps ** (M - i) for i in range(j)) for j in (k - 1, k)]
+        assert cover[1] >= conf * (1 - 1e-12) and cover[0] < conf, (case, cover)
+    assert expected[3] == 2 and expected[4] == 1  # the exact thresholds: cdf(1; 3, 1/2) = 1/2, 0.9^3 = 0.729
+
+
+def test_fallback_and_failure_solutions_keep_the_output_shapes():
+    """With y = x2 (ny = 1 < nx = 2): X has nx columns and Y = X C' one, on a fallback and on a failure;
+    a fallback reports the failed solve's iterations and time."""
+    plant = _output_plant()
+    ctrl = rc.StochasticMPC(plant, NOISE, 3, constraints=rc.Constraints(u=(-1.0, 1.0), y=(-10.0, SPEED)),
+                            on_failure="fallback")
+    x0 = np.array([-1.0, 0.2])
+    assert ctrl.solve(x0).ok
+    _failing(ctrl).failing = True
+    sol = ctrl.solve(x0)
+    assert sol.status is rc.Status.FALLBACK
+    assert sol.X.shape == (4, 2) and sol.Y.shape == (4, 1)
+    np.testing.assert_allclose(sol.Y, sol.X @ plant.C.T, atol=1e-12)
+    np.testing.assert_allclose(sol.X[0], x0, atol=1e-12)
+    assert isinstance(sol.iterations, int) and sol.iterations >= 0
+    assert isinstance(sol.solve_time, float) and sol.solve_time >= 0.0
+    fresh = rc.StochasticMPC(plant, NOISE, 3, constraints=rc.Constraints(u=(-1.0, 1.0), y=(-10.0, SPEED)))
+    failed = fresh.solve(np.array([40.0, 9.0]))
+    assert not failed.ok and failed.X.shape == (4, 2) and failed.Y.shape == (4, 1)
