@@ -250,3 +250,16 @@ def test_disturbance_models_and_offset_free_controllers_pickle():
     again = pickle.loads(pickle.dumps(ctrl))
     y = np.array([0.1, -0.2])
     np.testing.assert_allclose(again.solve(y, r=[0.0, 1.0]).u, ctrl.solve(y, r=[0.0, 1.0]).u, atol=1e-12)
+
+
+# -- survivors of the mutation run (docs/testing.md) ---------------------------------------------------------
+def test_disturbance_model_default_names_and_summary_with_more_disturbances_than_outputs():
+    from recede.estimation import DisturbanceModel
+    model = DisturbanceModel(np.zeros((3, 2)), np.ones((1, 2)))
+    assert model.names == ("d1", "d2")
+    assert repr(model) == "DisturbanceModel(nx=3, ny=1, nd=2, nxd=2)"
+    assert DisturbanceModel(np.zeros((3, 2)), np.ones((1, 2)), names=("a", "b")).names == ("a", "b")
+    with pytest.raises(InvalidParameterError, match="names"):
+        DisturbanceModel(np.zeros((3, 2)), np.ones((1, 2)), names="ab")
+    with pytest.raises(InvalidParameterError, match="names"):
+        DisturbanceModel(np.zeros((3, 2)), np.ones((1, 2)), names=7)

@@ -68,3 +68,15 @@ def test_observers_and_filters_pickle_and_estimate_alike():
         assert_allclose(b.x, a.x, atol=0)
         with pytest.raises(AttributeError, match="immutable"):
             clone.system = None
+
+
+# -- survivors of the mutation run (docs/testing.md) ---------------------------------------------------------
+def test_states_and_observers_summarise_themselves():
+    from recede.estimation import EstimatorState, KalmanFilter, LuenbergerObserver, SteadyStateKalmanFilter
+    assert repr(EstimatorState(np.array([1.0, 2.123456]))) == "EstimatorState(nx=2, x=[1.     2.1235], P=None)"
+    assert repr(EstimatorState(np.zeros(3), np.eye(3))) == "EstimatorState(nx=3, x=[0. 0. 0.], P=<(3, 3)>)"
+    s = rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], dt=1.0)
+    assert repr(KalmanFilter(s, 0.1, 0.2)) == "KalmanFilter(nx=2, nu=1, measured=(0,), time-varying)"
+    assert repr(SteadyStateKalmanFilter(s, 0.1, 0.2)) == \
+        "SteadyStateKalmanFilter(nx=2, nu=1, measured=(0,), steady-state gain)"
+    assert repr(LuenbergerObserver(s, poles=[0.5, 0.4])) == "LuenbergerObserver(nx=2, nu=1, measured=(0,))"

@@ -159,3 +159,62 @@ def test_bayesian_rls_validation():
     with pytest.raises(InvalidParameterError, match="probability"):
         est.confidence_ellipsoid(est.initial_state(), 1.0)
     assert isinstance(est.initial_state(), EstimatorState)
+
+
+# -- survivors of the mutation run (docs/testing.md) ---------------------------------------------------------
+def _feed(est, steps, ny, seed):
+    rng = np.random.default_rng(seed)
+    state = est.initial_state()
+    for _ in range(steps):
+        Phi = rng.normal(size=(ny, est.n_params))
+        state = est.update(state, Phi[0] if ny == 1 else Phi, rng.normal(size=ny)[0] if ny == 1 else rng.normal(size=ny))
+    return state
+
+
+def test_bayesian_rls_predicts_the_output_of_the_posterior_mean():
+    est = BayesianRLS(3, prior_covariance=np.diag([2.0, 1.0, 0.5]), noise_covariance=np.diag([0.1, 0.3]))
+    state = _feed(est, 6, 2, 1)
+    Phi = np.array([[1.0, -2.0, 0.5], [0.3, 0.0, 4.0]])
+    assert_allclose(est.predict(state, Phi), Phi @ state.x, rtol=1e-12, atol=1e-14)
+    scalar = BayesianRLS(2, prior_covariance=1.0, noise_covariance=0.2)
+    state = _feed(scalar, 4, 1, 2)
+    out = scalar.predict(state, [1.5, -0.5])
+    assert out.shape == (1,)
+    assert_allclose(out, [1.5 * state.x[0] - 0.5 * state.x[1]], rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("make, ny", [
+    (lambda: RLS(3, forgetting=0.95, initial_covariance=np.diag([4.0, 3.0, 2.0]), initial_estimate=[0.1, -0.2, 0.3],
+                 reset=5.0), 1),
+    (lambda: BayesianRLS(3, prior_covariance=np.diag([2.0, 1.0, 0.5]), noise_covariance=0.3,
+                         prior_mean=[1.0, 0.0, -1.0]), 2),  # a scalar noise variance serves any ny
+    (lambda: BayesianRLS(3, prior_covariance=np.diag([2.0, 1.0, 0.5]), noise_covariance=np.diag([0.1, 0.4]),
+                         prior_mean=[1.0, 0.0, -1.0]), 2),
+])
+def test_estimators_pickle_with_their_settings(make, ny):
+    import pickle
+    est = make()
+    again = pickle.loads(pickle.dumps(est))
+    assert type(again) is type(est) and again.n_params == est.n_params and repr(again) == repr(est)
+    first, second = again.initial_state(), est.initial_state()
+    assert_allclose(first.x, second.x, rtol=1e-14, atol=0)
+    assert_allclose(first.P, second.P, rtol=1e-14, atol=0)
+    a, b = _feed(again, 30, ny, 5), _feed(est, 30, ny, 5)  # forgetting and reset act on these 30 updates
+    assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-14)
+    assert_allclose(a.P, b.P, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("est", [RLS(2), BayesianRLS(2, prior_covariance=1.0, noise_covariance=0.1)])
+def test_bad_calls_name_the_method_and_the_argument(est):
+    name = type(est).__name__
+    state = est.initial_state()
+    with pytest.raises(DimensionError, match=rf"\b{name}\.update\b"):
+        est.update(state, [1.0, 2.0, 3.0], 1.0)
+    with pytest.raises(DimensionError, match=rf"\b{name}\.update\b"):
+        est.update(EstimatorState(np.zeros(3), np.eye(3)), [1.0, 2.0], 1.0)
+    with pytest.raises(DimensionError, match=rf"\b{name}\.update\b"):
+        est.update(state, [1.0, 2.0], [1.0, 2.0])
+    with pytest.raises(DimensionError, match=rf"\b{name}\.predict\b"):
+        est.predict(state, [1.0, 2.0, 3.0])
+    with pytest.raises(DimensionError, match=rf"\b{name}\.predict\b"):
+        est.predict(EstimatorState(np.zeros(3), np.eye(3)), [1.0, 2.0])
