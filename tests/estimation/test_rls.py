@@ -167,7 +167,8 @@ def _feed(est, steps, ny, seed):
     state = est.initial_state()
     for _ in range(steps):
         Phi = rng.normal(size=(ny, est.n_params))
-        state = est.update(state, Phi[0] if ny == 1 else Phi, rng.normal(size=ny)[0] if ny == 1 else rng.normal(size=ny))
+        y = rng.normal(size=ny)
+        state = est.update(state, Phi[0] if ny == 1 else Phi, y[0] if ny == 1 else y)
     return state
 
 
