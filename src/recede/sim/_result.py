@@ -172,7 +172,7 @@ class SimulationResult:
             "steps": self.steps,
             "dt": float(self.dt),
             "duration": float(self.steps * self.dt),
-            "tracking": _metrics.tracking_errors(self.y, self.r, names["y"], self.weights.get("Qy")),
+            "tracking": _metrics.tracking_errors(self.y, self.r, names["y"], self._output_weight()),
             "cost": None if self.cost_kind is None else _metrics.closed_loop_cost(
                 self.x, self.u, self.y, self.r, self.u0, self.weights, u_ref, self.cost_kind),
             "violation": _metrics.worst_violations(self.x, self.u_commanded, self.y, self.u0,
@@ -192,6 +192,14 @@ class SimulationResult:
             },
             "max_slack": float(np.max(self.slack[np.isfinite(self.slack)], initial=0.0)),
         }
+
+    def _output_weight(self) -> FloatArray | None:
+        """The controller's ``Qy``; zeros when its cost is known and has no output term (no output is
+        tracked); None when nothing is known of its cost (every output counts as tracked)."""
+        Qy = self.weights.get("Qy")
+        if Qy is None and self.cost_kind is not None:
+            return np.zeros((self.y.shape[1], self.y.shape[1]))
+        return Qy
 
     def _input_band(self) -> Bounds | None:
         """The tighter of the controller's input bounds and the actuator limits."""
@@ -253,7 +261,7 @@ class SimulationResult:
             overlays["u"] = {"commanded": self.u_commanded}
         fallback = np.array([s is Status.FALLBACK for s in self.status], dtype=bool)
         reference = self.r.copy()
-        Qy = self.weights.get("Qy")
+        Qy = self._output_weight()
         if Qy is not None and Qy.shape == (reference.shape[1],) * 2:
             reference[:, np.diag(Qy) <= 0] = np.nan  # an unweighted output tracks nothing
         du_units = {"du": units["u"]} if units and "u" in units else {}
