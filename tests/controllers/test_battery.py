@@ -20,6 +20,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -31,7 +32,6 @@ from recede._controller import Controller
 from recede.errors import DimensionError, InfeasibleError, InvalidParameterError, SolverError, UnknownParameterError
 
 _REPR_PATH = "the repr names the compiled library's temporary path, which a recompiled clone does not share"
-_REPR_TIME = "the repr reports the partition's build_time, which differs between two builds of one design"
 
 # -- expected failures: (example, check) -> reason; strict, so an entry whose check starts passing fails
 # the run and the table cannot go stale. The checks compare reprs: these reprs carry run-dependent facts.
@@ -40,7 +40,6 @@ XFAIL: dict[tuple[str, str], str] = {
     ("CompiledExplicitMPC", "pickle"): _REPR_PATH,
     ("CompiledMPC", "replace"): _REPR_PATH,
     ("CompiledExplicitMPC", "replace"): _REPR_PATH,
-    ("ExplicitMPC", "replace"): _REPR_TIME,
 }
 
 CHECKS = ("pickle", "replace", "repr", "guards", "solve_call", "bad_state", "raise_policy", "fallback_first",
@@ -197,7 +196,13 @@ def test_replace_without_changes(ex):
     # fresh per-loop state: both ran the loop of a new controller
     np.testing.assert_allclose(moves, _reference(ex), rtol=0, atol=ex.tolerance)
     np.testing.assert_allclose(_solves(ex, other), _reference(ex), rtol=0, atol=ex.tolerance)
-    assert other_text == fresh_text
+    assert _design_text(other_text) == _design_text(fresh_text)
+
+
+def _design_text(text):
+    """A repr without the time a build took (ExplicitMPC reports ``build_time=...``): what two builds of
+    one design must share."""
+    return re.sub(r"build_time=[^,;)]*", "build_time=<t>", text)
 
 
 @pytest.mark.parametrize("ex", _cases("repr"))

@@ -26,7 +26,10 @@ HIGHS_FEAS_TOL = 1e-7
 #: The generated C's QP solver in double precision (``recede.codegen._generate._TOLERANCES["double"]``).
 CODEGEN_PRIMAL_TOL = 1e-10
 
-#: The default ``tol`` of the set operations (``contains``, ``minimal``, ``is_subset``).
+#: The default relative ``tol`` of the set checks (``contains``, ``is_subset``: ``tol=None``), ``recede.sets._tolerance.TOL``.
+SET_CHECK_TOL = 1e-7
+
+#: The default ``tol`` of ``Polytope.minimal`` (redundancy removal), the geometry tolerance of the enumerations.
 SET_TOL = 1e-9
 
 #: ``solve_mpqp``'s default ``tol`` (the facets of an explicit law's critical regions).

@@ -126,13 +126,18 @@ def _features(x):
 BOUND = np.array([[0.7, 0.15], [1.0, 0.0]])  # |Phi_ij(x)| on |x_2| <= 3 (as in test_adaptive)
 
 
-def test_adaptive_controllers_have_no_export_and_no_learned_cost() -> None:
+def test_adaptive_controllers_have_no_export_and_judge_a_loop_by_their_stage_weights() -> None:
     plant = rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], dt=1.0)
     est = SetMembershipEstimator(rc.Box([-0.15, -1.0], [0.15, 1.0]), rc.Box([-0.01, -0.01], [0.01, 0.01]))
     design = dict(weights=rc.Weights(x=[1.0, 1.0], u=1.0), constraints=rc.Constraints(u=(-1.0, 1.0), x=(-3.0, 3.0)))
     learned = rc.AdaptiveRobustMPC(plant, 5, features=_features, estimator=est, feature_bound=BOUND, **design)
     nominal = learned.replace(cost_model="nominal")
-    assert learned.cost_terms() is None and nominal.cost_terms() is not None
+    # the learned model moves the predictions, not the weights: both cost models report the same stage cost
+    for ctrl in (learned, nominal):
+        terms = ctrl.cost_terms()
+        assert terms.kind == "quadratic" and set(terms.weights) >= {"Qx", "Ru"}
+        np.testing.assert_array_equal(terms.weights["Qx"], np.eye(2))
+        np.testing.assert_array_equal(terms.weights["Ru"], np.eye(1))
     with pytest.raises(rc.errors.InvalidParameterError, match="has no parametric QP to export"):
         learned.export()
     kinds = {(s.signal, s.kind) for s in learned.constraint_specs()}

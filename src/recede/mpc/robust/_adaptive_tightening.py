@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, Memory, Step
+from ..._controller import ConstraintSpec, Controller, CostTerms, Memory, Step
 from ..._validate import as_int, describe
 from ...errors import DimensionError, InfeasibleError, InvalidParameterError
 from ...estimation import RLS, BayesianRLS, SetMembershipEstimator
@@ -476,7 +476,12 @@ class AdaptiveTighteningMPC(Controller):
     def _summary(self) -> str:
         return self._core.summary(self.on_failure)
 
-    # -- the protocol: no cost_terms (the cost follows the learned model) ---------------------------------------
+    # -- the protocol ------------------------------------------------------------------------------------------
+    def cost_terms(self) -> CostTerms:
+        """The stage weights of the cost (Qx, Ru, the terminal P), regulating to zero: the learned model moves
+        the predictions, not the weights, so a closed loop is judged by the same stage cost."""
+        return self._core.cost_terms()
+
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given ("hard"); the current last-stage tightened sets and ``Xf - E_N`` ("tightened")."""
         return self._learner.constraint_specs(self._memory.sigma, self.terminal_set)

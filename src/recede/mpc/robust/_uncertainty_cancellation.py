@@ -237,9 +237,10 @@ class AdaptiveRobustMPC(Controller):
         return self._core.summary(self.on_failure)
 
     # -- the protocol ------------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms | None:
-        """The nominal cost with ``cost_model="nominal"``; None with the learned one (it follows g_hat)."""
-        return self._core.cost_terms() if self.cost_model == "nominal" else None
+    def cost_terms(self) -> CostTerms:
+        """The stage weights of the cost (Qx, Ru, the terminal P), regulating to zero, with either cost model:
+        the learned one moves the predictions (through g_hat), not the weights."""
+        return self._core.cost_terms()
 
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given ("hard"); the current last-stage tightened sets and ``Xf - E_N`` ("tightened")."""
