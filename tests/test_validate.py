@@ -1,5 +1,7 @@
 """The shared validation helpers: forms accepted, messages that name the argument."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -84,3 +86,44 @@ def test_checked_keywords_suggests_and_is_recede_error():
     with pytest.raises(UnknownParameterError, match="Did you mean 'horizon'") as info:
         f(1, horizn=3)
     assert isinstance(info.value, RecedeError) and isinstance(info.value, TypeError)
+
+
+# -- the checks shared by estimation, systems and mpc (moved into _validate) --------------------------------
+def test_check_measured_indices_and_errors_name_the_argument():
+    from recede._validate import check_measured
+    assert check_measured(None, 3, "Owner") == (0, 1, 2)
+    assert check_measured(2, 3, "Owner") == (2,) and check_measured([2, 0], 3, "Owner") == (2, 0)
+    for bad, text in (([3], "has index 3, but the system has ny=3"), ([1, 1], "lists output 1 twice"),
+                      ([], "must name at least one output"), ("0", "must be a sequence of output indices"),
+                      ([0.5], "must contain int output indices")):
+        with pytest.raises(InvalidParameterError, match=re.escape(text)) as info:
+            check_measured(bad, 3, "Owner")
+        assert "'measured' parameter of Owner" in str(info.value)
+
+
+def test_format_mode_shows_the_imaginary_part_only_when_there_is_one():
+    from recede._validate import format_mode
+    assert format_mode(complex(0.5, 0.0)) == "0.5" and format_mode(complex(1.0, -0.25)) == "1-0.25j"
+
+
+def test_as_factors_defaults_to_ones_and_refuses_non_positive_factors():
+    from recede._validate import as_factors
+    np.testing.assert_array_equal(as_factors(None, "x", 2, "nx", "Owner"), [1.0, 1.0])
+    np.testing.assert_array_equal(as_factors(3.0, "x", 2, "nx", "Owner"), [3.0, 3.0])
+    with pytest.raises(InvalidParameterError, match=re.escape("x of Owner must hold positive scale factors")):
+        as_factors([1.0, 0.0], "x", 2, "nx", "Owner")
+
+
+def test_reject_missing_names_the_missing_arguments():
+    import inspect
+
+    from recede._validate import reject_missing
+    from recede.errors import MissingParameterError
+
+    def f(a, b, *, c=1):
+        return a, b, c
+
+    reject_missing("f", inspect.signature(f), (1, 2), {})  # complete: nothing raised
+    with pytest.raises(MissingParameterError, match="f") as info:
+        reject_missing("f", inspect.signature(f), (1,), {})
+    assert "b" in str(info.value) and isinstance(info.value, RecedeError)

@@ -159,3 +159,21 @@ def test_codegen_command_writes_the_specs_controller_as_c(tmp_path, capsys):
     assert "has no such controller" in capsys.readouterr().err
     assert main(["codegen", "tube_mayne", "--out", str(out)]) == 2
     assert "cannot generate C for controller 'tube'" in capsys.readouterr().err
+
+
+def test_a_controller_without_cost_terms_gets_n_a_not_a_cost(tmp_path):
+    """MRAC has no cost of DESIGN.md's form: metrics.json holds null, the report's cost row says n/a (it used to
+    print 0); an MPC's row keeps its number."""
+    out = tmp_path / "mrac"
+    assert main(["run", "mrac", "--out", str(out)]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert all(m["cost"] is None for m in metrics.values())
+    html = (out / "report.html").read_text()
+    row = html[html.index("closed-loop cost (controller&#x27;s weights)") if "&#x27;" in html
+               else html.index("closed-loop cost (controller's weights)"):]
+    row = row[:row.index("</tr>")]
+    assert row.count(">n/a<") == len(metrics)
+    out = tmp_path / "hybrid"
+    assert main(["run", "hybrid_pwa", "--out", str(out)]) == 0
+    costs = [m["cost"]["total"] for m in json.loads((out / "metrics.json").read_text()).values()]
+    assert all(c > 1.0 for c in costs)  # the hybrid loops' real closed-loop costs (57.08 and 12.84), not 0

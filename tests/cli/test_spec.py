@@ -313,3 +313,14 @@ def test_plant_options_are_the_examples_keyword_arguments():
         build_spec({"plant": {"example": "quadcopter", "options": {"mode": "fast"}}})
     with pytest.raises(SpecError, match="plant.options: only with plant.example"):
         build_spec({"plant": {"A": [[1.0]], "B": [[1.0]], "dt": 1.0, "options": {}}})
+
+
+def test_formulation_takes_auto_and_lists_it_among_the_choices():
+    """The default formulation ("auto", docs/numerics.md) can be written in a spec; a wrong one names all three."""
+    for choice in ("auto", "condensed", "sparse"):
+        spec = build_spec(mutate("controller.formulation", choice))
+        (entry,) = spec.controllers.values()
+        assert entry.controller.params["formulation"] == choice
+    with pytest.raises(SpecError, match="controller.formulation") as info:
+        build_spec(mutate("controller.formulation", "dense"))
+    assert all(name in str(info.value) for name in ("auto", "condensed", "sparse"))
