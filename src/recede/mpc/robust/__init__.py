@@ -8,7 +8,7 @@ RobustCertificate, Check   what ``certificate()`` checked, by LPs
 """
 
 from ._adaptive_tightening import AdaptiveTighteningMPC
-from ._design import Check, RobustCertificate
+from .._robust_design import Check, RobustCertificate
 from ._disturbance_feedback import DisturbanceFeedbackMPC
 from ._output_feedback import OutputFeedbackTubeMPC
 from ._tightening import ConstraintTighteningMPC, RobustMPC

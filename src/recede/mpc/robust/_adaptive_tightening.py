@@ -34,8 +34,8 @@ from ...sets import Polytope, feasible_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from ._core import Call, Plan, RobustCore, robust_views, tightened_spec
-from ._design import (Check, RobustCertificate, RobustSetup, admissible, inclusion_check, invariance_check,
+from .._robust_core import Call, Plan, RobustCore, core_summary, robust_views, tightened_spec
+from .._robust_design import (Check, RobustCertificate, RobustSetup, admissible, inclusion_check, invariance_check,
                       invariant_set, nominal_expressions, nonempty, resolve_robust)
 from .._weights import Weights
 
@@ -434,6 +434,7 @@ class AdaptiveTighteningMPC(Controller):
     terminal_set: Polytope          # Xf (untightened)
     planned_input_set: Polytope     # U, that ubar_k + K e_k must meet
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    _summary = core_summary
     features, estimator, refinements, adaptive, estimator_state, estimate, samples, learned_prediction, tightened = (
         adaptive_views())
 
@@ -472,9 +473,6 @@ class AdaptiveTighteningMPC(Controller):
 
     def _fallback(self, failed: Step, u_prev: Any) -> Step:
         return self._learner.fallback(failed, self._memory)
-
-    def _summary(self) -> str:
-        return self._core.summary(self.on_failure)
 
     # -- the protocol ------------------------------------------------------------------------------------------
     def cost_terms(self) -> CostTerms:

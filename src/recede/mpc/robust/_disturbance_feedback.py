@@ -14,8 +14,8 @@ from ...sets import Polytope, feasible_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from ._core import Plan, RobustCore, robust_views
-from ._design import (Check, RobustCertificate, add_polytope, admissible, inclusion_check, invariance_check,
+from .._robust_core import Plan, RobustCore, core_step, core_summary, robust_views
+from .._robust_design import (Check, RobustCertificate, add_polytope, admissible, inclusion_check, invariance_check,
                       invariant_set, nominal_expressions, resolve_robust)
 from .._weights import Weights
 
@@ -75,6 +75,8 @@ class DisturbanceFeedbackMPC(Controller):
     _m_index: dict[tuple[int, int], int]
     _n_v: int
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    _step = core_step
+    _summary = core_summary
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
@@ -179,9 +181,6 @@ class DisturbanceFeedbackMPC(Controller):
         return M
 
     # -- the per-step path (the move is v_0; a fallback plays the plan's disturbance feedback) ------------------
-    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
-        return self._core.step(x, r, u_prev, v, detail)
-
     def _fallback(self, failed: Step, u_prev: Any) -> Step:
         return self._core.fallback(failed, self._memory, self._planned_move)
 
@@ -198,9 +197,6 @@ class DisturbanceFeedbackMPC(Controller):
             start = self._m_index[(age, j)]
             u += plan.z[start:start + self.nu * self.nx].reshape(self.nu, self.nx) @ w
         return u
-
-    def _summary(self) -> str:
-        return self._core.summary(self.on_failure)
 
     # -- the protocol ----------------------------------------------------------------------------
     def cost_terms(self) -> CostTerms:

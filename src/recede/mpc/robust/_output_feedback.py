@@ -16,8 +16,8 @@ from ...qp import Status
 from ...sets import Box, Polytope, Zonotope, feasible_set, minimal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from ._core import Call, RobustCore, robust_views, tightened_spec
-from ._design import (Check, RobustCertificate, admissible, check_disturbance, inclusion_check, invariance_check,
+from .._robust_core import Call, RobustCore, core_cost_terms, core_summary, robust_views, tightened_spec
+from .._robust_design import (Check, RobustCertificate, admissible, check_disturbance, inclusion_check, invariance_check,
                       invariant_set, nonempty, resolve_robust, tighten)
 from ._tube import tube_qp
 from .._weights import Weights
@@ -129,6 +129,8 @@ class OutputFeedbackTubeMPC(Controller):
     _core: RobustCore
     _memory: ObserverMemory
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    _summary = core_summary
+    cost_terms = core_cost_terms
     L: FloatArray
     x_hat0: FloatArray
     estimation_error_set: Polytope
@@ -235,9 +237,6 @@ class OutputFeedbackTubeMPC(Controller):
             self._memory.u_last = step.u.copy()
         return step
 
-    def _summary(self) -> str:
-        return self._core.summary(self.on_failure)
-
     def _advance(self, y: Any, u_prev: Any, owner: str) -> FloatArray:
         """The estimate for this step: the observer update with the last measurement and input."""
         obs, s = self._memory, self._core.setup
@@ -257,10 +256,6 @@ class OutputFeedbackTubeMPC(Controller):
         return x_hat
 
     # -- the protocol ----------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
-        return self._core.cost_terms()
-
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given ("hard"), ``X - (S_e + S_c)`` and ``U - K S_c`` ("tightened"), the terminal set."""
         s = self._core.setup

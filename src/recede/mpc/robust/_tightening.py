@@ -20,8 +20,8 @@ from ...sets import (Polytope, control_invariant_set, disturbance_reachable_sets
                      pre_set)
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from ._core import RobustCore, robust_views, tightened_spec
-from ._design import (Check, RobustCertificate, RobustSetup, admissible, inclusion_check, invariance_check,
+from .._robust_core import RobustCore, core_cost_terms, core_fallback, core_step, core_summary, robust_views, tightened_spec
+from .._robust_design import (Check, RobustCertificate, RobustSetup, admissible, inclusion_check, invariance_check,
                       invariant_set, linear_image, nominal_expressions, nominal_qp, nonempty, resolve_robust, tighten)
 from .._weights import Weights
 
@@ -118,6 +118,10 @@ class RobustMPC(Controller):
     terminal_law: str
 
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    _step = core_step
+    _fallback = core_fallback
+    _summary = core_summary
+    cost_terms = core_cost_terms
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
@@ -149,20 +153,7 @@ class RobustMPC(Controller):
                 "reachable": list(self.reachable_sets)}
 
     # -- the per-step path (a fallback beyond the horizon plays K x: a heuristic tail, the plan is open loop) ----
-    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
-        return self._core.step(x, r, u_prev, v, detail)
-
-    def _fallback(self, failed: Step, u_prev: Any) -> Step:
-        return self._core.fallback(failed, self._memory)
-
-    def _summary(self) -> str:
-        return self._core.summary(self.on_failure)
-
     # -- the protocol ----------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
-        return self._core.cost_terms()
-
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given ("hard"), the most tightened state set ``X - E_{N-1}`` ("tightened"; stage k imposes
         ``X - E_k``) and the terminal set T on xbar_N."""
@@ -246,6 +237,10 @@ class ConstraintTighteningMPC(Controller):
     terminal_set: Polytope
     tightened_terminal_set: Polytope
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    _step = core_step
+    _fallback = core_fallback
+    _summary = core_summary
+    cost_terms = core_cost_terms
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
@@ -273,20 +268,7 @@ class ConstraintTighteningMPC(Controller):
                 "terminal": self.tightened_terminal_set, "reachable": list(self.reachable_sets)}
 
     # -- the per-step path (a fallback plays the plan's policy ubar_k + K (x - xbar_k)) -----------------------
-    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
-        return self._core.step(x, r, u_prev, v, detail)
-
-    def _fallback(self, failed: Step, u_prev: Any) -> Step:
-        return self._core.fallback(failed, self._memory)
-
-    def _summary(self) -> str:
-        return self._core.summary(self.on_failure)
-
     # -- the protocol ----------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
-        return self._core.cost_terms()
-
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given ("hard"); the most tightened ``X - E_{N-1}``, ``U - K E_{N-1}`` ("tightened"; stage k
         imposes ``X - E_k``, ``U - K E_k``) and ``Xf - E_N`` on xbar_N (tightened from Xf)."""

@@ -16,8 +16,8 @@ from ...sets import Box, Polytope, Zonotope, feasible_set, minimal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from ._core import RobustCore, robust_views, tightened_spec
-from ._design import (RobustCertificate, RobustSetup, add_polytope, admissible, check_disturbance, inclusion_check,
+from .._robust_core import RobustCore, core_cost_terms, core_fallback, core_step, core_summary, robust_views, tightened_spec
+from .._robust_design import (RobustCertificate, RobustSetup, add_polytope, admissible, check_disturbance, inclusion_check,
                       invariance_check, invariant_set, nominal_expressions, nominal_qp, nonempty, resolve_robust,
                       tighten, zonotope_rpi_check)
 from .._weights import Weights
@@ -80,6 +80,10 @@ class TubeMPC(Controller):
     tightened_input_set: Polytope
     terminal_set: Polytope
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    _step = core_step
+    _fallback = core_fallback
+    _summary = core_summary
+    cost_terms = core_cost_terms
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, error_set: Polytope | Zonotope | None = None,
@@ -117,20 +121,7 @@ class TubeMPC(Controller):
                 "error": self.error_set}
 
     # -- the per-step path ----------------------------------------------------------------------
-    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
-        return self._core.step(x, r, u_prev, v, detail)
-
-    def _fallback(self, failed: Step, u_prev: Any) -> Step:
-        return self._core.fallback(failed, self._memory)
-
-    def _summary(self) -> str:
-        return self._core.summary(self.on_failure)
-
     # -- the protocol ----------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
-        return self._core.cost_terms()
-
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given ("hard"), ``X - E`` and ``U - K E`` ("tightened"), the terminal set on xbar_N."""
         s = self._core.setup

@@ -17,8 +17,8 @@ from ...systems import LinearSystem
 from ._adaptive_tightening import (Hooks, Learner, LearningMemory, adaptive_qp, adaptive_views, check_estimator,
                                    check_features)
 from .._constraints import Constraints
-from ._core import Plan, RobustCore, robust_views
-from ._design import RobustCertificate, admissible, invariant_set, nonempty, resolve_robust, tighten
+from .._robust_core import Plan, RobustCore, core_summary, robust_views
+from .._robust_design import RobustCertificate, admissible, invariant_set, nonempty, resolve_robust, tighten
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
@@ -113,6 +113,7 @@ class AdaptiveRobustMPC(Controller):
     terminal_set: Polytope          # Xf (untightened)
     planned_input_set: Polytope     # U - B+ G, that ubar_k + K e_k must meet
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    _summary = core_summary
     features, estimator, refinements, adaptive, estimator_state, estimate, samples, learned_prediction, tightened = (
         adaptive_views())
     B_pinv: FloatArray
@@ -232,9 +233,6 @@ class AdaptiveRobustMPC(Controller):
 
     def _planned_move(self, plan: Plan, age: int, x: FloatArray) -> FloatArray:
         return np.asarray(self._core.planned_move(plan, age, x) - self._cancel(x))
-
-    def _summary(self) -> str:
-        return self._core.summary(self.on_failure)
 
     # -- the protocol ------------------------------------------------------------------------------
     def cost_terms(self) -> CostTerms:

@@ -22,8 +22,8 @@ from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian
 from .._formulation import Expression, ParameterLayout, QPBuilder
-from ..robust._core import RobustCore, robust_views
-from ..robust._design import RobustCertificate, RobustSetup, inclusion_check, nominal_expressions
+from .._robust_core import RobustCore, core_fallback, core_step, robust_views
+from .._robust_design import RobustCertificate, RobustSetup, inclusion_check, nominal_expressions
 from ._stochastic import resolve_stochastic, risk_levels
 from .._weights import Weights
 
@@ -139,6 +139,8 @@ class ScenarioMPC(Controller):
                  "_law", "_rng", "_H", "_rows", "_A_F")
     _core: RobustCore
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    _step = core_step
+    _fallback = core_fallback
     risk: float
     confidence: float
     scenarios: int
@@ -207,12 +209,6 @@ class ScenarioMPC(Controller):
         return np.concatenate([x, self.tightening(W)])
 
     # -- the per-step path: draw, solve, move v_0 (a fallback plays the plan's policy) -------------------------
-    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
-        return self._core.step(x, r, u_prev, v, detail)
-
-    def _fallback(self, failed: Step, u_prev: Any) -> Step:
-        return self._core.fallback(failed, self._memory)
-
     def _summary(self) -> str:
         qp = self.qp
         return (f"nx={self.nx}, nu={self.nu}, horizon={self.horizon}, risk={self.risk:g}, "

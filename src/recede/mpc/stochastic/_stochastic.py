@@ -27,8 +27,8 @@ from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian, check_distribution
 from .._formulation import Expression, ParameterLayout, QPBuilder
-from ..robust._core import Call, RobustCore, lazy_prediction, robust_views, tightened_spec
-from ..robust._design import (RobustCertificate, RobustSetup, add_polytope, admissible, inclusion_check,
+from .._robust_core import Call, RobustCore, lazy_prediction, robust_views, tightened_spec
+from .._robust_design import (RobustCertificate, RobustSetup, add_polytope, admissible, inclusion_check,
                               invariance_check, invariant_set, nominal_expressions, nonempty, resolve_robust)
 from .._weights import Weights
 

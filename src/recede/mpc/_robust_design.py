@@ -21,15 +21,15 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from ..._validate import as_int, as_matrix, as_weight, describe
-from ...control import dare, dlqr
-from ...errors import DimensionError, InvalidParameterError, RecedeWarning
-from ...qp import ParametricQP, Status, solve_lp
-from ...sets import Box, Polytope, Zonotope, is_invariant, maximal_invariant_set
-from ...systems import LinearSystem
-from .._constraints import Constraints, ResolvedConstraints
-from .._formulation import Expression, ParameterLayout, QPBuilder
-from .._weights import Weights
+from .._validate import as_int, as_matrix, as_weight, describe
+from ..control import dare, dlqr
+from ..errors import DimensionError, InvalidParameterError, RecedeWarning
+from ..qp import ParametricQP, Status, solve_lp
+from ..sets import Box, Polytope, Zonotope, is_invariant, maximal_invariant_set
+from ..systems import LinearSystem
+from ._constraints import Constraints, ResolvedConstraints
+from ._formulation import Expression, ParameterLayout, QPBuilder
+from ._weights import Weights
 
 FloatArray = NDArray[np.float64]
 

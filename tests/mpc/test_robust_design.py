@@ -82,7 +82,7 @@ def test_unknown_keyword_names_a_close_match() -> None:
 def test_inclusion_check_tolerates_round_off_and_reports_real_violations() -> None:
     """A certificate's tolerance is relative to the numbers it compares (CERTIFICATE_RTOL): a margin of
     -3e-9 on sets of size 1 (LP round-off) holds, a violation of 1e-4 does not, and both are reported."""
-    from recede.mpc.robust._design import CERTIFICATE_RTOL, inclusion_check
+    from recede.mpc._robust_design import CERTIFICATE_RTOL, inclusion_check
     U = rc.Box([-1.0], [1.0])
     inner = rc.Box([-0.6], [0.6])
     part = rc.Box([-0.4 - 3e-9], [0.4 + 3e-9])  # inner + part exceeds U by 3e-9
@@ -149,7 +149,7 @@ def _stable(rng, n, radius=0.8):
 
 
 def test_zonotope_certificate_accepts_the_error_set_and_agrees_with_lps() -> None:
-    from recede.mpc.robust._design import CERTIFICATE_RTOL, zonotope_rpi_check
+    from recede.mpc._robust_design import CERTIFICATE_RTOL, zonotope_rpi_check
     A_cl, W, E = _zonotope_case()
     assert np.abs(E.center).max() > 1e-2  # the centre part of the certificate is exercised
     assert _invariant_by_lp(E, A_cl, W) >= -1e-9
@@ -166,7 +166,7 @@ def test_the_direct_certificate_of_an_mrpi_zonotope_is_one_the_lp_can_only_impro
     """minimal_invariant_set's zonotope is certified without the LP, by its generator structure; the same set
     with its generators permuted (no structure to read) goes to the LP, whose optimum over all certificates is
     at most the direct one's row sum, and both accept it."""
-    from recede.mpc.robust._design import zonotope_rpi_check
+    from recede.mpc._robust_design import zonotope_rpi_check
     A_cl, W, E = _zonotope_case()
     direct = zonotope_rpi_check("E", E, A_cl, W)
     order = np.random.default_rng(0).permutation(E.n_generators)
@@ -183,7 +183,7 @@ def test_zonotope_certificate_is_exact_for_a_parallelotope() -> None:
     """With as many generators as dimensions Gamma = G_E^-1 G_1 is the only certificate: t is the closed form
     max_i sum_j |[Gamma, beta]_ij|, and it equals the least homothety factor found over E's facets; so the
     check accepts exactly the scalings of E that the facet LPs find invariant."""
-    from recede.mpc.robust._design import zonotope_rpi_check
+    from recede.mpc._robust_design import zonotope_rpi_check
     rng = np.random.default_rng(3)
     for n in (2, 3):
         G = np.eye(n) + 0.2 * rng.normal(size=(n, n))
@@ -212,7 +212,7 @@ def test_zonotope_certificate_agrees_with_support_functions_on_random_systems(se
     (h_E(A' d) + h_W(d) <= h_E(d), closed-form supports) and by the certificate; shrunk by 3 % about its
     centre or shifted by a fifth of its extent it is not, in some sampled direction, and the certificate
     rejects it too. The sampled directions bound the homothety factor from below: never above t."""
-    from recede.mpc.robust._design import zonotope_rpi_check
+    from recede.mpc._robust_design import zonotope_rpi_check
     rng = np.random.default_rng(seed)
     n = 2 + seed % 3
     A_cl = _stable(rng, n, 0.7)
@@ -243,7 +243,7 @@ def test_zonotope_certificate_agrees_with_support_functions_on_random_systems(se
 
 
 def test_zonotope_certificate_rejects_sets_that_are_not_invariant() -> None:
-    from recede.mpc.robust._design import zonotope_rpi_check
+    from recede.mpc._robust_design import zonotope_rpi_check
     A_cl, W, E = _zonotope_case()
     G, c = np.asarray(E.generators), np.asarray(E.center)
     shrunk = rc.sets.Zonotope(c, 0.9 * G)  # too small: its image plus W leaves it
@@ -268,7 +268,7 @@ def test_zonotope_certificate_rejects_sets_that_are_not_invariant() -> None:
 def test_zonotope_certificate_reports_an_infeasible_lp() -> None:
     """A flat E (generators in a line) cannot hold the full-dimensional A_cl E + W: G_E Gamma = G_1 has no
     solution, the LP is infeasible and the check fails with margin -inf."""
-    from recede.mpc.robust._design import zonotope_rpi_check
+    from recede.mpc._robust_design import zonotope_rpi_check
     A_cl, W, _ = _zonotope_case()
     flat = rc.sets.Zonotope([0.0, 0.0], [[1.0, 2.0], [0.0, 0.0]])
     chk = zonotope_rpi_check("E", flat, A_cl, W)
@@ -277,7 +277,7 @@ def test_zonotope_certificate_reports_an_infeasible_lp() -> None:
 
 
 def test_zonotope_certificate_in_one_dimension() -> None:
-    from recede.mpc.robust._design import zonotope_rpi_check
+    from recede.mpc._robust_design import zonotope_rpi_check
     A_cl, W = np.array([[0.5]]), rc.Box([-0.1], [0.3])
     E = rc.sets.minimal_invariant_set(A_cl, W, 1e-4, form="zonotope")
     E = rc.sets.Zonotope([0.1 / 0.5], E.generators)  # centred at w_c / (1 - a)
@@ -321,7 +321,7 @@ def test_given_gain_is_used_and_checked(cls: Any) -> None:
 
 # -- the LP checks behind every certificate ------------------------------------------------------------------
 def test_inclusion_check_sums_the_supports_of_its_parts() -> None:
-    from recede.mpc.robust._design import inclusion_check
+    from recede.mpc._robust_design import inclusion_check
     outer = rc.Box([-1.0, -1.0], [1.0, 1.0])
     half = rc.Box([-0.6, -0.6], [0.6, 0.6])
     assert inclusion_check("one", [half], outer).ok
@@ -337,7 +337,7 @@ def test_inclusion_check_sums_the_supports_of_its_parts() -> None:
 
 
 def test_invariance_check_includes_the_disturbance_and_the_input_set() -> None:
-    from recede.mpc.robust._design import invariance_check
+    from recede.mpc._robust_design import invariance_check
     A_cl = np.array([[0.5, 0.0], [0.0, 0.5]])
     S = rc.Box([-1.0, -1.0], [1.0, 1.0])
     assert invariance_check("pi", S, A_cl).ok
@@ -351,7 +351,7 @@ def test_invariance_check_includes_the_disturbance_and_the_input_set() -> None:
 
 
 def test_an_empty_terminal_set_is_reported_by_name() -> None:
-    from recede.mpc.robust._design import invariant_set
+    from recede.mpc._robust_design import invariant_set
     A_cl = np.array([[2.0, 0.0], [0.0, 0.5]])  # unstable: nothing but the origin stays, and W pushes it out
     X = rc.Box([-1.0, -1.0], [1.0, 1.0])
     with pytest.raises(InvalidParameterError, match="The my terminal set of SomeMPC (is empty|excludes)"):
@@ -361,7 +361,7 @@ def test_an_empty_terminal_set_is_reported_by_name() -> None:
 # -- the argument checks of the robust designs, on their own -------------------------------------------------
 def test_disturbance_check_measures_the_distance_to_each_face() -> None:
     """The origin's distance to face i is b_i / |a_i| (per row), against the tolerance 1e-9."""
-    from recede.mpc.robust._design import check_disturbance
+    from recede.mpc._robust_design import check_disturbance
     box = [[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]
 
     def W(rows, b):
@@ -382,7 +382,7 @@ def test_disturbance_check_measures_the_distance_to_each_face() -> None:
 
 
 def test_tightened_sets_must_keep_the_origin() -> None:
-    from recede.mpc.robust._design import nonempty
+    from recede.mpc._robust_design import nonempty
     inside = rc.Box([-1.0, -1.0], [1.0, 1.0])
     assert nonempty(inside, "thing", "M") is inside
     assert nonempty(rc.Box([0.0, -1.0], [1.0, 1.0]), "thing", "M") is not None  # the origin on its boundary
@@ -393,7 +393,7 @@ def test_tightened_sets_must_keep_the_origin() -> None:
 
 
 def test_constraint_sets_from_bounds_and_polytopes() -> None:
-    from recede.mpc.robust._design import _constraint_sets
+    from recede.mpc._robust_design import _constraint_sets
     C = np.array([[1.0, 1.0]])
     sizes = {"u": 1, "du": 1, "y": 1, "x": 2}
     square = rc.Polytope([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], [2.0, 2.0, 3.0, 3.0])
@@ -509,7 +509,7 @@ def test_solution_fields_of_a_robust_controller() -> None:
 
 
 def test_check_details_say_what_was_checked() -> None:
-    from recede.mpc.robust._design import inclusion_check, zonotope_rpi_check
+    from recede.mpc._robust_design import inclusion_check, zonotope_rpi_check
     half, outer = rc.Box([-0.6, -0.6], [0.6, 0.6]), rc.Box([-1.0, -1.0], [1.0, 1.0])
     assert inclusion_check("i", [half, half], outer).detail == "support of a sum of 2 set(s) against 4 rows"
     A_cl, W, E = _zonotope_case()  # minimal_invariant_set's zonotope: certified by its generator structure

@@ -8,6 +8,8 @@ RobustCore   the checked design (``RobustSetup``), its ParametricQP and backend,
 Plan         the per-loop record of the last optimal solve that the fallback replays (kept in ``Memory.plan``)
 Call         the context of a ``Step``: the state planned at, the parameter of the cost, solve or __call__
 robust_views the read-only views every robust controller exposes (``model``, ``horizon``, ``K``, ...)
+core_step, core_fallback, core_summary, core_cost_terms
+             the methods a controller takes as they are where it has nothing of its own
 
 A controller subclasses ``Controller`` directly, builds its QP, stores a ``RobustCore`` as ``_core`` and
 implements ``_step`` and ``_fallback`` in a few lines over it (its own move, planned move or theta where it
@@ -23,16 +25,17 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, CostTerms, Export, Memory, Step
-from ..._validate import describe
-from ...errors import DimensionError, InvalidParameterError
-from ...qp import ParametricQP, QPBackend, Status, make_backend
-from .._formulation import Expression, ParameterLayout
-from ._design import RobustSetup, nominal_expressions, rollout, state_layout
+from .._controller import ConstraintSpec, CostTerms, Export, Memory, Step
+from .._validate import describe
+from ..errors import DimensionError, InvalidParameterError
+from ..qp import ParametricQP, QPBackend, Status, make_backend
+from ._formulation import Expression, ParameterLayout
+from ._robust_design import RobustSetup, nominal_expressions, rollout, state_layout
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["RobustCore", "Plan", "Call", "robust_views", "VIEW_NAMES", "lazy_prediction", "tightened_spec"]
+__all__ = ["RobustCore", "Plan", "Call", "robust_views", "VIEW_NAMES", "core_step", "core_fallback", "core_summary",
+           "core_cost_terms", "lazy_prediction", "tightened_spec"]
 
 _NAN = float("nan")
 
@@ -355,3 +358,25 @@ _VIEWS: dict[str, property] = {
 def robust_views() -> tuple[property, ...]:
     """The shared read-only views of a robust controller holding ``_core``, in the order of ``VIEW_NAMES``."""
     return tuple(_VIEWS[name] for name in VIEW_NAMES)
+
+
+# the methods a robust controller takes as they are where it has nothing of its own (``_step = core_step``
+# in its class body): the step, the fallback replaying the plan with its feedback, the repr's summary, the cost
+def core_step(self: Any, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+    """One solve of ``self._core``'s QP at ``x``."""
+    return self._core.step(x, r, u_prev, v, detail)
+
+
+def core_fallback(self: Any, failed: Step, u_prev: Any) -> Step:
+    """The last optimal plan replayed with its feedback (``RobustCore.fallback``)."""
+    return self._core.fallback(failed, self._memory)
+
+
+def core_summary(self: Any) -> str:
+    """The text inside ``ClassName(...)`` of the repr."""
+    return self._core.summary(self.on_failure)
+
+
+def core_cost_terms(self: Any) -> CostTerms:
+    """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
+    return self._core.cost_terms()
