@@ -378,5 +378,7 @@ def core_summary(self: Any) -> str:
 
 
 def core_cost_terms(self: Any) -> CostTerms:
-    """The nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, ubar)."""
+    """The stage weights of the nominal cost: ``Qx = Qt``, ``Ru = R``, the terminal ``P``, in DESIGN.md's form on
+    the nominal (or, for a stochastic controller, the mean) plan; a learned model moves the predictions, not
+    the weights. A closed loop is judged by this stage cost."""
     return self._core.cost_terms()

@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Memory, Step
+from ..._controller import ConstraintSpec, Controller, Memory, Step
 from ..._validate import as_int, describe
 from ...errors import DimensionError, InfeasibleError, InvalidParameterError
 from ...estimation import RLS, BayesianRLS, SetMembershipEstimator
@@ -34,7 +34,7 @@ from ...sets import Polytope, feasible_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from .._robust_core import Call, Plan, RobustCore, core_summary, robust_views, tightened_spec
+from .._robust_core import Call, Plan, RobustCore, core_cost_terms, core_summary, robust_views, tightened_spec
 from .._robust_design import (Check, RobustCertificate, RobustSetup, admissible, inclusion_check, invariance_check,
                       invariant_set, nominal_expressions, nonempty, resolve_robust)
 from .._weights import Weights
@@ -435,6 +435,7 @@ class AdaptiveTighteningMPC(Controller):
     planned_input_set: Polytope     # U, that ubar_k + K e_k must meet
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     _summary = core_summary
+    cost_terms = core_cost_terms
     features, estimator, refinements, adaptive, estimator_state, estimate, samples, learned_prediction, tightened = (
         adaptive_views())
 
@@ -475,11 +476,6 @@ class AdaptiveTighteningMPC(Controller):
         return self._learner.fallback(failed, self._memory)
 
     # -- the protocol ------------------------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """The stage weights of the cost (Qx, Ru, the terminal P), regulating to zero: the learned model moves
-        the predictions, not the weights, so a closed loop is judged by the same stage cost."""
-        return self._core.cost_terms()
-
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given ("hard"); the current last-stage tightened sets and ``Xf - E_N`` ("tightened")."""
         return self._learner.constraint_specs(self._memory.sigma, self.terminal_set)

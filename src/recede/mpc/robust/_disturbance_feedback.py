@@ -8,13 +8,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
+from ..._controller import ConstraintSpec, Controller, Export, Step
 from ..._validate import as_choice
 from ...sets import Polytope, feasible_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from .._robust_core import Plan, RobustCore, core_step, core_summary, robust_views
+from .._robust_core import Plan, RobustCore, core_cost_terms, core_step, core_summary, robust_views
 from .._robust_design import (Check, RobustCertificate, add_polytope, admissible, inclusion_check, invariance_check,
                       invariant_set, nominal_expressions, resolve_robust)
 from .._weights import Weights
@@ -77,6 +77,7 @@ class DisturbanceFeedbackMPC(Controller):
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     _step = core_step
     _summary = core_summary
+    cost_terms = core_cost_terms
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
@@ -199,10 +200,6 @@ class DisturbanceFeedbackMPC(Controller):
         return u
 
     # -- the protocol ----------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """The nominal cost (w = 0): ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on xbar, v)."""
-        return self._core.cost_terms()
-
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given ("hard", imposed on every disturbance sequence by the dualised rows) and Xf on x_N;
         no fixed tightened set."""

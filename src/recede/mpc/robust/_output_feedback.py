@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Solution, Step
+from ..._controller import ConstraintSpec, Controller, Export, Memory, Solution, Step
 from ..._validate import as_float, as_matrix, as_vector
 from ...control import dlqr
 from ...errors import InvalidParameterError

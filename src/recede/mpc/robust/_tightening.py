@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
+from ..._controller import ConstraintSpec, Controller, Export
 from ..._validate import as_choice
 from ...errors import RecedeWarning
 from ...sets import (Polytope, control_invariant_set, disturbance_reachable_sets, feasible_set, maximal_invariant_set,

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
+from ..._controller import ConstraintSpec, Controller, Export
 from ..._validate import as_float
 from ...errors import InvalidParameterError
 from ...qp import ParametricQP

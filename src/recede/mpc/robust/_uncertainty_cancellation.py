@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Step
+from ..._controller import ConstraintSpec, Controller, Step
 from ..._validate import as_choice, as_int, as_matrix, describe
 from ...errors import InvalidParameterError
 from ...sets import Box, Polytope, Zonotope
@@ -17,7 +17,7 @@ from ...systems import LinearSystem
 from ._adaptive_tightening import (Hooks, Learner, LearningMemory, adaptive_qp, adaptive_views, check_estimator,
                                    check_features)
 from .._constraints import Constraints
-from .._robust_core import Plan, RobustCore, core_summary, robust_views
+from .._robust_core import Plan, RobustCore, core_cost_terms, core_summary, robust_views
 from .._robust_design import RobustCertificate, admissible, invariant_set, nonempty, resolve_robust, tighten
 from .._weights import Weights
 
@@ -114,6 +114,7 @@ class AdaptiveRobustMPC(Controller):
     planned_input_set: Polytope     # U - B+ G, that ubar_k + K e_k must meet
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     _summary = core_summary
+    cost_terms = core_cost_terms
     features, estimator, refinements, adaptive, estimator_state, estimate, samples, learned_prediction, tightened = (
         adaptive_views())
     B_pinv: FloatArray
@@ -235,11 +236,6 @@ class AdaptiveRobustMPC(Controller):
         return np.asarray(self._core.planned_move(plan, age, x) - self._cancel(x))
 
     # -- the protocol ------------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """The stage weights of the cost (Qx, Ru, the terminal P), regulating to zero, with either cost model:
-        the learned one moves the predictions (through g_hat), not the weights."""
-        return self._core.cost_terms()
-
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given ("hard"); the current last-stage tightened sets and ``Xf - E_N`` ("tightened")."""
         return self._learner.constraint_specs(self._memory.sigma, self.terminal_set)

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import binom
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
+from ..._controller import ConstraintSpec, Controller, Export
 from ..._validate import as_choice, as_float, as_int
 from ...errors import InvalidParameterError
 from ...sets import Polytope, feasible_set
@@ -22,7 +22,7 @@ from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian
 from .._formulation import Expression, ParameterLayout, QPBuilder
-from .._robust_core import RobustCore, core_fallback, core_step, robust_views
+from .._robust_core import RobustCore, core_cost_terms, core_fallback, core_step, robust_views
 from .._robust_design import RobustCertificate, RobustSetup, inclusion_check, nominal_expressions
 from ._stochastic import resolve_stochastic, risk_levels
 from .._weights import Weights
@@ -141,6 +141,7 @@ class ScenarioMPC(Controller):
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     _step = core_step
     _fallback = core_fallback
+    cost_terms = core_cost_terms
     risk: float
     confidence: float
     scenarios: int
@@ -216,10 +217,6 @@ class ScenarioMPC(Controller):
                 f"{qp.n_variables} variables, {qp.n_constraints} rows")
 
     # -- the protocol ------------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """The nominal cost (w = 0): ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form on z, v)."""
-        return self._core.cost_terms()
-
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given: one joint "chance" constraint over the horizon (each spec carries its ``risk``),
         imposed on every drawn scenario; the terminal set (if any) on x_N, for every scenario."""

@@ -18,7 +18,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 from scipy.stats import binom, norm
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
+from ..._controller import ConstraintSpec, Controller, Export, Memory, Step
 from ..._validate import as_choice, as_float, as_int
 from ...errors import InvalidParameterError
 from ...qp import QPBackend, Status
@@ -27,7 +27,7 @@ from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian, check_distribution
 from .._formulation import Expression, ParameterLayout, QPBuilder
-from .._robust_core import Call, RobustCore, lazy_prediction, robust_views, tightened_spec
+from .._robust_core import Call, RobustCore, core_cost_terms, lazy_prediction, robust_views, tightened_spec
 from .._robust_design import (RobustCertificate, RobustSetup, add_polytope, admissible, inclusion_check,
                               invariance_check, invariant_set, nominal_expressions, nonempty, resolve_robust)
 from .._weights import Weights
@@ -264,6 +264,7 @@ class StochasticMPC(Controller):
     _backend: QPBackend  # the core's backend, solved through this slot
     _memory: TrackMemory
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
+    cost_terms = core_cost_terms
     risk: tuple[float, float]
     initialization: str
     method: str
@@ -464,10 +465,6 @@ class StochasticMPC(Controller):
                 f"{qp.n_constraints} rows")
 
     # -- the protocol ------------------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """The cost on the predicted means: ``Qx = Qt``, ``Ru = R``, the terminal ``P`` (DESIGN.md's form)."""
-        return self._core.cost_terms()
-
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """X and U as given, each row a "chance" constraint (``risk`` of x and y rows, of u rows); the tightened
         sets at the largest quantile, ``X - q_sup`` and ``U - p_sup`` ("tightened"; at error age a the QP imposes
