@@ -10,6 +10,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from numpy.typing import ArrayLike
 
+from .._docstrings import shared_doc
 from .._validate import as_vector
 from ..errors import DimensionError, InvalidParameterError
 from ._axes import (
@@ -42,6 +43,7 @@ def _divergent(peaks: Mapping[str, float]) -> set[str]:
     return {label for label, p in peaks.items() if not np.isfinite(p) or p > DIVERGENCE_FACTOR * calm}
 
 
+@shared_doc
 def plot_comparison(
     t: ArrayLike,
     runs: Mapping[str, Mapping[str, ArrayLike]],
@@ -76,12 +78,7 @@ def plot_comparison(
         Groups to draw (default: those of the first run, in its order).
     units : mapping of str to sequence of str, optional
         Units per channel, appended to the axis labels.
-    title : str, optional
-        Figure title.
-    figure : matplotlib.figure.Figure, optional
-        An empty figure to draw into.
-    figsize : (float, float), optional
-        Size in inches of a new figure.
+    .. shared:: figure
 
     Returns
     -------

@@ -10,6 +10,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Polygon
 
+from .._docstrings import shared_doc
 from ..errors import DimensionError
 from ._axes import BAND_COLOR, FloatArray, add_legend, new_figure, shade, style_axes
 
@@ -20,6 +21,7 @@ _VIOLATING_COLOR = "#d62728"
 _SET_COLOR = "#1f77b4"
 
 
+@shared_doc
 def plot_monte_carlo(
     x: FloatArray,
     *,
@@ -54,12 +56,7 @@ def plot_monte_carlo(
         The phase-plane states; None draws each state over time.
     names : sequence of str, optional
         State names.
-    title : str, optional
-        Figure title.
-    figure : Figure, optional
-        An empty figure to draw into.
-    figsize : (float, float), optional
-        Size of a new figure in inches.
+    .. shared:: figure
 
     Returns
     -------

@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from numpy.typing import ArrayLike
 
+from .._docstrings import shared_doc
 from .._validate import as_vector
 from ..errors import DimensionError, InvalidParameterError
 from ._axes import (
@@ -42,6 +43,7 @@ from ._axes import (
 __all__ = ["plot_trajectories"]
 
 
+@shared_doc
 def plot_trajectories(
     t: ArrayLike,
     series: Mapping[str, ArrayLike],
@@ -87,12 +89,7 @@ def plot_trajectories(
         Per-step flags, shape (T,), shown as coloured spans in a status strip under the panels
         (for example ``{"fallback": ..., "failed": ...}``). The strip is omitted when nothing
         is flagged.
-    title : str, optional
-        Figure title.
-    figure : matplotlib.figure.Figure, optional
-        An empty figure to draw into; a new one is created when omitted.
-    figsize : (float, float), optional
-        Size in inches of a new figure.
+    .. shared:: figure
 
     Returns
     -------

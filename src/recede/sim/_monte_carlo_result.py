@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._docstrings import shared_doc
 from .._validate import as_int, describe
 from ..errors import InvalidParameterError
 from ..sets import Box, Polytope
@@ -280,6 +281,7 @@ class MonteCarloResult:
         return result
 
     # -- figure ----------------------------------------------------------------------------------
+    @shared_doc
     def plot(
         self,
         *,
@@ -300,12 +302,7 @@ class MonteCarloResult:
             Draw at most this many runs (the first ones, plus every violating run up to this cap).
         phase : bool, optional
             Phase plane (default when nx >= 2) or each state over time.
-        title : str, optional
-            Figure title.
-        figure : matplotlib.figure.Figure, optional
-            An empty figure to draw into.
-        figsize : (float, float), optional
-            Size in inches of a new figure.
+        .. shared:: figure
 
         Returns
         -------

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._docstrings import shared_doc
 from ..qp import Status
 from . import _metrics
 
@@ -210,6 +211,7 @@ class SimulationResult:
                 lo, hi = np.maximum(lo, pair[0]), np.minimum(hi, pair[1])
         return lo, hi
 
+    @shared_doc
     def plot(
         self,
         *,
@@ -227,12 +229,7 @@ class SimulationResult:
             Also draw one panel per state.
         units : mapping, optional
             Units per channel of ``"y"``, ``"u"``, ``"x"`` for the axis labels.
-        title : str, optional
-            Figure title.
-        figure : matplotlib.figure.Figure, optional
-            An empty figure to draw into.
-        figsize : (float, float), optional
-            Size in inches of a new figure.
+        .. shared:: figure
 
         Returns
         -------

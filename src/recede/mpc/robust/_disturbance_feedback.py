@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, Export, Step
+from ..._docstrings import shared_doc
 from ..._validate import as_choice
 from ...sets import Polytope, feasible_set
 from ...systems import LinearSystem
@@ -27,6 +28,7 @@ _OWNER = "DisturbanceFeedbackMPC"
 _BACKOFF = 1e-7  # relative back-off of the robust rows, above OSQP's polished accuracy (about 1e-8)
 
 
+@shared_doc
 class DisturbanceFeedbackMPC(Controller):
     """Robust MPC over affine disturbance-feedback policies (Goulart, Kerrigan, Maciejowski 2006).
 
@@ -48,19 +50,10 @@ class DisturbanceFeedbackMPC(Controller):
 
     Parameters
     ----------
-    model : LinearSystem
-        Nominal model (``D = 0``, no measured disturbance); ``C`` maps output constraints into X.
+    .. shared:: robust_model
     disturbance : Polytope, Box or Zonotope
         W: bounded, containing the origin.
-    horizon : int
-        N >= 1.
-    weights : Weights, optional
-        ``x``, ``u`` (positive definite), ``y`` (as ``C' Qy C``) and ``terminal``; default
-        ``Weights(x=1, u=1, terminal="lqr")`` (identity matrices).
-    constraints : Constraints, optional
-        ``x``, ``y`` and ``u`` bounds or polytopes (hard; no ``du``, no ``soft``) and ``terminal_set``.
-    K : array_like, shape (nu, nx), optional
-        Stabilising gain (``u = K x``); default the LQR gain of ``(A, B, Qt, R)``.
+    .. shared:: robust_design
     on_failure : {"raise", "fallback"}
         With "fallback", a failed solve applies the last optimal plan's policy at the current state.
     solver : {"osqp", "daqp"}

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, Export
+from ..._docstrings import shared_doc
 from ..._validate import as_choice
 from ...errors import RecedeWarning
 from ...sets import (Polytope, control_invariant_set, disturbance_reachable_sets, feasible_set, maximal_invariant_set,
@@ -64,6 +65,7 @@ def _build(setup: RobustSetup, state_sets: list[Polytope], input_sets: list[Poly
     return nominal_qp(setup, nz, 0, X, state_sets, input_sets, terminal)
 
 
+@shared_doc
 class RobustMPC(Controller):
     """Robust "open-loop" MPC (the notes' section 3): nominal predictions with tightened constraints.
 
@@ -87,19 +89,10 @@ class RobustMPC(Controller):
 
     Parameters
     ----------
-    model : LinearSystem
-        Nominal model (``D = 0``, no measured disturbance); ``C`` maps output constraints into X.
+    .. shared:: robust_model
     disturbance : Polytope, Box or Zonotope
         W: bounded, containing the origin.
-    horizon : int
-        N >= 1.
-    weights : Weights, optional
-        ``x``, ``u`` (positive definite), ``y`` (as ``C' Qy C``) and ``terminal``; default
-        ``Weights(x=1, u=1, terminal="lqr")`` (identity matrices).
-    constraints : Constraints, optional
-        ``x``, ``y`` and ``u`` bounds or polytopes (hard; no ``du``, no ``soft``) and ``terminal_set``.
-    K : array_like, shape (nu, nx), optional
-        Stabilising gain (``u = K x``); default the LQR gain of ``(A, B, Qt, R)``.
+    .. shared:: robust_design
     on_failure : {"raise", "fallback"}
         With "fallback", a failed solve applies the last optimal plan's policy at the current state.
     terminal_law : {"auto", "control_invariant", "feedback"}
@@ -194,6 +187,7 @@ class RobustMPC(Controller):
         return RobustCertificate("RobustMPC", tuple(checks))
 
 
+@shared_doc
 class ConstraintTighteningMPC(Controller):
     """Constraint-tightening MPC (Chisci, Rossiter and Zappa 2001; the notes' "Constraint-tightening MPC").
 
@@ -209,19 +203,10 @@ class ConstraintTighteningMPC(Controller):
 
     Parameters
     ----------
-    model : LinearSystem
-        Nominal model (``D = 0``, no measured disturbance); ``C`` maps output constraints into X.
+    .. shared:: robust_model
     disturbance : Polytope, Box or Zonotope
         W: bounded, containing the origin.
-    horizon : int
-        N >= 1.
-    weights : Weights, optional
-        ``x``, ``u`` (positive definite), ``y`` (as ``C' Qy C``) and ``terminal``; default
-        ``Weights(x=1, u=1, terminal="lqr")`` (identity matrices).
-    constraints : Constraints, optional
-        ``x``, ``y`` and ``u`` bounds or polytopes (hard; no ``du``, no ``soft``) and ``terminal_set``.
-    K : array_like, shape (nu, nx), optional
-        Stabilising gain (``u = K x``); default the LQR gain of ``(A, B, Qt, R)``.
+    .. shared:: robust_design
     on_failure : {"raise", "fallback"}
         With "fallback", a failed solve applies the last optimal plan's policy at the current state.
     solver_options : mapping, optional

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, Export
+from ..._docstrings import shared_doc
 from ..._validate import as_float
 from ...errors import InvalidParameterError
 from ...qp import ParametricQP
@@ -29,6 +30,7 @@ __all__ = ["TubeMPC", "tube_qp"]
 _OWNER = "TubeMPC"
 
 
+@shared_doc
 class TubeMPC(Controller):
     """Tube MPC for ``x+ = A x + B u + w``, ``w in W`` (Mayne, Seron, Rakovic 2005).
 
@@ -48,19 +50,10 @@ class TubeMPC(Controller):
 
     Parameters
     ----------
-    model : LinearSystem
-        Nominal model (``D = 0``, no measured disturbance); ``C`` maps output constraints into X.
+    .. shared:: robust_model
     disturbance : Polytope, Box or Zonotope
         W: bounded, with the origin in its interior.
-    horizon : int
-        N >= 1.
-    weights : Weights, optional
-        ``x``, ``u`` (positive definite), ``y`` (as ``C' Qy C``) and ``terminal``; default
-        ``Weights(x=1, u=1, terminal="lqr")`` (identity matrices).
-    constraints : Constraints, optional
-        ``x``, ``y`` and ``u`` bounds or polytopes (hard; no ``du``, no ``soft``) and ``terminal_set``.
-    K : array_like, shape (nu, nx), optional
-        Stabilising gain (``u = K x``); default the LQR gain of ``(A, B, Qt, R)``.
+    .. shared:: robust_design
     error_set : Polytope or Zonotope, optional
         An RPI set for ``e+ = (A + B K) e + w`` to use as E (checked by LP). When omitted, E is computed; with
         more than three states and a Box or Zonotope W it is kept as a Zonotope (its facets would number in

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from scipy.stats import binom, norm
 
 from ..._controller import ConstraintSpec, Controller, Export, Memory, Step
+from ..._docstrings import shared_doc
 from ..._validate import as_choice, as_float, as_int
 from ...errors import InvalidParameterError
 from ...qp import QPBackend, Status
@@ -185,6 +186,7 @@ class TrackMemory(Memory):
         self.track = _Track()
 
 
+@shared_doc
 class StochasticMPC(Controller):
     """Stochastic MPC with individual chance constraints, by tightening with the error law of ``A + B K``.
 
@@ -222,8 +224,7 @@ class StochasticMPC(Controller):
 
     Parameters
     ----------
-    model : LinearSystem
-        Nominal model (``D = 0``, no measured disturbance); ``C`` maps output constraints into X.
+    .. shared:: robust_model
     disturbance : Gaussian or Empirical
         The law of w (dimension nx).
     horizon : int
