@@ -40,6 +40,12 @@ constraints : Constraints, optional
     ``x``, ``y`` and ``u`` bounds or polytopes (hard; no ``du``, no ``soft``) and ``terminal_set``.
 K : array_like, shape (nu, nx), optional
     Stabilising gain (``u = K x``); default the LQR gain of ``(A, B, Qt, R)``.""",
+    # the example builders' choice of variant
+    "example_raises": """\
+Raises
+------
+InvalidParameterError
+    If the variant chosen is not one of those above.""",
 }
 
 

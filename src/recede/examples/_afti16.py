@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docstrings import shared_doc
 from .._validate import as_choice
 from ..mpc import Constraints, LinearMPC, Weights
 from ..systems import LinearSystem
@@ -43,6 +44,7 @@ def afti16_plant() -> LinearSystem:
     return LinearSystem.from_continuous(_A, _B, _C, dt=0.05, names=_NAMES)
 
 
+@shared_doc
 def afti16(variant: str = "constrained") -> Example:
     """The AFTI-16 pitch step of the notes: 10 deg of pitch at zero angle of attack.
 
@@ -64,10 +66,7 @@ def afti16(variant: str = "constrained") -> Example:
     Example
         With ``comparisons={"saturated": ...}`` for the default variant.
 
-    Raises
-    ------
-    InvalidParameterError
-        If ``variant`` is not one of the above.
+    .. shared:: example_raises
     """
     variant = as_choice(variant, "variant", owner="afti16", choices=_VARIANTS)
     plant = afti16_plant()

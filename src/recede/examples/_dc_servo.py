@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docstrings import shared_doc
 from .._validate import as_choice
 from ..mpc import Constraints, LinearMPC, Weights
 from ..systems import LinearSystem
@@ -73,6 +74,7 @@ def _sine(t: float) -> Any:
     return np.array([np.pi * np.sin(0.4 * t), 0.0])
 
 
+@shared_doc
 def dc_servo(reference: str = "step") -> Example:
     """Turn the load to a set angle within the voltage and shaft-torque limits.
 
@@ -92,10 +94,7 @@ def dc_servo(reference: str = "step") -> Example:
     Example
         The plant, the controller, ``x0 = 0`` and the reference.
 
-    Raises
-    ------
-    InvalidParameterError
-        If ``reference`` is not one of the above.
+    .. shared:: example_raises
     """
     reference = as_choice(reference, "reference", owner="dc_servo", choices=_REFERENCES)
     plant = dc_servo_plant()

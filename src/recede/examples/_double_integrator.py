@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._docstrings import shared_doc
 from .._validate import as_choice
 from ..mpc import Constraints, LinearMPC, Weights
 from ..systems import LinearSystem
@@ -31,6 +32,7 @@ def double_integrator_plant() -> LinearSystem:
                         names={"x": ("position", "velocity"), "u": ("u",), "y": ("position",)})
 
 
+@shared_doc
 def double_integrator(variant: str = "notes") -> Example:
     """Regulate the double integrator from ``x0 = [10, 0]`` to the origin in 30 steps.
 
@@ -54,10 +56,7 @@ def double_integrator(variant: str = "notes") -> Example:
     Example
         The plant, the controller, ``x0 = [10, 0]`` and 30 steps, no reference.
 
-    Raises
-    ------
-    InvalidParameterError
-        If ``variant`` is not one of the above.
+    .. shared:: example_raises
     """
     variant = as_choice(variant, "variant", owner="double_integrator", choices=_VARIANTS)
     plant = double_integrator_plant()

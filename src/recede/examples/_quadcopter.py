@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from .._docstrings import shared_doc
 from .._validate import as_choice, as_float, as_int, checked_keywords
 from ..mpc import Constraints, NonlinearMPC, Weights
 from ..systems import NonlinearSystem
@@ -63,6 +64,7 @@ def _controller(system: NonlinearSystem, mode: str) -> NonlinearMPC:
     )
 
 
+@shared_doc
 @checked_keywords
 def quadcopter(mode: str = "sqp") -> Example:
     """Regulate the quadcopter's velocities and pitch to zero from ``X0`` (the notes' quadcopter MPC task).
@@ -83,10 +85,7 @@ def quadcopter(mode: str = "sqp") -> Example:
     Example
         ``plant`` a NonlinearSystem, ``controller`` a NonlinearMPC, ``comparisons`` the other modes.
 
-    Raises
-    ------
-    InvalidParameterError
-        If ``mode`` is not one of the above.
+    .. shared:: example_raises
     """
     mode = as_choice(mode, "mode", owner="quadcopter", choices=_MODES)
     system = quadcopter_system()

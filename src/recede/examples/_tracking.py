@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .._docstrings import shared_doc
 from .._validate import as_choice
 from ..mpc import Constraints, LinearMPC, Weights
 from ..systems import LinearSystem
@@ -30,6 +31,7 @@ def tracking_plant() -> LinearSystem:
                                                names={"u": ("u",), "y": ("y",)})
 
 
+@shared_doc
 def tracking(variant: str = "unconstrained") -> Example:
     """Track ``r = 1`` from rest for 50 steps (25 s), weighing ``(y - r)^2 + 0.04 du^2``.
 
@@ -45,10 +47,7 @@ def tracking(variant: str = "unconstrained") -> Example:
     Example
         The plant, the controller, ``x0 = 0``, 50 steps and ``r = 1``.
 
-    Raises
-    ------
-    InvalidParameterError
-        If ``variant`` is not one of the above.
+    .. shared:: example_raises
     """
     variant = as_choice(variant, "variant", owner="tracking", choices=_VARIANTS)
     plant = tracking_plant()

@@ -13,23 +13,9 @@ from numpy.typing import ArrayLike
 from .._docstrings import shared_doc
 from .._validate import as_vector
 from ..errors import DimensionError, InvalidParameterError
-from ._axes import (
-    BAND_COLOR,
-    DIVERGENCE_FACTOR,
-    FloatArray,
-    REFERENCE_COLOR,
-    add_legend,
-    as_channels,
-    axis_label,
-    channel_bounds,
-    channel_labels,
-    draw_series,
-    finite_range,
-    new_figure,
-    padded_limits,
-    shade,
-    style_axes,
-)
+from ._axes import (BAND_COLOR, DIVERGENCE_FACTOR, FloatArray, REFERENCE_COLOR, add_legend, as_channels, axis_label,
+                    channel_bounds, channel_labels, draw_series, finite_range, new_figure, padded_limits, shade,
+                    style_axes)
 
 __all__ = ["plot_comparison"]
 
@@ -53,9 +39,7 @@ def plot_comparison(
     references: Mapping[str, ArrayLike] | None = None,
     groups: Collection[str] | None = None,
     units: Mapping[str, Sequence[str | None]] | None = None,
-    title: str | None = None,
-    figure: Figure | None = None,
-    figsize: tuple[float, float] | None = None,
+    title: str | None = None, figure: Figure | None = None, figsize: tuple[float, float] | None = None,
 ) -> Figure:
     """Overlay several runs, one panel per channel and one colour per run.
 

@@ -32,9 +32,7 @@ def plot_monte_carlo(
     bands: tuple[FloatArray, FloatArray] | None = None,
     dims: tuple[int, ...] | None = (0, 1),
     names: Sequence[str] | None = None,
-    title: str | None = None,
-    figure: Figure | None = None,
-    figsize: tuple[float, float] | None = None,
+    title: str | None = None, figure: Figure | None = None, figsize: tuple[float, float] | None = None,
 ) -> Figure:
     """Overlay state trajectories of many runs.
 

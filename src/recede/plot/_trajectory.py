@@ -18,27 +18,9 @@ from numpy.typing import ArrayLike
 from .._docstrings import shared_doc
 from .._validate import as_vector
 from ..errors import DimensionError, InvalidParameterError
-from ._axes import (
-    BAND_COLOR,
-    GROUP_COLORS,
-    REFERENCE_COLOR,
-    add_legend,
-    as_channels,
-    axis_label,
-    channel_bounds,
-    channel_labels,
-    check_events,
-    diverges,
-    draw_series,
-    events_strip,
-    finite_range,
-    new_figure,
-    padded_limits,
-    shade,
-    style_axes,
-    symlog_axis,
-    symlog_limits,
-)
+from ._axes import (BAND_COLOR, GROUP_COLORS, REFERENCE_COLOR, add_legend, as_channels, axis_label, channel_bounds,
+                    channel_labels, check_events, diverges, draw_series, events_strip, finite_range, new_figure,
+                    padded_limits, shade, style_axes, symlog_axis, symlog_limits)
 
 __all__ = ["plot_trajectories"]
 
@@ -55,9 +37,7 @@ def plot_trajectories(
     units: Mapping[str, Sequence[str | None]] | None = None,
     labels: Mapping[str, str] | None = None,
     events: Mapping[str, ArrayLike] | None = None,
-    title: str | None = None,
-    figure: Figure | None = None,
-    figsize: tuple[float, float] | None = None,
+    title: str | None = None, figure: Figure | None = None, figsize: tuple[float, float] | None = None,
 ) -> Figure:
     """Plot grouped time series, one panel per channel, with references and constraint bands.
 

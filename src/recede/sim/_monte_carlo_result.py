@@ -288,9 +288,7 @@ class MonteCarloResult:
         dims: Sequence[int] = (0, 1),
         max_runs: int = 200,
         phase: bool | None = None,
-        title: str | None = None,
-        figure: Figure | None = None,
-        figsize: tuple[float, float] | None = None,
+        title: str | None = None, figure: Figure | None = None, figsize: tuple[float, float] | None = None,
     ) -> Figure:
         """State trajectories overlaid, the state constraint set, and violation markers.
 

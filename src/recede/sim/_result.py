@@ -217,9 +217,7 @@ class SimulationResult:
         *,
         states: bool = False,
         units: Mapping[str, Sequence[str | None]] | None = None,
-        title: str | None = None,
-        figure: Figure | None = None,
-        figsize: tuple[float, float] | None = None,
+        title: str | None = None, figure: Figure | None = None, figsize: tuple[float, float] | None = None,
     ) -> Figure:
         """Outputs with references, inputs, constraint bands and a status strip.
 
