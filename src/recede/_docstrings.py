@@ -68,5 +68,5 @@ def shared_doc(obj: T) -> T:
             lines += [indent + part if part else "" for part in SHARED[text[len(_MARK):]].splitlines()]
         else:
             lines.append(line)
-    obj.__doc__ = "\n".join(lines)  # type: ignore[attr-defined]
+    obj.__doc__ = "\n".join(lines)
     return obj

@@ -29,6 +29,7 @@ from .._controller import ConstraintSpec, CostTerms, Export, Memory, Step
 from .._validate import describe
 from ..errors import DimensionError, InvalidParameterError
 from ..qp import ParametricQP, QPBackend, Status, make_backend
+from ..sets import feasible_set
 from ._formulation import Expression, ParameterLayout
 from ._robust_design import RobustSetup, nominal_expressions, rollout, state_layout
 
@@ -375,6 +376,26 @@ def core_fallback(self: Any, failed: Step, u_prev: Any) -> Step:
 def core_summary(self: Any) -> str:
     """The text inside ``ClassName(...)`` of the repr."""
     return self._core.summary(self.on_failure)
+
+
+def core_export(self: Any) -> Export:
+    """The QP in ``theta = x``; ``extra["move"]`` maps its solution z to the move, ``extra["controller"]`` is
+    the controller."""
+    return self._core.exported({"controller": self})
+
+
+def core_feasible_set(self: Any, region: Any = None) -> Any:
+    """The states where the QP is feasible (an exact projection, ``recede.sets.feasible_set``)."""
+    return feasible_set(self, region)
+
+
+def tube_constraint_specs(self: Any) -> tuple[ConstraintSpec, ...]:
+    """X and U as given ("hard"), the tightened state and input sets ``tightened_state_set`` and
+    ``tightened_input_set`` ("tightened"), the terminal set on xbar_N ("hard")."""
+    s = self._core.setup
+    return self._core.nominal_specs() + (
+        tightened_spec("x", self.tightened_state_set, s.X), tightened_spec("u", self.tightened_input_set, s.U),
+        ConstraintSpec("x_N", "hard", set=self.terminal_set))
 
 
 def core_cost_terms(self: Any) -> CostTerms:

@@ -11,11 +11,12 @@ from numpy.typing import NDArray
 from ..._controller import ConstraintSpec, Controller, Export, Step
 from ..._docstrings import shared_doc
 from ..._validate import as_choice
-from ...sets import Polytope, feasible_set
+from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from .._robust_core import Plan, RobustCore, core_cost_terms, core_step, core_summary, robust_views
+from .._robust_core import (Plan, RobustCore, core_cost_terms,
+                           core_feasible_set, core_step, core_summary, robust_views)
 from .._robust_design import (Check, RobustCertificate, add_polytope, admissible, inclusion_check, invariance_check,
                       invariant_set, nominal_expressions, resolve_robust)
 from .._weights import Weights
@@ -71,6 +72,7 @@ class DisturbanceFeedbackMPC(Controller):
     _step = core_step
     _summary = core_summary
     cost_terms = core_cost_terms
+    feasible_set = core_feasible_set
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
@@ -202,10 +204,6 @@ class DisturbanceFeedbackMPC(Controller):
         """The QP in ``theta = x`` over ``(v, M, multipliers)``; ``extra["move"]`` maps its solution z to ``u = v_0``,
         ``extra["m_index"]`` locates the blocks ``M_{i,j}`` in z (row-major (nu, nx) from that index)."""
         return self._core.exported({"controller": self, "m_index": dict(self._m_index)})
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """The states where the robust QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: Xf robustly invariant for ``A + B K`` with ``K Xf`` inside U, and Xf inside X."""

@@ -8,15 +8,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, Export, Memory, Solution, Step
+from ..._controller import Controller, Export, Memory, Solution, Step
 from ..._validate import as_float, as_matrix, as_vector
 from ...control import dlqr
 from ...errors import InvalidParameterError
 from ...qp import Status
-from ...sets import Box, Polytope, Zonotope, feasible_set, minimal_invariant_set
+from ...sets import Box, Polytope, Zonotope, minimal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from .._robust_core import Call, RobustCore, core_cost_terms, core_summary, robust_views, tightened_spec
+from .._robust_core import (Call, RobustCore, core_cost_terms,
+                           core_feasible_set, core_summary, robust_views, tube_constraint_specs)
 from .._robust_design import (Check, RobustCertificate, admissible, check_disturbance, inclusion_check, invariance_check,
                       invariant_set, nonempty, resolve_robust, tighten)
 from ._tube import tube_qp
@@ -131,6 +132,8 @@ class OutputFeedbackTubeMPC(Controller):
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     _summary = core_summary
     cost_terms = core_cost_terms
+    feasible_set = core_feasible_set
+    constraint_specs = tube_constraint_specs
     L: FloatArray
     x_hat0: FloatArray
     estimation_error_set: Polytope
@@ -256,22 +259,11 @@ class OutputFeedbackTubeMPC(Controller):
         return x_hat
 
     # -- the protocol ----------------------------------------------------------------------------
-    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
-        """X and U as given ("hard"), ``X - (S_e + S_c)`` and ``U - K S_c`` ("tightened"), the terminal set."""
-        s = self._core.setup
-        return self._core.nominal_specs() + (
-            tightened_spec("x", self.tightened_state_set, s.X), tightened_spec("u", self.tightened_input_set, s.U),
-            ConstraintSpec("x_N", "hard", set=self.terminal_set))
-
     def export(self) -> Export:
         """The tube QP in theta = the estimate ``x_hat``; ``extra["move"]`` maps its solution z to
         ``u = ubar_0 + K (x_hat - xbar_0)``; ``extra["observer"]`` holds the observer before it (``L``, ``x_hat0``:
         ``x_hat+ = A x_hat + B u + L (y - C x_hat)``, updated at each call with the previous y and u)."""
         return self._core.exported({"controller": self, "observer": {"L": self.L, "x_hat0": self.x_hat0}})
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """The estimates where the tube QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: ``S_e`` and ``S_c`` robustly invariant for their error dynamics, the tightenings, and the

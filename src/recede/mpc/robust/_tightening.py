@@ -13,15 +13,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, Export
+from ..._controller import ConstraintSpec, Controller
 from ..._docstrings import shared_doc
 from ..._validate import as_choice
 from ...errors import RecedeWarning
-from ...sets import (Polytope, control_invariant_set, disturbance_reachable_sets, feasible_set, maximal_invariant_set,
+from ...sets import (Polytope, control_invariant_set, disturbance_reachable_sets, maximal_invariant_set,
                      pre_set)
 from ...systems import LinearSystem
 from .._constraints import Constraints
-from .._robust_core import RobustCore, core_cost_terms, core_fallback, core_step, core_summary, robust_views, tightened_spec
+from .._robust_core import (RobustCore, core_cost_terms, core_export, core_fallback,
+                           core_feasible_set, core_step, core_summary, robust_views, tightened_spec)
 from .._robust_design import (Check, RobustCertificate, RobustSetup, admissible, inclusion_check, invariance_check,
                       invariant_set, linear_image, nominal_expressions, nominal_qp, nonempty, resolve_robust, tighten)
 from .._weights import Weights
@@ -111,10 +112,9 @@ class RobustMPC(Controller):
     terminal_law: str
 
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    _step = core_step
-    _fallback = core_fallback
-    _summary = core_summary
-    cost_terms = core_cost_terms
+    _step, _fallback, _summary, cost_terms = core_step, core_fallback, core_summary, core_cost_terms
+    feasible_set = core_feasible_set
+    export = core_export
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
@@ -153,15 +153,6 @@ class RobustMPC(Controller):
         s = self._core.setup
         return self._core.nominal_specs() + (tightened_spec("x", self.tightened_state_sets[-1], s.X),
                                              ConstraintSpec("x_N", "hard", set=self.terminal_set))
-
-    def export(self) -> Export:
-        """The QP in ``theta = x`` over ``ubar_0..ubar_{N-1}``; ``extra["move"]`` maps its solution z to
-        ``u = ubar_0``."""
-        return self._core.exported({"controller": self})
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """The states where the robust QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: each stage tightening, and the terminal conditions recursive feasibility needs."""
@@ -222,10 +213,9 @@ class ConstraintTighteningMPC(Controller):
     terminal_set: Polytope
     tightened_terminal_set: Polytope
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    _step = core_step
-    _fallback = core_fallback
-    _summary = core_summary
-    cost_terms = core_cost_terms
+    _step, _fallback, _summary, cost_terms = core_step, core_fallback, core_summary, core_cost_terms
+    feasible_set = core_feasible_set
+    export = core_export
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
@@ -262,15 +252,6 @@ class ConstraintTighteningMPC(Controller):
             tightened_spec("x", self.tightened_state_sets[-1], s.X),
             tightened_spec("u", self.tightened_input_sets[-1], s.U),
             tightened_spec("x_N", self.tightened_terminal_set, self.terminal_set))
-
-    def export(self) -> Export:
-        """The QP in ``theta = x`` over ``ubar_0..ubar_{N-1}``; ``extra["move"]`` maps its solution z to
-        ``u = ubar_0``."""
-        return self._core.exported({"controller": self})
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """The states where the robust QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """LP checks: Xf robustly invariant with K Xf inside U and Xf inside X, and each stage tightening."""

@@ -8,16 +8,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, Export
+from ..._controller import Controller
 from ..._docstrings import shared_doc
 from ..._validate import as_float
 from ...errors import InvalidParameterError
 from ...qp import ParametricQP
-from ...sets import Box, Polytope, Zonotope, feasible_set, minimal_invariant_set
+from ...sets import Box, Polytope, Zonotope, minimal_invariant_set
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._formulation import Expression, QPBuilder
-from .._robust_core import RobustCore, core_cost_terms, core_fallback, core_step, core_summary, robust_views, tightened_spec
+from .._robust_core import (RobustCore, core_cost_terms, core_export, core_fallback,
+                           core_feasible_set, core_step, core_summary, robust_views, tube_constraint_specs)
 from .._robust_design import (RobustCertificate, RobustSetup, add_polytope, admissible, check_disturbance, inclusion_check,
                       invariance_check, invariant_set, nominal_expressions, nominal_qp, nonempty, resolve_robust,
                       tighten, zonotope_rpi_check)
@@ -73,10 +74,10 @@ class TubeMPC(Controller):
     tightened_input_set: Polytope
     terminal_set: Polytope
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    _step = core_step
-    _fallback = core_fallback
-    _summary = core_summary
-    cost_terms = core_cost_terms
+    _step, _fallback, _summary, cost_terms = core_step, core_fallback, core_summary, core_cost_terms
+    feasible_set = core_feasible_set
+    constraint_specs = tube_constraint_specs
+    export = core_export
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, error_set: Polytope | Zonotope | None = None,
@@ -115,21 +116,6 @@ class TubeMPC(Controller):
 
     # -- the per-step path ----------------------------------------------------------------------
     # -- the protocol ----------------------------------------------------------------------------
-    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
-        """X and U as given ("hard"), ``X - E`` and ``U - K E`` ("tightened"), the terminal set on xbar_N."""
-        s = self._core.setup
-        return self._core.nominal_specs() + (
-            tightened_spec("x", self.tightened_state_set, s.X), tightened_spec("u", self.tightened_input_set, s.U),
-            ConstraintSpec("x_N", "hard", set=self.terminal_set))
-
-    def export(self) -> Export:
-        """The tube QP in ``theta = x``; ``extra["move"]`` maps its solution z to ``u = ubar_0 + K (x - xbar_0)``."""
-        return self._core.exported({"controller": self})
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """The states where the tube QP is feasible (exact projection, ``recede.sets.feasible_set``)."""
-        return feasible_set(self, region)
-
     def certificate(self) -> RobustCertificate:
         """LP checks: E robustly invariant, ``X - E + E`` inside X, ``U - K E + K E`` inside U, and Xf
         invariant for ``A + B K`` inside the tightened sets."""

@@ -17,12 +17,12 @@ from scipy.stats import binom
 from ..._controller import ConstraintSpec, Controller, Export
 from ..._validate import as_choice, as_float, as_int
 from ...errors import InvalidParameterError
-from ...sets import Polytope, feasible_set
+from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian
 from .._formulation import Expression, ParameterLayout, QPBuilder
-from .._robust_core import RobustCore, core_cost_terms, core_fallback, core_step, robust_views
+from .._robust_core import RobustCore, core_cost_terms, core_fallback, core_feasible_set, core_step, robust_views
 from .._robust_design import RobustCertificate, RobustSetup, inclusion_check, nominal_expressions
 from ._stochastic import resolve_stochastic, risk_levels
 from .._weights import Weights
@@ -142,6 +142,7 @@ class ScenarioMPC(Controller):
     _step = core_step
     _fallback = core_fallback
     cost_terms = core_cost_terms
+    feasible_set = core_feasible_set
     risk: float
     confidence: float
     scenarios: int
@@ -230,10 +231,6 @@ class ScenarioMPC(Controller):
         solution to ``u = v_0``; tau is drawn at each step as the column maxima of ``W @ extra["scenario_map"]``
         (W the (S, N nx) draws, ``extra["scenarios"]`` = S)."""
         return self._core.exported({"controller": self, "scenario_map": self._H, "scenarios": self.scenarios})
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """``recede.sets.feasible_set`` of the QP and its layout (as for the robust controllers)."""
-        return feasible_set(self, region)
 
     def certificate(self) -> RobustCertificate:
         """No invariance certificate exists for scenario MPC; this checks that the terminal set (if any) is in X."""

@@ -23,12 +23,13 @@ from ..._docstrings import shared_doc
 from ..._validate import as_choice, as_float, as_int
 from ...errors import InvalidParameterError
 from ...qp import QPBackend, Status
-from ...sets import Polytope, feasible_set
+from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from ._distributions import Empirical, Gaussian, check_distribution
 from .._formulation import Expression, ParameterLayout, QPBuilder
-from .._robust_core import Call, RobustCore, core_cost_terms, lazy_prediction, robust_views, tightened_spec
+from .._robust_core import (Call, RobustCore, core_cost_terms,
+                           core_feasible_set, lazy_prediction, robust_views, tightened_spec)
 from .._robust_design import (RobustCertificate, RobustSetup, add_polytope, admissible, inclusion_check,
                               invariance_check, invariant_set, nominal_expressions, nonempty, resolve_robust)
 from .._weights import Weights
@@ -265,7 +266,7 @@ class StochasticMPC(Controller):
     _backend: QPBackend  # the core's backend, solved through this slot
     _memory: TrackMemory
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    cost_terms = core_cost_terms
+    cost_terms, feasible_set = core_cost_terms, core_feasible_set
     risk: tuple[float, float]
     initialization: str
     method: str
@@ -492,10 +493,6 @@ class StochasticMPC(Controller):
                  "nominal": self.initialization}
         return Export(self.qp, self.layout, core.u_index(), dict(self._means), s.model, s.horizon, 0, "condensed",
                       core.solver, extra)
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """``recede.sets.feasible_set`` of the QP and its layout (as for the robust controllers)."""
-        return feasible_set(self, region)
 
 
 def _stochastic_qp(setup: RobustSetup, powers: FloatArray, mean_error: FloatArray, Zf: Polytope
