@@ -23,7 +23,7 @@ from ..errors import InvalidParameterError, RecedeWarning
 from ..qp import ParametricQP
 from ..sets import Polytope
 from ..systems import LinearSystem
-from ._constraints import Constraints, ResolvedConstraints
+from ._constraints import Constraints
 from ._formulation import Expression, ParameterLayout, Problem, transcribe
 from ._parameters import ParameterBuilder
 from ._prediction import Prediction
@@ -33,6 +33,20 @@ from ._weights import Weights
 FloatArray = NDArray[np.float64]
 
 __all__ = ["Design", "resolve_design", "LinearDesign", "DesignedController"]
+
+def checked_design(weights: Any, constraints: Any, owner: str,
+                   default: Weights | None = None) -> tuple[Weights, Constraints]:
+    """``weights`` and ``constraints`` checked for their types, None replaced by ``default`` (``Weights()``
+    unless given) and ``Constraints()``."""
+    weights = (Weights() if default is None else default) if weights is None else weights
+    constraints = Constraints() if constraints is None else constraints
+    if not isinstance(weights, Weights):
+        raise InvalidParameterError(f"The 'weights' parameter of {owner} must be a Weights; got {describe(weights)}.")
+    if not isinstance(constraints, Constraints):
+        raise InvalidParameterError(
+            f"The 'constraints' parameter of {owner} must be a Constraints; got {describe(constraints)}.")
+    return weights, constraints
+
 
 @dataclass(frozen=True, eq=False)
 class Design:
@@ -62,14 +76,7 @@ def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, w
     N = as_int(horizon, "horizon", owner=owner, minimum=1)
     Nu = N if control_horizon is None else as_int(control_horizon, "control_horizon", owner=owner,
                                                   minimum=1, maximum=N)
-    weights = Weights() if weights is None else weights
-    constraints = Constraints() if constraints is None else constraints
-    if not isinstance(weights, Weights):
-        raise InvalidParameterError(
-            f"The 'weights' parameter of {owner} must be a Weights; got {describe(weights)}.")
-    if not isinstance(constraints, Constraints):
-        raise InvalidParameterError(
-            f"The 'constraints' parameter of {owner} must be a Constraints; got {describe(constraints)}.")
+    weights, constraints = checked_design(weights, constraints, owner)
     delay = as_int(input_delay, "input_delay", owner=owner, minimum=0)
     nx, nu, ny = model.nx, model.nu, model.ny
 

@@ -27,7 +27,8 @@ from ..errors import DimensionError, InvalidParameterError, RecedeWarning
 from ..qp import ParametricQP, Status, solve_lp
 from ..sets import Box, Polytope, Zonotope, is_invariant, maximal_invariant_set
 from ..systems import LinearSystem
-from ._constraints import Constraints, ResolvedConstraints
+from ._constraints import ResolvedConstraints
+from ._design import checked_design
 from ._formulation import Expression, ParameterLayout, QPBuilder
 from ._weights import Weights
 
@@ -162,13 +163,8 @@ def resolve_robust(owner: str, model: Any, disturbance: Any, horizon: Any, weigh
     N = as_int(horizon, "horizon", owner=owner, minimum=1)
     W = check_disturbance(disturbance, nx, owner, interior=interior) if check is None else \
         check(disturbance, nx, owner)
-    weights = Weights(x=np.ones(nx), u=np.ones(nu), terminal="lqr") if weights is None else weights
-    constraints = Constraints() if constraints is None else constraints
-    if not isinstance(weights, Weights):
-        raise InvalidParameterError(f"The 'weights' parameter of {owner} must be a Weights; got {describe(weights)}.")
-    if not isinstance(constraints, Constraints):
-        raise InvalidParameterError(
-            f"The 'constraints' parameter of {owner} must be a Constraints; got {describe(constraints)}.")
+    weights, constraints = checked_design(weights, constraints, owner,
+                                          Weights(x=np.ones(nx), u=np.ones(nu), terminal="lqr"))
     if weights.du is not None:
         raise InvalidParameterError(f"Weights.du has no meaning in {owner}: its nominal cost weighs x and u only.")
     if constraints.soft:

@@ -25,8 +25,7 @@ from ...qp import Status
 from ...sets import Polytope
 from ...systems import ParametricDC
 from ...systems import check_dc_model
-from .._constraints import Constraints
-from .._weights import Weights
+from .._design import checked_design
 from ._constraint_specs import frozen_copy
 from ._dc_subproblem import (TubeData, make_geometry, minimal_tube, model_parts, solve_convexified, tube_cost,
                              tube_violation)
@@ -269,14 +268,7 @@ class DCTubeMPC(Controller):
             raise DimensionError(f"The 'model' of {_OWNER} must take [x; u] (n_inputs = nx + nu = {nx + nu_}); "
                                  f"got n_inputs={model.n_inputs} with n_outputs={nx}.")
         N = as_int(horizon, "horizon", owner=_OWNER, minimum=1)
-        weights = Weights() if weights is None else weights
-        constraints = Constraints() if constraints is None else constraints
-        if not isinstance(weights, Weights):
-            raise InvalidParameterError(f"The 'weights' parameter of {_OWNER} must be a Weights; got "
-                                        f"{describe(weights)}.")
-        if not isinstance(constraints, Constraints):
-            raise InvalidParameterError(f"The 'constraints' parameter of {_OWNER} must be a Constraints; got "
-                                        f"{describe(constraints)}.")
+        weights, constraints = checked_design(weights, constraints, _OWNER)
         if weights.y is not None or weights.du is not None:
             raise InvalidParameterError(f"{_OWNER} takes Weights(x=, u=, terminal=) only (full state, no du).")
         if isinstance(weights.terminal, str):

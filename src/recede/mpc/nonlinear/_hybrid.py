@@ -22,6 +22,7 @@ from ...errors import DimensionError, InvalidParameterError
 from ...qp import MIQP, MIQPSolver, Status
 from ...systems import MLDSystem, PWASystem
 from .._constraints import Constraints, ResolvedConstraints
+from .._design import checked_design
 from .._epigraph import EpigraphBuilder
 from .._parameters import fill_preview
 from .._weights import Weights
@@ -186,13 +187,7 @@ class HybridMPC(Controller):
         p: int | str = "inf" if norm in ("inf", np.inf) else int(norm)
         if not isinstance(warm_start, (bool, np.bool_)):
             raise InvalidParameterError(f"The 'warm_start' parameter of {_OWNER} must be a bool; got {describe(warm_start)}.")
-        weights = Weights() if weights is None else weights
-        constraints = Constraints() if constraints is None else constraints
-        if not isinstance(weights, Weights):
-            raise InvalidParameterError(f"The 'weights' parameter of {_OWNER} must be a Weights; got {describe(weights)}.")
-        if not isinstance(constraints, Constraints):
-            raise InvalidParameterError(
-                f"The 'constraints' parameter of {_OWNER} must be a Constraints; got {describe(constraints)}.")
+        weights, constraints = checked_design(weights, constraints, _OWNER)
         if weights.du is not None:
             raise InvalidParameterError(f"Weights.du is not supported by {_OWNER} (no input-increment terms); "
                                         "weight u instead.")

@@ -20,6 +20,7 @@ from ...qp import Status
 from ...systems import NonlinearSystem
 from ...systems import casadi_function
 from .._constraints import Constraints
+from .._design import checked_design
 from .._weights import Weights
 from ._constraint_specs import resolved_specs
 from ._sqp import Iterate, Transcription, check_solver_options, sqp, transcribe_nlp
@@ -206,14 +207,7 @@ class NonlinearMPC(Controller):
         if hessian == "exact" and system.derivatives != "casadi":
             raise InvalidParameterError(f"hessian='exact' of {_OWNER} needs exact derivatives, but the system's come "
                                         "from finite differences; use hessian='gauss-newton'.")
-        weights = Weights() if weights is None else weights
-        constraints = Constraints() if constraints is None else constraints
-        if not isinstance(weights, Weights):
-            raise InvalidParameterError(f"The 'weights' parameter of {_OWNER} must be a Weights; got "
-                                        f"{describe(weights)}.")
-        if not isinstance(constraints, Constraints):
-            raise InvalidParameterError(f"The 'constraints' parameter of {_OWNER} must be a Constraints; got "
-                                        f"{describe(constraints)}.")
+        weights, constraints = checked_design(weights, constraints, _OWNER)
         if isinstance(constraints.terminal_set, str):
             raise InvalidParameterError(f"Constraints.terminal_set='mpi' is a linear construction; {_OWNER} takes a "
                                         "Polytope terminal set (for example one computed for the linearisation).")

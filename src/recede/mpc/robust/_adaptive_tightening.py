@@ -434,8 +434,7 @@ class AdaptiveTighteningMPC(Controller):
     terminal_set: Polytope          # Xf (untightened)
     planned_input_set: Polytope     # U, that ubar_k + K e_k must meet
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    _summary = core_summary
-    cost_terms = core_cost_terms
+    _summary, cost_terms = core_summary, core_cost_terms
     features, estimator, refinements, adaptive, estimator_state, estimate, samples, learned_prediction, tightened = (
         adaptive_views())
 

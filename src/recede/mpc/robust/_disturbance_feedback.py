@@ -69,10 +69,7 @@ class DisturbanceFeedbackMPC(Controller):
     _m_index: dict[tuple[int, int], int]
     _n_v: int
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    _step = core_step
-    _summary = core_summary
-    cost_terms = core_cost_terms
-    feasible_set = core_feasible_set
+    _step, _summary, cost_terms, feasible_set = core_step, core_summary, core_cost_terms, core_feasible_set
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",

@@ -130,10 +130,8 @@ class OutputFeedbackTubeMPC(Controller):
     _core: RobustCore
     _memory: ObserverMemory
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    _summary = core_summary
-    cost_terms = core_cost_terms
-    feasible_set = core_feasible_set
-    constraint_specs = tube_constraint_specs
+    _summary, cost_terms = core_summary, core_cost_terms
+    feasible_set, constraint_specs = core_feasible_set, tube_constraint_specs
     L: FloatArray
     x_hat0: FloatArray
     estimation_error_set: Polytope

@@ -112,9 +112,8 @@ class RobustMPC(Controller):
     terminal_law: str
 
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    _step, _fallback, _summary, cost_terms = core_step, core_fallback, core_summary, core_cost_terms
-    feasible_set = core_feasible_set
-    export = core_export
+    _step, _fallback, _summary = core_step, core_fallback, core_summary
+    cost_terms, feasible_set, export = core_cost_terms, core_feasible_set, core_export
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",
@@ -213,9 +212,8 @@ class ConstraintTighteningMPC(Controller):
     terminal_set: Polytope
     tightened_terminal_set: Polytope
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    _step, _fallback, _summary, cost_terms = core_step, core_fallback, core_summary, core_cost_terms
-    feasible_set = core_feasible_set
-    export = core_export
+    _step, _fallback, _summary = core_step, core_fallback, core_summary
+    cost_terms, feasible_set, export = core_cost_terms, core_feasible_set, core_export
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, on_failure: str = "raise",

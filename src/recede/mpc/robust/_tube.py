@@ -75,9 +75,7 @@ class TubeMPC(Controller):
     terminal_set: Polytope
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
     _step, _fallback, _summary, cost_terms = core_step, core_fallback, core_summary, core_cost_terms
-    feasible_set = core_feasible_set
-    constraint_specs = tube_constraint_specs
-    export = core_export
+    feasible_set, constraint_specs, export = core_feasible_set, tube_constraint_specs, core_export
 
     def __init__(self, model: LinearSystem, disturbance: Any, horizon: int, *, weights: Weights | None = None,
                  constraints: Constraints | None = None, K: Any = None, error_set: Polytope | Zonotope | None = None,

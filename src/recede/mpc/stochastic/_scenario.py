@@ -139,10 +139,7 @@ class ScenarioMPC(Controller):
                  "_law", "_rng", "_H", "_rows", "_A_F")
     _core: RobustCore
     model, horizon, K, disturbance, constraint_sets, bounds, Qx, Ru, qp, layout, solver = robust_views()
-    _step = core_step
-    _fallback = core_fallback
-    cost_terms = core_cost_terms
-    feasible_set = core_feasible_set
+    _step, _fallback, cost_terms, feasible_set = core_step, core_fallback, core_cost_terms, core_feasible_set
     risk: float
     confidence: float
     scenarios: int
