@@ -42,6 +42,7 @@ from .._weights import Weights
 FloatArray = NDArray[np.float64]
 
 __all__ = ["AdaptiveTighteningMPC", "LearningMemory", "Learner", "Hooks", "point_estimate", "adaptive_views",
+           "learner_constraint_specs", "learner_feasible_set", "learner_certificate",
            "AdaptiveQP", "adaptive_qp", "check_features", "check_estimator"]
 
 _OWNER = "AdaptiveTighteningMPC"
@@ -371,6 +372,22 @@ _ADAPTIVE_VIEWS: dict[str, property] = {
 }
 
 
+def learner_constraint_specs(self: Any) -> tuple[ConstraintSpec, ...]:
+    """X and U as given ("hard"); the current last-stage tightened sets and ``Xf - E_N`` ("tightened")."""
+    return self._learner.constraint_specs(self._memory.sigma, self.terminal_set)
+
+
+def learner_feasible_set(self: Any, region: Any = None) -> Polytope:
+    """The states where the QP is feasible at the current tightening (exact projection; the learned offsets
+    enter the cost only)."""
+    return self._learner.feasible_set(self._memory.sigma, region)
+
+
+def learner_certificate(self: Any) -> RobustCertificate:
+    """LP checks at the largest disturbance set: Xf robustly invariant with K Xf in U' and Xf in X."""
+    return self._learner.certificate(self.terminal_set, self.planned_input_set)
+
+
 def adaptive_views() -> tuple[property, ...]:
     """The shared read-only views of an adaptive controller holding ``_learner``, in ``ADAPTIVE_VIEW_NAMES``' order."""
     return tuple(_ADAPTIVE_VIEWS[name] for name in ADAPTIVE_VIEW_NAMES)
@@ -475,15 +492,5 @@ class AdaptiveTighteningMPC(Controller):
         return self._learner.fallback(failed, self._memory)
 
     # -- the protocol ------------------------------------------------------------------------------------------
-    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
-        """X and U as given ("hard"); the current last-stage tightened sets and ``Xf - E_N`` ("tightened")."""
-        return self._learner.constraint_specs(self._memory.sigma, self.terminal_set)
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """The states where the QP is feasible at the current tightening (exact projection; the learned
-        offsets enter the cost only)."""
-        return self._learner.feasible_set(self._memory.sigma, region)
-
-    def certificate(self) -> RobustCertificate:
-        """LP checks at the largest disturbance set: Xf robustly invariant with K Xf in U' and Xf in X."""
-        return self._learner.certificate(self.terminal_set, self.planned_input_set)
+    constraint_specs, feasible_set = learner_constraint_specs, learner_feasible_set
+    certificate = learner_certificate

@@ -9,16 +9,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, Step
+from ..._controller import Controller, Step
 from ..._validate import as_choice, as_int, as_matrix, describe
 from ...errors import InvalidParameterError
 from ...sets import Box, Polytope, Zonotope
 from ...systems import LinearSystem
 from ._adaptive_tightening import (Hooks, Learner, LearningMemory, adaptive_qp, adaptive_views, check_estimator,
-                                   check_features)
+                                   check_features, learner_certificate, learner_constraint_specs, learner_feasible_set)
 from .._constraints import Constraints
 from .._robust_core import Plan, RobustCore, core_cost_terms, core_summary, robust_views
-from .._robust_design import RobustCertificate, admissible, invariant_set, nonempty, resolve_robust, tighten
+from .._robust_design import admissible, invariant_set, nonempty, resolve_robust, tighten
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
@@ -235,18 +235,8 @@ class AdaptiveRobustMPC(Controller):
         return np.asarray(self._core.planned_move(plan, age, x) - self._cancel(x))
 
     # -- the protocol ------------------------------------------------------------------------------
-    def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
-        """X and U as given ("hard"); the current last-stage tightened sets and ``Xf - E_N`` ("tightened")."""
-        return self._learner.constraint_specs(self._memory.sigma, self.terminal_set)
-
-    def feasible_set(self, region: Any = None) -> Polytope:
-        """The states where the QP is feasible at the current tightening (exact projection; the learned
-        offsets enter the cost only)."""
-        return self._learner.feasible_set(self._memory.sigma, region)
-
-    def certificate(self) -> RobustCertificate:
-        """LP checks at the largest disturbance set: Xf robustly invariant with K Xf in U' and Xf in X."""
-        return self._learner.certificate(self.terminal_set, self.planned_input_set)
+    constraint_specs, feasible_set = learner_constraint_specs, learner_feasible_set
+    certificate = learner_certificate
 
     # -- views ------------------------------------------------------------------------------------
     @property
