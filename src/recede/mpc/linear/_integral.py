@@ -2,22 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Memory, Step
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
 from ..._validate import as_vector, as_weight, check_measured, describe
 from ...errors import DimensionError, InvalidParameterError
 from ...estimation import EstimatorState, KalmanFilter, LuenbergerObserver, SteadyStateKalmanFilter
-from ...qp import Status
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._design import resolve_design
 from .._weights import Weights
 from ._linear import LinearMPC
-from ._offset_free import _pad, _padded_constraints, plant_constraint_specs, plant_cost_terms
+from ._offset_free import (PLANT_VIEWS, _pad, _padded_constraints, applied_input, filtered_estimate, inner_step,
+                           plant_constraint_specs, plant_cost_terms)
 
 FloatArray = NDArray[np.float64]
 
@@ -226,48 +227,8 @@ class IntegralMPC(Controller):
         """True when ``solve`` takes measured outputs (an observer is used), False for plant states."""
         return self.observer is not None
 
-    @property
-    def horizon(self) -> int:
-        """Prediction horizon N."""
-        return self.mpc.horizon
-
-    @property
-    def control_horizon(self) -> int:
-        """Number of free moves Nu."""
-        return self.mpc.control_horizon
-
-    @property
-    def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
-        """Resolved bounds at the plant's sizes (``"x"`` without the integral states)."""
-        out = self.mpc.bounds
-        lo, hi = out["x"]
-        out["x"] = (lo[: self.nx], hi[: self.nx])
-        return out
-
-    @property
-    def Qy(self) -> FloatArray:
-        """Output weight."""
-        return self.mpc.Qy
-
-    @property
-    def Qx(self) -> FloatArray:
-        """State weight of the plant states (the integral states carry ``Qi``)."""
-        return self.mpc.Qx[: self.nx, : self.nx]
-
-    @property
-    def Ru(self) -> FloatArray:
-        """Input weight."""
-        return self.mpc.Ru
-
-    @property
-    def Rdu(self) -> FloatArray:
-        """Input-increment weight."""
-        return self.mpc.Rdu
-
-    @property
-    def u_ref(self) -> FloatArray:
-        """Target of the input weight."""
-        return self.mpc.u_ref
+    # horizon, control_horizon, bounds, Qy, Qx, Ru, Rdu, u_ref: the inner LinearMPC's, at the plant's sizes
+    horizon, control_horizon, bounds, Qy, Qx, Ru, Rdu, u_ref = PLANT_VIEWS
 
     @property
     def integral(self) -> FloatArray:
@@ -336,9 +297,7 @@ class IntegralMPC(Controller):
         own failure policy applied) at ``[x_hat; q(t)]``, then integrate the error."""
         memory = self._memory
         nu, nv = self.nu, self.nv
-        u_applied = None
-        if u_prev is not None:
-            u_applied = as_vector(u_prev, "u_prev", owner=f"{_OWNER}.solve", size=nu, label="nu", broadcast=nu == 1)
+        u_applied = applied_input(u_prev, nu, _OWNER)
         r_now, preview = self._reference(r)
         table = self._disturbance_table(v, r_now, preview)
         v_now = table[0, :nv] if nv else None
@@ -347,26 +306,12 @@ class IntegralMPC(Controller):
             x_hat = as_vector(x, "x", owner=f"{_OWNER}.solve", size=self.nx, label="nx", broadcast=False)
             y_meas = self._Cm @ x_hat + (self._Dvm @ v_now if v_now is not None else 0.0)
         else:
-            obs = self.observer
-            if memory.filtered is None:
-                prior = obs.initial_state()
-            else:
-                u_used = u_applied if u_applied is not None else memory.u_last
-                prior = obs.predict(memory.filtered, np.zeros(nu) if u_used is None else u_used,
-                                    v=memory.v_last)
-            filtered = obs.update(prior, x, v=v_now)
+            filtered = filtered_estimate(self.observer, memory, x, u_applied, v_now, nu)
             x_hat = filtered.x
-            y_meas = obs._measurement(x, "update")
-        theta_x = np.concatenate([x_hat, memory.q])
-        inner = self.mpc
-        step = inner._policy.settle(inner, inner._step(theta_x, r, u_applied, table, detail), u_applied)
-        memory.filtered = filtered
+            y_meas = self.observer._measurement(x, "update")
+        step = inner_step(self.mpc, memory, np.concatenate([x_hat, memory.q]), r, u_applied, table, detail,
+                          filtered, v_now)
         memory.q = memory.q + y_meas - r_now
-        usable = step.status is Status.OPTIMAL or step.status is Status.FALLBACK
-        memory.u_last = step.u.copy() if usable and step.u is not None else u_applied
-        memory.v_last = v_now
-        if detail and step.predict is None:  # NaN predictions of the extended model's sizes, as the inner's
-            step = step._replace(predict=inner.design.prediction.of(None, step.context))
         return step
 
     # -- the protocol ------------------------------------------------------------------------------
@@ -379,6 +324,17 @@ class IntegralMPC(Controller):
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """The inner LinearMPC's constraints at the plant's sizes (the integral states are free)."""
         return plant_constraint_specs(self.mpc.constraint_specs(), self.nx)
+
+    def export(self) -> Export:
+        """The inner LinearMPC's export (its QP over theta at ``[x_hat; q]``, the reference entering as the measured
+        disturbance ``[v; r_m]``), with the integral action in ``extra``: ``"extended"`` (the model on ``[x; q]``),
+        ``"integrator"`` (``(C_m, Dv_m)``: ``q+ = q + C_m x + Dv_m v - r_m``), ``"integral_weight"`` (``Qi``),
+        ``"measured"`` (the integrated output rows) and ``"observer"`` (the plant-state observer, None with state
+        feedback; its gain ``M`` is a constant for SteadyStateKalmanFilter and LuenbergerObserver)."""
+        inner = self.mpc.export()
+        return dataclasses.replace(inner, extra={**inner.extra, "extended": self.extended,
+                                                 "integrator": (self._Cm, self._Dvm), "integral_weight": self.Qi,
+                                                 "measured": self.measured, "observer": self.observer})
 
     def _summary(self) -> str:
         kind = "state feedback" if self.observer is None else type(self.observer).__name__

@@ -30,6 +30,35 @@ _STATE_NOISE = 1e-2  # default process-noise variance of each plant state
 _DISTURBANCE_NOISE = 1.0  # default process-noise variance of each disturbance (and noise-model) state
 
 
+def _inner_view(name: str, doc: str) -> Any:
+    return property(lambda self: getattr(self.mpc, name), doc=doc)
+
+
+def _plant_bounds(self: Any) -> dict[str, tuple[FloatArray, FloatArray]]:
+    out = self.mpc.bounds
+    lo, hi = out["x"]
+    out["x"] = (lo[: self.nx], hi[: self.nx])
+    return out
+
+
+#: The views of a controller built around an inner LinearMPC ``mpc`` on a model that extends the plant's state
+#: (OffsetFreeMPC's disturbances, IntegralMPC's integrals): ``horizon``, ``control_horizon``, ``bounds``, ``Qy``,
+#: ``Qx``, ``Ru``, ``Rdu``, ``u_ref``, at the plant's sizes (the state bounds and ``Qx`` cut to the first ``nx``).
+PLANT_VIEWS = (
+    _inner_view("horizon", "Prediction horizon N."),
+    _inner_view("control_horizon", "Number of free moves Nu."),
+    property(_plant_bounds, doc="Resolved bounds at the plant's sizes (``mpc.bounds['x']`` covers the extra "
+                                "states too, infinite there); ``simulate`` checks the plant's trajectory against "
+                                "these."),
+    _inner_view("Qy", "Output weight."),
+    property(lambda self: self.mpc.Qx[: self.nx, : self.nx],
+             doc="State weight of the plant states (``mpc.Qx`` weighs the extra states too)."),
+    _inner_view("Ru", "Input weight."),
+    _inner_view("Rdu", "Input-increment weight."),
+    _inner_view("u_ref", "Target of the input weight."),
+)
+
+
 class _Estimate(Memory):
     """Per-loop state: the last plan (Memory's), the filtered augmented estimate and what the next time update
     needs."""
@@ -181,49 +210,8 @@ class OffsetFreeMPC(Controller):
         """Number of plant states (the estimate has ``augmented.nx``)."""
         return int(self.model.nx)
 
-    @property
-    def horizon(self) -> int:
-        """Prediction horizon N."""
-        return self.mpc.horizon
-
-    @property
-    def control_horizon(self) -> int:
-        """Number of free moves Nu."""
-        return self.mpc.control_horizon
-
-    @property
-    def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
-        """Resolved bounds at the plant's sizes (``mpc.bounds["x"]`` has the augmented size, infinite on the
-        disturbances); ``simulate`` checks the plant's trajectory against these."""
-        out = self.mpc.bounds
-        lo, hi = out["x"]
-        out["x"] = (lo[: self.nx], hi[: self.nx])
-        return out
-
-    @property
-    def Qy(self) -> FloatArray:
-        """Output weight of the inner MPC."""
-        return self.mpc.Qy
-
-    @property
-    def Qx(self) -> FloatArray:
-        """State weight of the plant states (``mpc.Qx`` is padded with zeros for the disturbances)."""
-        return self.mpc.Qx[: self.nx, : self.nx]
-
-    @property
-    def Ru(self) -> FloatArray:
-        """Input weight."""
-        return self.mpc.Ru
-
-    @property
-    def Rdu(self) -> FloatArray:
-        """Input-increment weight."""
-        return self.mpc.Rdu
-
-    @property
-    def u_ref(self) -> FloatArray:
-        """Target of the input weight."""
-        return self.mpc.u_ref
+    # horizon, control_horizon, bounds, Qy, Qx, Ru, Rdu, u_ref: the inner LinearMPC's, at the plant's sizes
+    horizon, control_horizon, bounds, Qy, Qx, Ru, Rdu, u_ref = PLANT_VIEWS
 
     @property
     def estimate(self) -> FloatArray | None:
@@ -235,30 +223,13 @@ class OffsetFreeMPC(Controller):
     def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
         """Time- and measurement-update the estimate with ``x`` (the measured outputs), then the inner
         LinearMPC's step (its own failure policy applied) at the filtered augmented state."""
-        memory = self._memory
         nu, nv = self.nu, self.nv
-        u_applied = None
-        if u_prev is not None:
-            u_applied = as_vector(u_prev, "u_prev", owner=f"{_OWNER}.solve", size=nu, label="nu", broadcast=nu == 1)
+        u_applied = applied_input(u_prev, nu, _OWNER)
         v_now = None
         if nv:
             v_now = np.zeros(nv) if v is None else np.atleast_2d(np.asarray(v, dtype=np.float64))[0]
-        if memory.filtered is None:
-            prior = self.observer.initial_state()
-        else:
-            u_used = u_applied if u_applied is not None else memory.u_last
-            prior = self.observer.predict(memory.filtered, np.zeros(nu) if u_used is None else u_used,
-                                          v=memory.v_last)
-        filtered = self.observer.update(prior, x, v=v_now)
-        inner = self.mpc
-        step = inner._policy.settle(inner, inner._step(filtered.x, r, u_applied, v, detail), u_applied)
-        memory.filtered = filtered
-        usable = step.status is Status.OPTIMAL or step.status is Status.FALLBACK
-        memory.u_last = step.u.copy() if usable and step.u is not None else u_applied
-        memory.v_last = v_now
-        if detail and step.predict is None:  # NaN predictions of the augmented model's sizes, as the inner's
-            step = step._replace(predict=inner.design.prediction.of(None, step.context))
-        return step
+        filtered = filtered_estimate(self.observer, self._memory, x, u_applied, v_now, nu)
+        return inner_step(self.mpc, self._memory, filtered.x, r, u_applied, v, detail, filtered, v_now)
 
     # -- the protocol ------------------------------------------------------------------------------
     def cost_terms(self) -> CostTerms:
@@ -287,6 +258,41 @@ class OffsetFreeMPC(Controller):
         return (f"nx={self.nx}, nxd={d.nxd}, nxm={d.nxm}, nu={self.nu}, ny={self.ny}, nv={self.nv}, "
                 f"measured={self.measured}, horizon={self.horizon}, control_horizon={self.control_horizon}, "
                 f"on_failure={self.on_failure!r}")
+
+
+def applied_input(u_prev: Any, nu: int, owner: str) -> FloatArray | None:
+    """``u_prev`` checked as the input applied at t-1, or None when omitted."""
+    if u_prev is None:
+        return None
+    return as_vector(u_prev, "u_prev", owner=f"{owner}.solve", size=nu, label="nu", broadcast=nu == 1)
+
+
+def filtered_estimate(observer: Any, memory: Any, y: Any, u_applied: FloatArray | None, v_now: FloatArray | None,
+                      nu: int) -> EstimatorState:
+    """``x(t|t)``: the observer's prior at the first call (``memory.filtered`` None), else the last estimate
+    time-updated with the input applied (``memory.u_last``, the controller's own last move, when ``u_prev`` is
+    omitted) and ``memory.v_last``; then measurement-updated with ``y`` and ``v_now``."""
+    if memory.filtered is None:
+        prior = observer.initial_state()
+    else:
+        u_used = u_applied if u_applied is not None else memory.u_last
+        prior = observer.predict(memory.filtered, np.zeros(nu) if u_used is None else u_used, v=memory.v_last)
+    return observer.update(prior, y, v=v_now)
+
+
+def inner_step(inner: LinearMPC, memory: Any, x_inner: FloatArray, r: Any, u_applied: FloatArray | None, v: Any,
+               detail: bool, filtered: EstimatorState | None, v_now: FloatArray | None) -> Step:
+    """The inner LinearMPC's step at ``x_inner`` (its own failure policy applied); ``memory`` keeps the estimate,
+    the move made (``u_applied`` when the step gave none) and ``v_now`` for the next time update. A step without
+    predictions gets NaN ones of the inner model's sizes."""
+    step = inner._policy.settle(inner, inner._step(x_inner, r, u_applied, v, detail), u_applied)
+    memory.filtered = filtered
+    usable = step.status is Status.OPTIMAL or step.status is Status.FALLBACK
+    memory.u_last = step.u.copy() if usable and step.u is not None else u_applied
+    memory.v_last = v_now
+    if detail and step.predict is None:
+        step = step._replace(predict=inner.design.prediction.of(None, step.context))
+    return step
 
 
 def plant_cost_terms(inner: CostTerms, n: int) -> CostTerms:
