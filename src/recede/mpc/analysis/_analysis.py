@@ -16,12 +16,10 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._controller import Export
 from ..._validate import as_choice, as_int, as_vector, describe
 from ...errors import InvalidParameterError
 from ...systems import LinearSystem
-from ..linear._integral import IntegralMPC
-from ..linear._linear import LinearMPC
-from ..linear._offset_free import OffsetFreeMPC
 
 FloatArray = NDArray[np.float64]
 
@@ -49,7 +47,7 @@ class LinearLaw:
     K: FloatArray  # on the whole theta, (nu, n_theta)
 
 
-def linear_law(mpc: LinearMPC) -> LinearLaw:
+def linear_law(mpc: Any) -> LinearLaw:
     """The law ``mpc`` applies whenever no constraint is active.
 
     Parameters
@@ -62,26 +60,69 @@ def linear_law(mpc: LinearMPC) -> LinearLaw:
     LinearLaw
         The gains, split by the blocks of theta.
     """
-    if not isinstance(mpc, LinearMPC):
+    form = _form(mpc)
+    if form is None or form[0] != "state":
         raise InvalidParameterError(f"linear_law needs a LinearMPC; got {type(mpc).__name__}.")
-    qp = mpc.qp
+    return _law(form[1])
+
+
+def _exported(ctrl: Any) -> Export | None:
+    """``ctrl.export()``, or None for an object without a parametric problem to export."""
+    export = getattr(ctrl, "export", None)
+    if not callable(export):
+        return None
+    try:
+        exported = export()
+    except InvalidParameterError:
+        return None
+    return exported if isinstance(exported, Export) else None
+
+
+def _form(ctrl: Any) -> tuple[str, Export] | None:
+    """How the unconstrained law of ``ctrl`` reads off its export (a quadratic cost is needed, else None):
+
+    - ``"state"``: ``ctrl`` solves the exported QP itself at the state it is given (``extra["controller"]`` is
+      ``ctrl``, and no ``extra["move"]`` maps the QP's solution to a move other than the first planned input);
+    - ``"disturbance"``: a constant-size disturbance observer before the QP (``extra["augmented"]``, the
+      augmented model, ``extra["observer"]``, ``extra["kalman_gain"]``, ``extra["measured"]``);
+    - ``"integral"``: integral states of the measured outputs (``extra["integrator"]``, ``extra["extended"]``,
+      ``extra["measured"]``, ``extra["observer"]``, None with state feedback).
+    """
+    cost = ctrl.cost_terms() if callable(getattr(ctrl, "cost_terms", None)) else None
+    exported = _exported(ctrl) if cost is not None and cost.kind == "quadratic" else None
+    if exported is None:
+        return None
+    extra = exported.extra
+    if "integrator" in extra:
+        return "integral", exported
+    if "augmented" in extra and "observer" in extra:
+        return "disturbance", exported
+    if extra.get("controller") is ctrl and "move" not in extra:
+        return "state", exported
+    return None
+
+
+def _law(exported: Export) -> LinearLaw:
+    """The unconstrained first move of an exported QP: ``z* = -H^{-1} (f0 + F' theta)`` at the rows of u_0."""
+    qp = exported.qp
     H = qp.H.toarray() if hasattr(qp.H, "toarray") else np.asarray(qp.H)
     eig = np.linalg.eigvalsh(H)
     if eig.min() <= 1e-12 * max(1.0, float(eig.max())):
         raise InvalidParameterError(
             "linear_law needs a positive definite QP Hessian (the unconstrained optimum must be unique); "
             f"its smallest eigenvalue is {eig.min():.3g}. Add input or input-increment weights.")
-    first = mpc._u_index[0]  # z entries of u_0
+    first = exported.u_index[0]  # z entries of u_0
     Hinv_rows = np.linalg.solve(H, np.eye(H.shape[0]))[first]  # rows of H^-1 picking u_0
     K = -Hinv_rows @ qp.F.T
     k = -Hinv_rows @ qp.f0
-    lay, nu, ny, nv = mpc.layout, mpc.nu, mpc.ny, mpc.nv
+    lay, model, N = exported.layout, exported.model, exported.horizon
+    nu, ny, nv = int(model.nu), int(model.ny), int(getattr(model, "nv", 0))
 
     def part(block: slice | None, width: int) -> FloatArray:
         return K[:, block] if block is not None else np.zeros((nu, width))
 
-    Kr_preview = part(lay.r, mpc.horizon * ny)
-    Kv_preview = part(lay.v, (mpc.input_delay + mpc.horizon + 1) * nv)
+    Kr_preview = part(lay.r, N * ny)
+    Kv_preview = part(lay.v, (exported.input_delay + N + 1) * nv)
     Kr = Kr_preview.reshape(nu, -1, ny).sum(axis=1) if ny else np.zeros((nu, 0))
     Kv = Kv_preview.reshape(nu, -1, nv).sum(axis=1) if nv else np.zeros((nu, 0))
     arrays = (K[:, lay.x], Kr, Kr_preview, part(lay.u_prev, nu), Kv, Kv_preview, k, K)
@@ -110,39 +151,38 @@ class _Pieces:
     measured: tuple[int, ...]
 
 
-def _constant_gain(observer: Any, owner: str) -> FloatArray:
-    M = getattr(observer, "M", None)
-    if not isinstance(M, np.ndarray):
+def _constant_gain(observer: Any, gain: Any, owner: str) -> FloatArray:
+    if not isinstance(gain, np.ndarray):
         raise InvalidParameterError(
             f"{owner} needs an observer with a constant gain (SteadyStateKalmanFilter or LuenbergerObserver); "
             f"got {type(observer).__name__}, whose gain changes with time.")
-    return M
-
-
-def _law_without_offset(mpc: LinearMPC, owner: str) -> LinearLaw:
-    if mpc.input_delay:
-        raise InvalidParameterError(f"{owner} covers controllers without input delay.")
-    law = linear_law(mpc)
-    if np.any(law.k != 0):
-        raise InvalidParameterError(f"{owner} needs a law without a constant term (u_ref = x_ref = 0).")
-    return law
+    return gain
 
 
 def _pieces(ctrl: Any, owner: str) -> _Pieces:
-    """The LTI form of a LinearMPC, OffsetFreeMPC or IntegralMPC (no constraint active)."""
-    if isinstance(ctrl, LinearMPC):
-        if ctrl.nv:
-            raise InvalidParameterError(f"{owner} covers controllers without measured disturbances (nv = 0).")
-        law = _law_without_offset(ctrl, owner)
+    """The LTI form of a controller whose export has a ``_form`` (no constraint active)."""
+    form = _form(ctrl)
+    if form is None:
+        raise InvalidParameterError(
+            f"{owner} needs a LinearMPC, OffsetFreeMPC or IntegralMPC (a QP-based controller, whose unconstrained "
+            f"law is linear); got {type(ctrl).__name__}.")
+    kind, exported = form
+    if ctrl.nv:
+        raise InvalidParameterError(f"{owner} covers controllers without measured disturbances (nv = 0).")
+    if exported.input_delay:
+        raise InvalidParameterError(f"{owner} covers controllers without input delay.")
+    law = _law(exported)
+    if np.any(law.k != 0):
+        raise InvalidParameterError(f"{owner} needs a law without a constant term (u_ref = x_ref = 0).")
+    extra, names = exported.extra, ctrl.signals.names
+    u_names = tuple(f"{n}(t-1)" for n in names["u"])
+    if kind == "state":
         # s = u(t-1);  u = Kx x + Kr r + Ku s;  s+ = u
-        return _Pieces(law.Ku, law.Kx, law.Kr, law.Ku, law.Kx, law.Kr,
-                       tuple(f"{n}(t-1)" for n in ctrl.model.names["u"]), False, ())
-    if isinstance(ctrl, OffsetFreeMPC):
-        if ctrl.nv:
-            raise InvalidParameterError(f"{owner} covers controllers without measured disturbances (nv = 0).")
-        law = _law_without_offset(ctrl.mpc, owner)
-        aug, obs = ctrl.augmented, ctrl.observer
-        M, Cm = _constant_gain(obs, owner), obs.C_m
+        return _Pieces(law.Ku, law.Kx, law.Kr, law.Ku, law.Kx, law.Kr, u_names, False, ())
+    observer = extra["observer"]
+    if kind == "disturbance":
+        aug = extra["augmented"]
+        M, Cm = _constant_gain(observer, extra["kalman_gain"], owner), observer.C_m
         na, nu = aug.nx, ctrl.nu
         F = np.eye(na) - M @ Cm  # x(t|t) = F x(t|t-1) + M y_m
         # s = [x(t|t-1); u(t-1)];  u = Kx (F xp + M y_m) + Ku up + Kr r
@@ -151,45 +191,34 @@ def _pieces(ctrl: Any, owner: str) -> _Pieces:
         Ac = np.vstack([np.hstack([aug.A @ F, np.zeros((na, nu))]) + aug.B @ Cc, Cc])
         Bm = np.vstack([aug.A @ M + aug.B @ Dm, Dm])
         Br = np.vstack([aug.B @ Dr, Dr])
-        names = tuple(f"{n}_hat" for n in aug.names["x"]) + tuple(f"{n}(t-1)" for n in aug.names["u"])
-        return _Pieces(Ac, Bm, Br, Cc, Dm, Dr, names, True, ctrl.measured)
-    if isinstance(ctrl, IntegralMPC):
-        if ctrl.nv:
-            raise InvalidParameterError(f"{owner} covers controllers without measured disturbances (nv = 0).")
-        law = _law_without_offset(ctrl.mpc, owner)
-        model, nx, nu, ny = ctrl.model, ctrl.nx, ctrl.nu, ctrl.ny
-        rows = list(ctrl.measured)
-        nm = len(rows)
-        Sm = np.eye(ny)[rows]  # r_m = Sm r
-        Kxp, Kq = law.Kx[:, :nx], law.Kx[:, nx:]
-        Dr_all = law.Kr + law.Kv @ Sm  # r enters as the reference and as the measured disturbance r_m
-        Cm = model.C[rows]
-        q_names = tuple(ctrl.extended.names["x"][nx:])
-        if ctrl.observer is None:
-            # s = [q; u(t-1)];  m = x;  u = Kxp x + Kq q + Ku up + Dr r;  q+ = q + Cm x - Sm r
-            Cc = np.hstack([Kq, law.Ku])
-            Ac = np.vstack([np.hstack([np.eye(nm), np.zeros((nm, nu))]), Cc])
-            Bm = np.vstack([Cm, Kxp])
-            Br = np.vstack([-Sm, Dr_all])
-            return _Pieces(Ac, Bm, Br, Cc, Kxp, Dr_all, q_names + tuple(f"{n}(t-1)" for n in model.names["u"]),
-                           False, ())
-        obs = ctrl.observer
-        M, Cmo = _constant_gain(obs, owner), obs.C_m
-        F = np.eye(nx) - M @ Cmo
-        # s = [x(t|t-1); q; u(t-1)];  m = y_m;  xf = F xp + M y_m;  u = Kxp xf + Kq q + Ku up + Dr r
-        Cc = np.hstack([Kxp @ F, Kq, law.Ku])
-        Dm = Kxp @ M
-        top = np.hstack([model.A @ F, np.zeros((nx, nm + nu))]) + model.B @ Cc
-        mid = np.hstack([np.zeros((nm, nx)), np.eye(nm), np.zeros((nm, nu))])  # q+ = q + y_m - r_m
-        Ac = np.vstack([top, mid, Cc])
-        Bm = np.vstack([model.A @ M + model.B @ Dm, np.eye(nm), Dm])
-        Br = np.vstack([model.B @ Dr_all, -Sm, Dr_all])
-        names = tuple(f"{n}_hat" for n in model.names["x"]) + q_names + \
-            tuple(f"{n}(t-1)" for n in model.names["u"])
-        return _Pieces(Ac, Bm, Br, Cc, Dm, Dr_all, names, True, ctrl.measured)
-    raise InvalidParameterError(
-        f"{owner} needs a LinearMPC, OffsetFreeMPC or IntegralMPC (a QP-based controller, whose unconstrained law "
-        f"is linear); got {type(ctrl).__name__}.")
+        x_names = tuple(f"{n}_hat" for n in aug.names["x"]) + tuple(f"{n}(t-1)" for n in aug.names["u"])
+        return _Pieces(Ac, Bm, Br, Cc, Dm, Dr, x_names, True, tuple(extra["measured"]))
+    model, nx, nu, ny = ctrl.model, ctrl.nx, ctrl.nu, ctrl.ny
+    measured = tuple(extra["measured"])
+    nm = len(measured)
+    Sm = np.eye(ny)[list(measured)]  # r_m = Sm r
+    Kxp, Kq = law.Kx[:, :nx], law.Kx[:, nx:]
+    Dr_all = law.Kr + law.Kv @ Sm  # r enters as the reference and as the measured disturbance r_m
+    Cm = extra["integrator"][0]
+    q_names = tuple(extra["extended"].names["x"][nx:])
+    if observer is None:
+        # s = [q; u(t-1)];  m = x;  u = Kxp x + Kq q + Ku up + Dr r;  q+ = q + Cm x - Sm r
+        Cc = np.hstack([Kq, law.Ku])
+        Ac = np.vstack([np.hstack([np.eye(nm), np.zeros((nm, nu))]), Cc])
+        return _Pieces(Ac, np.vstack([Cm, Kxp]), np.vstack([-Sm, Dr_all]), Cc, Kxp, Dr_all, q_names + u_names,
+                       False, ())
+    M, Cmo = _constant_gain(observer, getattr(observer, "M", None), owner), observer.C_m
+    F = np.eye(nx) - M @ Cmo
+    # s = [x(t|t-1); q; u(t-1)];  m = y_m;  xf = F xp + M y_m;  u = Kxp xf + Kq q + Ku up + Dr r
+    Cc = np.hstack([Kxp @ F, Kq, law.Ku])
+    Dm = Kxp @ M
+    top = np.hstack([model.A @ F, np.zeros((nx, nm + nu))]) + model.B @ Cc
+    mid = np.hstack([np.zeros((nm, nx)), np.eye(nm), np.zeros((nm, nu))])  # q+ = q + y_m - r_m
+    Ac = np.vstack([top, mid, Cc])
+    Bm = np.vstack([model.A @ M + model.B @ Dm, np.eye(nm), Dm])
+    Br = np.vstack([model.B @ Dr_all, -Sm, Dr_all])
+    x_names = tuple(f"{n}_hat" for n in names["x"]) + q_names + u_names
+    return _Pieces(Ac, Bm, Br, Cc, Dm, Dr_all, x_names, True, measured)
 
 
 def linear_controller(ctrl: Any) -> LinearSystem:
@@ -223,11 +252,11 @@ def linear_controller(ctrl: Any) -> LinearSystem:
     """
     owner = "linear_controller"
     p = _pieces(ctrl, owner)
-    model = ctrl.model
-    m_names = tuple(model.names["y"][i] for i in p.measured) if p.output_feedback else tuple(model.names["x"])
-    names = {"x": p.state_names, "u": m_names + tuple(f"r_{n}" for n in model.names["y"]),
-             "y": tuple(model.names["u"])}
-    return LinearSystem(p.Ac, np.hstack([p.Bm, p.Br]), p.Cc, np.hstack([p.Dm, p.Dr]), dt=model.dt, names=names)
+    signals = ctrl.signals
+    own = signals.names
+    m_names = tuple(own["y"][i] for i in p.measured) if p.output_feedback else tuple(own["x"])
+    names = {"x": p.state_names, "u": m_names + tuple(f"r_{n}" for n in own["y"]), "y": tuple(own["u"])}
+    return LinearSystem(p.Ac, np.hstack([p.Bm, p.Br]), p.Cc, np.hstack([p.Dm, p.Dr]), dt=signals.dt, names=names)
 
 
 def _check_plant(ctrl: Any, plant: LinearSystem | None, owner: str) -> LinearSystem:
@@ -309,14 +338,15 @@ def closed_loop(ctrl: Any, plant: LinearSystem | None = None, *, disturbances: b
     """
     loop, p, nm = _loop(ctrl, plant, "closed_loop")
     ny, nu = ctrl.ny, ctrl.nu
+    own = ctrl.signals.names
     y_names = tuple((plant or ctrl.model).names["y"])
-    r_names = tuple(f"r_{n}" for n in ctrl.model.names["y"])
+    r_names = tuple(f"r_{n}" for n in own["y"])
     if disturbances:
         nd = nm if p.output_feedback else 0
         names = {"x": loop.names["x"],
-                 "u": r_names + tuple(f"d_{n}" for n in (ctrl.model.names["y"][i] for i in p.measured))[:nd]
-                 + tuple(f"d_{n}" for n in ctrl.model.names["u"]),
-                 "y": y_names + tuple(ctrl.model.names["u"])}
+                 "u": r_names + tuple(f"d_{n}" for n in (own["y"][i] for i in p.measured))[:nd]
+                 + tuple(f"d_{n}" for n in own["u"]),
+                 "y": y_names + tuple(own["u"])}
         return LinearSystem(loop.A, loop.B, loop.C[: ny + nu], loop.D[: ny + nu], dt=loop.dt, names=names)
     names = {"x": loop.names["x"], "u": r_names, "y": y_names}
     return LinearSystem(loop.A, loop.B[:, :ny], loop.C[:ny], loop.D[:ny, :ny], dt=loop.dt, names=names)
