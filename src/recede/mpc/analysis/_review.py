@@ -9,14 +9,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._controller import ConstraintSpec, CostTerms, Export
 from ..._validate import as_float, checked_keywords, describe, format_mode
 from ...errors import InvalidParameterError, RecedeError, RecedeWarning
 from ...sets import Polytope, controllable_set
-from .._constraints import ResolvedConstraints
-from ..linear._integral import IntegralMPC
-from ..linear._linear import LinearMPC
-from ..linear._lp import LPMPC
-from ..linear._offset_free import OffsetFreeMPC
+from ...systems import LinearSystem
+from ._analysis import _form
 
 FloatArray = NDArray[np.float64]
 
@@ -63,33 +61,74 @@ class Finding:
         return f"{self.check}: {self.message}"
 
 
-def _parts(ctrl: Any) -> tuple[Any, Any, int, bool]:
-    """(inner predictive controller, plant model, nx of the plant, uses an observer)."""
-    if isinstance(ctrl, (LinearMPC, LPMPC)):
-        return ctrl, ctrl.model, int(ctrl.model.nx), False
-    if isinstance(ctrl, OffsetFreeMPC):
-        return ctrl.mpc, ctrl.model, ctrl.nx, True
-    if isinstance(ctrl, IntegralMPC):
-        return ctrl.mpc, ctrl.model, ctrl.nx, ctrl.observer is not None
+@dataclass(frozen=True, eq=False)
+class _Subject:
+    """What the checks read of a design, all from its protocol: the plant model (``ctrl.model``), the horizons,
+    the constraint specs and cost terms (at the plant's sizes), the export (None for an LP design) and its
+    form (``_form``: "state", "disturbance", "integral"; "lp" without an export), and whether an observer
+    estimates the state (``measures_outputs``)."""
+
+    model: Any
+    nx: int
+    horizon: int
+    control_horizon: int
+    specs: tuple[ConstraintSpec, ...]
+    cost: CostTerms
+    exported: Export | None
+    form: str
+    observed: bool
+
+
+def _subject(ctrl: Any) -> _Subject:
+    """The design to review: a quadratic-cost QP controller (as ``linear_controller`` reads it), or an LP design
+    (1- or inf-norm cost of a LinearSystem, without an export)."""
+    form = _form(ctrl)
+    cost = ctrl.cost_terms() if callable(getattr(ctrl, "cost_terms", None)) else None
+    model = getattr(ctrl, "model", None)
+    if form is not None and cost is not None:
+        exported = form[1]
+        plan_rows = len(np.unique(exported.u_index, axis=0))  # u_k = u_{Nu-1} for k >= Nu: Nu distinct rows
+        return _Subject(model, int(model.nx), exported.horizon, plan_rows, ctrl.constraint_specs(), cost, exported,
+                        form[0], bool(ctrl.measures_outputs))
+    if cost is not None and cost.kind in ("1-norm", "inf-norm") and isinstance(model, LinearSystem):
+        return _Subject(model, int(model.nx), int(ctrl.horizon), int(ctrl.control_horizon), ctrl.constraint_specs(),
+                        cost, None, "lp", bool(ctrl.measures_outputs))
     raise InvalidParameterError(
         f"ctrl of {_OWNER} must be a LinearMPC, LPMPC, OffsetFreeMPC or IntegralMPC; got {describe(ctrl)}.")
 
 
-def _state_set(model: Any, cons: ResolvedConstraints, nx: int) -> Polytope | None:
+def _bounds(specs: tuple[ConstraintSpec, ...], signal: str, n: int) -> tuple[FloatArray, FloatArray]:
+    """The bounds on ``signal`` (hard or soft), infinite where there are none, ``n`` entries (at least)."""
+    for spec in specs:
+        if spec.signal == signal and spec.lo is not None and spec.hi is not None:
+            return spec.lo, spec.hi
+    return np.full(n, -np.inf), np.full(n, np.inf)
+
+
+def _sets(specs: tuple[ConstraintSpec, ...], signal: str, hard: bool = True) -> list[Polytope]:
+    """The polytopes on ``signal`` (the hard ones only, unless ``hard`` is False)."""
+    return [spec.set for spec in specs
+            if spec.signal == signal and spec.set is not None and not (hard and spec.kind == "soft")]
+
+
+def _soft(specs: tuple[ConstraintSpec, ...], signal: str) -> bool:
+    return any(spec.signal == signal and spec.kind == "soft" for spec in specs)
+
+
+def _state_set(subject: _Subject) -> Polytope | None:
     """The hard state constraints of the plant (x bounds and polytope, y bounds and polytope via C)."""
+    nx, specs = subject.nx, subject.specs
     rows: list[FloatArray] = []
     rhs: list[FloatArray] = []
-    eye = np.eye(nx)
-    for name, M in (("x", eye), ("y", model.C)):
-        if name in cons.soft:
+    for name, M in (("x", np.eye(nx)), ("y", subject.model.C)):
+        if _soft(specs, name):
             continue  # softened: not a hard limit on the feasible set
-        lo, hi = cons.bounds[name]
+        lo, hi = _bounds(specs, name, M.shape[0])
         lo, hi = lo[: M.shape[0]], hi[: M.shape[0]]
         up, down = np.isfinite(hi), np.isfinite(lo)
         rows += [M[up], -M[down]]
         rhs += [hi[up], -lo[down]]
-        if name in cons.polytopes:
-            poly = cons.polytopes[name]
+        for poly in _sets(specs, name):
             rows.append(poly.A[:, : M.shape[0]] @ M)
             rhs.append(np.asarray(poly.b))
     A = np.vstack(rows) if rows else np.zeros((0, nx))
@@ -98,29 +137,30 @@ def _state_set(model: Any, cons: ResolvedConstraints, nx: int) -> Polytope | Non
     return Polytope(A, np.concatenate(rhs))
 
 
-def _input_set(cons: ResolvedConstraints, nu: int) -> Polytope | None:
-    lo, hi = cons.bounds["u"]
+def _input_set(subject: _Subject) -> Polytope | None:
+    nu = subject.model.nu
+    lo, hi = _bounds(subject.specs, "u", nu)
     up, down = np.isfinite(hi), np.isfinite(lo)
     eye = np.eye(nu)
     rows, rhs = [eye[up], -eye[down]], [hi[up], -lo[down]]
-    if "u" in cons.polytopes:
-        rows.append(cons.polytopes["u"].A)
-        rhs.append(np.asarray(cons.polytopes["u"].b))
+    for poly in _sets(subject.specs, "u", hard=False):
+        rows.append(poly.A)
+        rhs.append(np.asarray(poly.b))
     A = np.vstack(rows)
     return Polytope(A, np.concatenate(rhs)) if A.shape[0] else None
 
 
-def _terminal_horizon(inner: Any, model: Any, nx: int) -> Finding | None:
+def _terminal_horizon(subject: _Subject) -> Finding | None:
     """Compare the N-step controllable set of X_f (the feasible set) with the (N+1)-step one."""
-    cons = inner._resolved
-    terminal = cons.terminal_set
+    model, nx = subject.model, subject.nx
+    terminal = next(iter(_sets(subject.specs, "x_N", hard=False)), None)
     if terminal is None or nx > _MAX_SET_DIM:
         return None
     Xf = Polytope(terminal.A[:, :nx], terminal.b)  # the padded columns of OffsetFree/IntegralMPC are zero
-    X, U = _state_set(model, cons, nx), _input_set(cons, model.nu)
+    X, U = _state_set(subject), _input_set(subject)
     if X is None or U is None or not X.is_bounded():
         return None  # unbounded constraint sets: the controllable sets may be unbounded (no finite comparison)
-    N = inner.horizon
+    N = subject.horizon
     try:
         sets = [controllable_set(model, X, U, Xf, N)]
         sets.append(controllable_set(model, X, U, sets[0], 1))
@@ -139,8 +179,8 @@ def _terminal_horizon(inner: Any, model: Any, nx: int) -> Finding | None:
     ratio = volumes[0] / volumes[1]
     advice = (f"a horizon of N = {enough} reaches the largest feasible set (to {100 * _VOLUME_TOL:g} % in volume)"
               if enough is not None else f"it still grows at N = {N + _HORIZON_SEARCH}")
-    blocked = (f" (with control_horizon={inner.control_horizon} < N the true feasible set is smaller still)"
-               if inner.control_horizon < N else "")
+    blocked = (f" (with control_horizon={subject.control_horizon} < N the true feasible set is smaller still)"
+               if subject.control_horizon < N else "")
     return Finding(
         "terminal_horizon",
         f"the horizon N = {N} is too short for the terminal set: the feasible set (the {N}-step controllable set "
@@ -150,11 +190,14 @@ def _terminal_horizon(inner: Any, model: Any, nx: int) -> Finding | None:
         float(ratio))
 
 
-def _hessian(inner: Any, limit: float) -> Finding | None:
-    if not isinstance(inner, LinearMPC):
+def _hessian(subject: _Subject, limit: float) -> Finding | None:
+    exported = subject.exported
+    if exported is None:
         return None  # an LP has no Hessian
-    mpc = inner if inner.formulation == "condensed" else inner.replace(formulation="condensed")
-    H = np.asarray(mpc.qp.H.toarray() if hasattr(mpc.qp.H, "toarray") else mpc.qp.H)
+    if exported.formulation != "condensed":  # the condensed QP of the same design
+        exported = exported.extra["controller"].replace(formulation="condensed").export()
+    qp = exported.qp
+    H = np.asarray(qp.H.toarray() if hasattr(qp.H, "toarray") else qp.H)
     if H.size == 0:
         return None
     eig = np.linalg.eigvalsh(0.5 * (H + H.T))
@@ -177,13 +220,14 @@ def _pbh(A: FloatArray, C: FloatArray, lam: complex) -> float:
     return float(np.linalg.svd(stacked, compute_uv=False)[n - 1] / scale)
 
 
-def _disturbance(ctrl: Any, tol: float) -> list[Finding]:
-    if not isinstance(ctrl, OffsetFreeMPC):
+def _disturbance(subject: _Subject, tol: float) -> list[Finding]:
+    if subject.form != "disturbance" or subject.exported is None:
         return []
     found = []
-    aug, rows = ctrl.augmented, list(ctrl.measured)
+    extra = subject.exported.extra
+    aug, rows = extra["augmented"], list(extra["measured"])
     A, Cm = aug.A, aug.C[rows]
-    nx, model = ctrl.nx, ctrl.disturbance
+    nx, model = subject.nx, extra["disturbance"]
     worst, where = np.inf, 1.0 + 0j
     plant_A, plant_C = A[:nx, :nx], Cm[:, :nx]
     for lam in np.linalg.eigvals(A[nx:, nx:]) if A.shape[0] > nx else []:
@@ -217,11 +261,11 @@ def _disturbance(ctrl: Any, tol: float) -> list[Finding]:
     return found
 
 
-def _integral(ctrl: Any, tol: float) -> Finding | None:
-    if not isinstance(ctrl, IntegralMPC):
+def _integral(subject: _Subject, tol: float) -> Finding | None:
+    if subject.form != "integral" or subject.exported is None:
         return None
-    model = ctrl.model
-    Cm = model.C[list(ctrl.measured)]
+    model = subject.model
+    Cm = subject.exported.extra["integrator"][0]
     nx, nm = model.nx, Cm.shape[0]
     M = np.block([[model.A - np.eye(nx), model.B], [Cm, np.zeros((nm, model.nu))]])
     sigma = float(np.linalg.svd(M, compute_uv=False)[nx + nm - 1] / max(1.0, float(np.linalg.norm(M, 2))))
@@ -236,14 +280,16 @@ def _integral(ctrl: Any, tol: float) -> Finding | None:
         sigma)
 
 
-def _weights(inner: Any, model: Any, nx: int, ctrl: Any, limit: float) -> Finding | None:
+def _weights(subject: _Subject, limit: float) -> Finding | None:
     """The diagonal weights, scaled by their variables' half-ranges, compared over every term."""
-    cons = inner._resolved
+    specs, nx, cost = subject.specs, subject.nx, subject.cost
     entries: list[tuple[float, str]] = []
-    power = 1 if isinstance(inner, LPMPC) else 2  # LPMPC's weights act inside a norm: ||W e||, not e' W e
+    power = 2 if cost.kind == "quadratic" else 1  # an LP's weights act inside a norm: ||W e||, not e' W e
 
-    def add(W: FloatArray, kind: str, bound: str | None, names: tuple[str, ...]) -> None:
-        lo, hi = cons.bounds[bound] if bound is not None else (np.full(W.shape[0], -np.inf),) * 2
+    def add(W: FloatArray | None, kind: str, bound: str | None, names: tuple[str, ...]) -> None:
+        if W is None:
+            return  # an absent term
+        lo, hi = _bounds(specs, bound, W.shape[0]) if bound is not None else (np.full(W.shape[0], -np.inf),) * 2
         for i in range(min(W.shape[0], len(names))):
             value = float(W[i, i])
             if value <= 0.0:
@@ -254,13 +300,15 @@ def _weights(inner: Any, model: Any, nx: int, ctrl: Any, limit: float) -> Findin
             entries.append((value * scale ** power, f"{kind}[{i},{i}] = {value:.3g} on {names[i]}"
                             + (f" (range +-{scale:.3g})" if scale != 1.0 else "")))
 
-    names = model.names
-    add(inner.Qy, "Qy", "y", tuple(names["y"]))
-    add(inner.Qx[:nx, :nx], "Qx", "x", tuple(names["x"]))
-    add(inner.Ru, "Ru", "u", tuple(names["u"]))
-    add(inner.Rdu, "Rdu", "du", tuple(names["u"]))
-    if isinstance(ctrl, IntegralMPC):
-        add(ctrl.Qi, "Qi", None, tuple(ctrl.extended.names["x"][nx:]))
+    names, weights = subject.model.names, cost.weights
+    Qx = weights.get("Qx")
+    add(weights.get("Qy"), "Qy", "y", tuple(names["y"]))
+    add(None if Qx is None else Qx[:nx, :nx], "Qx", "x", tuple(names["x"]))
+    add(weights.get("Ru"), "Ru", "u", tuple(names["u"]))
+    add(weights.get("Rdu"), "Rdu", "du", tuple(names["u"]))
+    if subject.form == "integral" and subject.exported is not None:
+        extra = subject.exported.extra
+        add(extra["integral_weight"], "Qi", None, tuple(extra["extended"].names["x"][nx:]))
     if len(entries) < 2:
         return None
     entries.sort()
@@ -277,20 +325,19 @@ def _weights(inner: Any, model: Any, nx: int, ctrl: Any, limit: float) -> Findin
         ratio)
 
 
-def _hard_outputs(inner: Any, nx: int, observed: bool) -> Finding | None:
-    cons = inner._resolved
+def _hard_outputs(subject: _Subject) -> Finding | None:
+    specs, nx, observed = subject.specs, subject.nx, subject.observed
     kinds = ["y"] + (["x"] if observed else [])
     hard: list[str] = []
     count = 0
     for kind in kinds:
-        if kind in cons.soft:
+        if _soft(specs, kind):
             continue
-        lo, hi = cons.bounds[kind]
+        lo, hi = _bounds(specs, kind, 0)
         if kind == "x":
             lo, hi = lo[:nx], hi[:nx]
         n = int(np.isfinite(lo).sum() + np.isfinite(hi).sum())
-        if kind in cons.polytopes:
-            n += int(cons.polytopes[kind].A.shape[0])
+        n += sum(int(poly.A.shape[0]) for poly in _sets(specs, kind))
         if n:
             hard.append(f"{n} {'output' if kind == 'y' else 'state'} bound(s)")
             count += n
@@ -346,19 +393,18 @@ def review(ctrl: Any, *, hessian_condition: float = 1e8, weight_ratio: float = 1
     list of Finding
         Empty for a design that passes every check.
     """
-    inner, model, nx, observed = _parts(ctrl)
+    subject = _subject(ctrl)
     limit_h = as_float(hessian_condition, "hessian_condition", owner=_OWNER, minimum=1.0)
     limit_w = as_float(weight_ratio, "weight_ratio", owner=_OWNER, minimum=1.0)
     tol = as_float(detectability, "detectability", owner=_OWNER, minimum=0.0)
     if not isinstance(warn, (bool, np.bool_)):
         raise InvalidParameterError(f"The 'warn' parameter of {_OWNER} must be a bool. Got {describe(warn)} instead.")
     findings: list[Finding] = []
-    for item in (_terminal_horizon(inner, model, nx), _hessian(inner, limit_h)):
+    for item in (_terminal_horizon(subject), _hessian(subject, limit_h)):
         if item is not None:
             findings.append(item)
-    findings += _disturbance(ctrl, tol)
-    for item in (_integral(ctrl, tol), _weights(inner, model, nx, ctrl, limit_w),
-                 _hard_outputs(inner, nx, observed)):
+    findings += _disturbance(subject, tol)
+    for item in (_integral(subject, tol), _weights(subject, limit_w), _hard_outputs(subject)):
         if item is not None:
             findings.append(item)
     if warn:
