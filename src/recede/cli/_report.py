@@ -14,11 +14,12 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from ..errors import RecedeError
-from ..mpc import IntegralMPC, LinearMPC, OffsetFreeMPC, ScaledMPC, closed_loop_poles, review, sensitivity
+from .._controller import Export
+from ..errors import InvalidParameterError, RecedeError
+from ..mpc import closed_loop_poles, review, sensitivity
 from ..plot import plot_comparison
 from ..sim import SimulationResult
-from ..systems import LinearSystem
+from ..systems import LinearSystem, Scaling
 from ._spec import Spec
 
 __all__ = ["render_report"]
@@ -189,23 +190,51 @@ def _tightest(results: Iterable[SimulationResult]) -> dict[str, tuple[FloatArray
     return bands
 
 
+def _exported(controller: Any, **options: Any) -> Export | None:
+    """``controller.export(**options)``, or None when it has no parametric problem to export."""
+    export = getattr(controller, "export", None)
+    if not callable(export):
+        return None
+    try:
+        return export(**options)
+    except InvalidParameterError:
+        return None
+
+
+def _loop_break(controller: Any) -> str | None:
+    """Where the report breaks the unconstrained loop of a quadratic-cost QP controller, read off its export:
+    ``"input"`` when it solves the exported QP itself at the state it is given, ``"output"`` behind the observer
+    or integrator its export holds (``extra["augmented"]``, ``extra["integrator"]``); None for the others."""
+    terms = controller.cost_terms() if callable(getattr(controller, "cost_terms", None)) else None
+    exported = _exported(controller) if terms is not None and terms.kind == "quadratic" else None
+    if exported is None:
+        return None
+    extra = exported.extra
+    if "integrator" in extra or "augmented" in extra:
+        return "output"
+    return "input" if extra.get("controller") is controller and "move" not in extra else None
+
+
 def _analysis(controller: Any, plant: LinearSystem) -> str:
     """The design analysis of one controller: the unconstrained loop (poles, sensitivity peak) and the
     design review for the linear controllers; the LP certificate for the robust ones."""
     esc = html.escape
     rows: list[str] = []
     try:
-        if isinstance(controller, ScaledMPC):  # what the solver sees is the scaled LinearMPC
-            eig = np.linalg.eigvalsh(controller.controller.qp.H)
+        # a controller solving its QP in scaled units: what the solver sees is the scaled LinearMPC
+        scaled = _exported(controller, units="scaled") if isinstance(getattr(controller, "scaling", None),
+                                                                      Scaling) else None
+        at = _loop_break(controller) if scaled is None else None
+        if scaled is not None:
+            eig = np.linalg.eigvalsh(scaled.qp.H)
             rows.append(_row("condensed Hessian condition number (scaled QP)", [f"{eig.max() / eig.min():.3g}"]))
-            findings = review(controller.controller, warn=False)
+            findings = review(scaled.extra["controller"], warn=False)
             rows += [_row(f"review (scaled units): {f.check}", [esc(f.message)]) for f in findings] or [
                 _row("design review (scaled units)", ["no findings"])]
-        elif isinstance(controller, (LinearMPC, OffsetFreeMPC, IntegralMPC)):
+        elif at is not None:
             poles = closed_loop_poles(controller, plant)
             rows.append(_row("largest |closed-loop pole| (unconstrained loop, simulated plant)",
                              [f"{float(np.abs(poles).max()):.6g}"]))
-            at = "input" if isinstance(controller, LinearMPC) else "output"
             S = sensitivity(controller, plant, at=at)
             peak = float(np.max(np.linalg.norm(S.response, ord=2, axis=(1, 2))))
             where = float(S.omega[int(np.argmax(np.linalg.norm(S.response, ord=2, axis=(1, 2))))])

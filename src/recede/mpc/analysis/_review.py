@@ -84,7 +84,7 @@ def _subject(ctrl: Any) -> _Subject:
     (1- or inf-norm cost of a LinearSystem, without an export)."""
     form = _form(ctrl)
     cost = ctrl.cost_terms() if callable(getattr(ctrl, "cost_terms", None)) else None
-    model = getattr(ctrl, "model", None)
+    model: Any = getattr(ctrl, "model", None)
     if form is not None and cost is not None:
         exported = form[1]
         plan_rows = len(np.unique(exported.u_index, axis=0))  # u_k = u_{Nu-1} for k >= Nu: Nu distinct rows

@@ -13,13 +13,14 @@ variable, 1 where a variable has no finite bound.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, FailurePolicy, Step
-from ..._validate import as_factors, checked_keywords, describe
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, FailurePolicy, Step
+from ..._validate import as_choice, as_factors, checked_keywords, describe
 from ...errors import InvalidParameterError
 from ...sets import Polytope
 from ...systems import Scaling, scale
@@ -217,6 +218,21 @@ class ScaledMPC(Controller):
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """``mpc``'s constraints, in physical units."""
         return self.source.constraint_specs()
+
+    def export(self, *, units: str = "physical") -> Export:
+        """The parametric problem. In physical units (the default) there is none to export: the QP solved is in
+        scaled variables, and code generation and feasible sets read the QP in the user's, so this raises
+        InvalidParameterError. ``units="scaled"``: the scaled LinearMPC's export (the QP the solver sees;
+        ``extra["controller"]`` is that LinearMPC) with ``extra["scaling"]``, the Scaling from the solver's
+        variables to the user's: ``x = Sx x_s``, ``u = Su u_s`` (plans, ``u_prev``), ``y = Sy y_s`` (predictions,
+        references), and ``extra["state_factors"]``, the factors of theta's state block (``Sx`` then ``Su`` for each
+        input queued by an input delay); measured disturbances are not scaled."""
+        units = as_choice(units, "units", owner="ScaledMPC.export", choices=("physical", "scaled"))
+        if units == "physical":
+            return super().export()
+        inner = self.controller.export()
+        return dataclasses.replace(inner, extra={**inner.extra, "scaling": self.scaling,
+                                                 "state_factors": self._theta_x})
 
     def _summary(self) -> str:
         return f"{self.source!r}, {self.scaling!r}"
