@@ -488,16 +488,9 @@ def complementary_sensitivity(ctrl: Any, plant: LinearSystem | None = None, omeg
 
     Parameters
     ----------
-    ctrl : LinearMPC, OffsetFreeMPC or IntegralMPC
-        The controller.
-    plant : LinearSystem, optional
-        The plant (the controller's model if omitted).
-    omega : array_like, optional
-        Frequencies in rad/s.
-    at : {"output", "input"}
-        Where the loop is broken.
-    points : int, default 200
-        Size of the default grid.
+    ctrl, plant, omega, at, points : as in :func:`sensitivity`
+        The controller, the plant (the controller's model if omitted), the frequencies in rad/s, where the
+        loop is broken (``"output"`` or ``"input"``) and the size of the default grid.
 
     Returns
     -------

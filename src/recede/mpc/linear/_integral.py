@@ -18,7 +18,7 @@ from .._design import resolve_design
 from .._weights import Weights
 from ._linear import LinearMPC
 from ._offset_free import (PLANT_VIEWS, _pad, _padded_constraints, applied_input, filtered_estimate, inner_step,
-                           plant_constraint_specs, plant_cost_terms)
+                           plant_constraint_specs, plant_cost_terms, reject_invariant_terminal)
 
 FloatArray = NDArray[np.float64]
 
@@ -104,10 +104,9 @@ class IntegralMPC(Controller):
     constraints : Constraints, optional
         Constraints given for the plant; ``x`` bounds and polytopes and a terminal Polytope are
         padded for the integral states (left free). ``terminal_set="mpi"`` is rejected.
-    on_failure : {"raise", "fallback"}
-        Failure policy of the inner LinearMPC.
-    u_ref : array_like, optional
-        Target of the input weight (default zeros).
+    on_failure, u_ref : as in :class:`OffsetFreeMPC`
+        The inner LinearMPC's failure policy (``"raise"`` or ``"fallback"``) and the target of the input weight
+        (default zeros).
 
     Attributes
     ----------
@@ -173,10 +172,7 @@ class IntegralMPC(Controller):
         on_failure: str = "raise",
         u_ref: Any = None,
     ) -> None:
-        if isinstance(constraints, Constraints) and isinstance(constraints.terminal_set, str):
-            raise InvalidParameterError(
-                f"terminal_set='mpi' is not supported by {_OWNER}: the integral states are unbounded. Pass a "
-                "Polytope for the plant states (it is padded) or omit it.")
+        reject_invariant_terminal(constraints, _OWNER, "the integral states are unbounded")
         lqr = isinstance(weights, Weights) and isinstance(weights.terminal, str)
         # every design argument checked at the plant's sizes ("lqr" is resolved later, on the extended model)
         checked = weights.replace(terminal=None) if isinstance(weights, Weights) and lqr else weights

@@ -178,10 +178,7 @@ class OffsetFreeMPC(Controller):
         on_failure: str = "raise",
         u_ref: Any = None,
     ) -> None:
-        if isinstance(constraints, Constraints) and isinstance(constraints.terminal_set, str):
-            raise InvalidParameterError(
-                f"terminal_set='mpi' is not supported by {_OWNER}: the plant's invariant set ignores the "
-                "disturbance states. Pass a Polytope for the plant states (it is padded) or omit it.")
+        reject_invariant_terminal(constraints, _OWNER, "the plant's invariant set ignores the disturbance states")
         # check every design argument at the plant's sizes (and get Qx, P and the resolved sets)
         plant = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, 0,
                                u_ref, None)
@@ -258,6 +255,13 @@ class OffsetFreeMPC(Controller):
         return (f"nx={self.nx}, nxd={d.nxd}, nxm={d.nxm}, nu={self.nu}, ny={self.ny}, nv={self.nv}, "
                 f"measured={self.measured}, horizon={self.horizon}, control_horizon={self.control_horizon}, "
                 f"on_failure={self.on_failure!r}")
+
+
+def reject_invariant_terminal(constraints: Any, owner: str, why: str) -> None:
+    """Reject ``terminal_set="mpi"`` for a controller on an augmented model (``why`` says what it would miss)."""
+    if isinstance(constraints, Constraints) and isinstance(constraints.terminal_set, str):
+        raise InvalidParameterError(f"terminal_set='mpi' is not supported by {owner}: {why}. Pass a Polytope for the "
+                                    "plant states (it is padded) or omit it.")
 
 
 def applied_input(u_prev: Any, nu: int, owner: str) -> FloatArray | None:
