@@ -20,16 +20,19 @@ from .._controller import ConstraintSpec, Controller, CostTerms, Export, Failure
 from .._validate import as_choice, as_vector, checked_keywords, describe
 from ..errors import BackendNotInstalledError, DimensionError, InvalidParameterError, SolverError
 from ..qp import Status
-from ._generate import _STATUS, CodeData, _check_controller, check_prefix, write_any
+from ._c_text import STATUS
+from ._generate import check_prefix, write_any
+from ._source import Source, read_source
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["compile", "CompiledMPC", "find_compiler", "build_library", "CFLAGS", "Build", "build_controller",
-           "prebuilt", "take_build", "is_explicit", "source_property", "CMemory"]
+           "prebuilt", "take_build", "is_explicit", "source_views", "CMemory", "STATUS_MAP"]
 
 _OWNER = "compile"
 CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
-_STATUS_MAP = {i: getattr(Status, name) for i, name in enumerate(_STATUS)}
+#: The generated step's return codes as statuses.
+STATUS_MAP = {i: getattr(Status, name) for i, name in enumerate(STATUS)}
 _NAN = float("nan")
 
 
@@ -58,13 +61,15 @@ def build_library(sources: list[Path], target: Path, *, compiler: str | None = N
 
 
 class Build(NamedTuple):
-    """What building a controller's C gave: where its files are, the shared object, the data written."""
+    """What building a controller's C gave: where its files are, the shared object, the data written, and the
+    controller as code generation read it."""
 
     directory: Path
     library: Path
     files: dict[str, Path]
     data: Any
     temporary: bool
+    source: Source
 
 
 # The build that ``compile`` made for the compiled controller it is constructing (its out_dir and compiler);
@@ -77,7 +82,7 @@ def build_controller(controller: Any, prefix: str, float_type: str, max_iter: in
                      compiler: str | None = None, owner: str = _OWNER) -> Build:
     """Check the arguments, write the controller's C and compile it (into ``out_dir``, else a temporary
     directory that goes with the compiled controller)."""
-    controller = _check_controller(controller, owner)
+    source = read_source(controller, owner)
     float_type = as_choice(float_type, "float_type", owner=owner, choices=("double", "float"))
     check_prefix(prefix, owner)
     find_compiler(compiler)
@@ -90,14 +95,14 @@ def build_controller(controller: Any, prefix: str, float_type: str, max_iter: in
         raise InvalidParameterError(
             f"The 'out_dir' parameter of {owner} must be a path or None. Got {describe(out_dir)} instead.")
     try:
-        files, data = write_any(controller, directory, prefix, float_type, max_iter)
+        files, data = write_any(source, directory, prefix, float_type, max_iter)
         target = directory / f"lib{prefix}_{time.time_ns()}.so"  # a fresh name: dlopen caches by path
         build_library([path for key, path in files.items() if path.suffix == ".c"], target, compiler=compiler)
     except BaseException:
         if temporary:
             shutil.rmtree(directory, ignore_errors=True)
         raise
-    return Build(directory, target, files, data, temporary)
+    return Build(directory, target, files, data, temporary, source)
 
 
 def prebuilt(cls: type, build: Build, controller: Any, prefix: str, float_type: str, max_iter: int | None) -> Any:
@@ -129,12 +134,24 @@ def take_build(controller: Any, prefix: str, float_type: str, max_iter: int | No
 
 def is_explicit(build: Build) -> bool:
     """True when the build is of an explicit law (its data is the region table's, not a QP's)."""
-    return not isinstance(build.data, CodeData)
+    return build.source.kind == "explicit"
 
 
-def source_property(name: str, doc: str) -> Any:
-    """A read-only view of the source controller's attribute ``name``."""
-    return property(lambda self: getattr(self.controller, name), doc=doc)
+_VIEWS = {"nx": "Length of the state ``solve`` expects.", "nu": "Number of inputs.", "ny": "Number of outputs.",
+          "nv": "Number of measured disturbances.", "horizon": "Prediction horizon N.",
+          "dt": "Sample time in seconds.", "bounds": "Resolved bounds of the source controller.",
+          "u_ref": "Target of the input weight.", "control_horizon": "Number of free moves Nu.",
+          "model": "The prediction model of the source controller.", "Qy": "Output weight.",
+          "Qx": "State weight.", "Ru": "Input weight.", "Rdu": "Input-increment weight.",
+          "regions": "The source controller's regions (the generated table's rows, in order)."}
+
+
+def source_views(*names: str) -> tuple[Any, ...]:
+    """Read-only views of the source controller's attributes ``names`` (as a compiled controller shows them)."""
+    def view(name: str) -> Any:
+        return property(lambda self: getattr(self.controller, name), doc=_VIEWS[name])
+
+    return tuple(view(name) for name in names)
 
 
 class CMemory(Memory):
@@ -230,16 +247,18 @@ class CompiledMPC(Controller):
         statistics.restype = ctypes.c_int
         reset = getattr(lib, f"{prefix}_reset")
         reset.restype = None
-        observer = bool(controller.measures_outputs)  # an OffsetFreeMPC: the C filters the measurements
-        mpc = controller.mpc if observer else controller
+        source = build.source
+        observer = source.kind == "observer"  # the C filters the measurements
+        mpc = source.qp_owner
         export = mpc.export()
+        measured = tuple(source.extra["measured"]) if observer else None
         estimate = getattr(lib, f"{prefix}_estimate") if observer else None
         if estimate is not None:
             estimate.restype = None
         s = data.sizes
-        nfirst = len(controller.measured) if observer else mpc.nx
+        nfirst = len(measured) if measured is not None else mpc.nx
         nx, ny, nu, nz = mpc.nx, mpc.ny, mpc.nu, export.qp.n_variables
-        sizes = (nfirst, mpc.horizon * ny, nu, s["v_rows"] * s["nv"])
+        sizes = (nfirst, export.horizon * ny, nu, s["v_rows"] * s["nv"])
         cuts = np.cumsum((0,) + sizes)
         q = np.zeros(int(cuts[-1]) + 1)
         cq = q if dtype is np.float64 else np.zeros(q.shape, dtype)
@@ -261,9 +280,9 @@ class CompiledMPC(Controller):
                   data_hash=data.digest, _lib=lib, _solve=solve, _statistics=statistics, _reset=reset,
                   _estimate=estimate, _ptr=ptr, _info=info, _origin=data.origin.tolist(),
                   _u0=np.asarray(export.u_index[0], dtype=np.intp),
-                  _measured=controller.measured if observer else None, _export=export,
+                  _measured=measured, _export=export,
                   _parameters=export.extra["parameters"], _prediction=export.extra["prediction"],
-                  _soft=bool(mpc.constraints.soft), _policy=FailurePolicy(mpc.on_failure, "CompiledMPC"),
+                  _soft=source.soft, _policy=FailurePolicy(mpc.on_failure, "CompiledMPC"),
                   _layout=export.layout, _dims=(int(ny), int(nu), int(mpc.nv)),
                   _keeps_plan=mpc.on_failure == "fallback",
                   _finalizer=weakref.finalize(self, shutil.rmtree, str(directory), True) if build.temporary
@@ -273,20 +292,9 @@ class CompiledMPC(Controller):
         return CMemory(self._reset)
 
     # -- what simulate and the reports read ------------------------------------------------------
-    nx = source_property("nx", "Length of the state ``solve`` expects.")
-    nu = source_property("nu", "Number of inputs.")
-    ny = source_property("ny", "Number of outputs.")
-    nv = source_property("nv", "Number of measured disturbances.")
-    horizon = source_property("horizon", "Prediction horizon N.")
-    dt = source_property("dt", "Sample time in seconds.")
-    bounds = source_property("bounds", "Resolved bounds of the source controller.")
-    u_ref = source_property("u_ref", "Target of the input weight.")
-    control_horizon = source_property("control_horizon", "Number of free moves Nu.")
-    model = source_property("model", "The prediction model of the source controller.")
-    Qy = source_property("Qy", "Output weight.")
-    Qx = source_property("Qx", "State weight.")
-    Ru = source_property("Ru", "Input weight.")
-    Rdu = source_property("Rdu", "Input-increment weight.")
+    nx, nu, ny, nv, horizon, dt, bounds, u_ref, control_horizon, model, Qy, Qx, Ru, Rdu = source_views(
+        "nx", "nu", "ny", "nv", "horizon", "dt", "bounds", "u_ref", "control_horizon", "model", "Qy", "Qx", "Ru",
+        "Rdu")
 
     @property
     def measures_outputs(self) -> bool:  # type: ignore[override]  # per instance: the source's
@@ -403,7 +411,7 @@ class CompiledMPC(Controller):
         else:
             count = int(self._statistics(p_iter, p_obj, p_active))
         theta = self._theta(x, r, u_prev, v)
-        status = _STATUS_MAP.get(code, Status.NUMERICAL_ERROR)
+        status = STATUS_MAP.get(code, Status.NUMERICAL_ERROR)
         if status is Status.OPTIMAL:
             qp = self._export.qp
             z = self._z[: qp.n_variables].astype(np.float64)
@@ -420,19 +428,17 @@ class CompiledMPC(Controller):
 
     def _hold(self, u_prev: Any, failed: Step) -> FloatArray:
         """The previous input the QP used (zeros when it uses none), within the increment and input bounds."""
-        bounds, layout = self.mpc.bounds, self._layout
-        lo, hi = bounds["u"]
-        du_lo, du_hi = bounds["du"]
-        theta = failed.context
-        previous = theta[layout.u_prev] if layout.u_prev is not None else np.zeros(self.mpc.nu)
-        return np.asarray(np.clip(np.clip(previous, previous + du_lo, previous + du_hi), lo, hi))
+        layout = self._layout
+        previous = failed.context[layout.u_prev] if layout.u_prev is not None else None
+        return super()._hold(previous, failed)
 
     def _fallback_predict(self, context: Any, U: FloatArray) -> Any:
         return self._prediction.of(None, context, U)
 
     def _summary(self) -> str:
         c = self.mpc
-        return (f"source={type(self.controller).__name__}, nx={c.nx}, nu={c.nu}, ny={c.ny}, horizon={c.horizon}, "
+        return (f"source={type(self.controller).__name__}, nx={c.nx}, nu={c.nu}, ny={c.ny}, "
+                f"horizon={self._export.horizon}, "
                 f"prefix={self.prefix!r}, float_type={self.float_type!r}, library={str(self.library)!r}")
 
 

@@ -1,7 +1,7 @@
 """CompiledExplicitMPC: an ExplicitMPC whose point location and law run in generated, compiled C.
 
 The C returns the first move and the region index. ``solve`` adds the plan, predictions and cost from the
-region's whole-plan law ``z = F theta + g``, computed once here from the QP (``empc.mpc.qp``) and the
+region's whole-plan law ``z = F theta + g``, computed once here from the exported QP and the
 region's active set (the equality-constrained QP's KKT system; the side of each active constraint is read
 off the QP solution at the region's Chebyshev centre), and checked against the region's public first-move
 law. Where they disagree (a merged region whose constituents have other active sets), ``solve`` takes the
@@ -22,23 +22,19 @@ from numpy.typing import NDArray
 
 from .._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
 from ..qp import QPBackend, Status, make_backend
-from ._compile import CMemory, source_property, take_build
-from ._generate import _STATUS
+from ._compile import STATUS_MAP, CMemory, source_views, take_build
 from ._generate_explicit import ExplicitData
 
 FloatArray = NDArray[np.float64]
 
 __all__ = ["CompiledExplicitMPC", "plan_laws"]
 
-_STATUS_MAP = {i: getattr(Status, name) for i, name in enumerate(_STATUS)}
 _NAN = float("nan")
 
 
-def plan_laws(empc: Any, backend: QPBackend, export: Export | None = None
-              ) -> list[tuple[FloatArray, FloatArray] | None]:
-    """Per region, the whole-plan law ``(F, g)`` with ``z = F theta + g``, or None where it cannot be trusted
-    (``export``: the exported problem of ``empc.mpc``, read when not given)."""
-    export = empc.mpc.export() if export is None else export
+def plan_laws(export: Export, backend: QPBackend) -> list[tuple[FloatArray, FloatArray] | None]:
+    """Per region of the exported law (``extra["regions"]``), the whole-plan law ``(F, g)`` with
+    ``z = F theta + g``, or None where it cannot be trusted."""
     qp = export.qp
     nz = qp.n_variables
     H = np.asarray(qp.H, dtype=np.float64)
@@ -46,7 +42,7 @@ def plan_laws(empc: Any, backend: QPBackend, export: Export | None = None
     Hinv = np.linalg.inv(0.5 * (H + H.T))
     first = export.u_index[0]
     laws: list[tuple[FloatArray, FloatArray] | None] = []
-    for reg in empc.regions:
+    for reg in export.extra["regions"]:
         center, _ = reg.polytope.chebyshev_center()
         res = backend.solve(center)
         if res.status is not Status.OPTIMAL:
@@ -147,8 +143,7 @@ class CompiledExplicitMPC(Controller):
         step.restype = ctypes.c_int
         region = getattr(lib, f"{prefix}_region")
         region.restype = ctypes.c_int
-        mpc = controller.mpc
-        export = mpc.export()
+        export = build.source.export
         s = data.sizes
         buffers = (np.zeros(max(s["nx"], 1), dtype), np.zeros(max(s["horizon"] * s["ny"], 1), dtype),
                    np.zeros(max(s["nu"], 1), dtype), np.zeros(max(s["v_rows"] * s["nv"], 1), dtype),
@@ -159,9 +154,9 @@ class CompiledExplicitMPC(Controller):
         self._set(controller=controller, prefix=prefix, float_type=float_type, directory=directory,
                   library=build.library, files=build.files, data_hash=data.digest, tree_depth=data.tree.depth,
                   _lib=lib, _c_step=step, _region=region, _ptr=ptr, _one=ctypes.c_int(1),
-                  _laws=plan_laws(controller, backend, export), _backend=backend, _export=export,
+                  _laws=plan_laws(export, backend), _backend=backend, _export=export,
                   _parameters=export.extra["parameters"], _prediction=export.extra["prediction"],
-                  _soft=bool(mpc.constraints.soft), _c_reset=getattr(lib, f"{prefix}_reset"),
+                  _soft=build.source.soft, _c_reset=getattr(lib, f"{prefix}_reset"),
                   _finalizer=weakref.finalize(self, shutil.rmtree, str(directory), True) if build.temporary
                   else None)
         object.__setattr__(self, "_buffers", buffers)  # the C's working memory: left writeable
@@ -170,50 +165,43 @@ class CompiledExplicitMPC(Controller):
         return CMemory(self._c_reset)  # the C keeps the last region index
 
     # -- what simulate and the reports read ------------------------------------------------------
-    nx = source_property("nx", "Length of the state ``solve`` expects.")
-    nu = source_property("nu", "Number of inputs.")
-    ny = source_property("ny", "Number of outputs.")
-    nv = source_property("nv", "Number of measured disturbances.")
-    horizon = source_property("horizon", "Prediction horizon N.")
-    dt = source_property("dt", "Sample time in seconds.")
-    bounds = source_property("bounds", "Resolved bounds of the source controller.")
-    u_ref = source_property("u_ref", "Target of the input weight.")
-    regions = source_property("regions", "The source controller's regions (the generated table's rows, in order).")
+    nx, nu, ny, nv, horizon, dt, bounds, u_ref, regions = source_views(
+        "nx", "nu", "ny", "nv", "horizon", "dt", "bounds", "u_ref", "regions")
 
     def cost_terms(self) -> CostTerms | None:
-        """The cost of the law's QP (its LinearMPC's)."""
-        return self.controller.mpc.cost_terms()
+        """The cost of the law's QP (the source's)."""
+        return self.controller.cost_terms()
 
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
-        """The constraints of the law's QP (its LinearMPC's)."""
-        return self.controller.mpc.constraint_specs()
+        """The constraints of the law's QP (the source's)."""
+        return self.controller.constraint_specs()
 
     # -- per step ------------------------------------------------------------------------------
     def _call_c(self, x: Any, r: Any, u_prev: Any, v: Any) -> tuple[int, int, float, FloatArray]:
         """Check the arguments (the ExplicitMPC's own messages), fill the C buffers, run the C step."""
-        mpc, layout = self.controller.mpc, self._export.layout
+        law, layout = self.controller, self._export.layout
         theta = self._parameters(x, r=r, u_prev=u_prev, v=v)  # validation, and theta for the plan
         bx, br, bu, bv, _ = self._buffers
-        bx[: mpc.nx] = np.asarray(x, dtype=np.float64)
+        bx[: law.nx] = np.asarray(x, dtype=np.float64)
         nr = nvr = 1
         p_r: Any = None
         p_u: Any = None
         p_v: Any = None
         if r is not None and layout.r is not None:
             ra = np.asarray(r, dtype=np.float64)
-            table = ra.reshape(-1, mpc.ny) if ra.ndim == 2 else ra.reshape(1, mpc.ny)
-            nr = min(table.shape[0], mpc.horizon)
-            br[: nr * mpc.ny] = table[:nr].ravel()
+            table = ra.reshape(-1, law.ny) if ra.ndim == 2 else ra.reshape(1, law.ny)
+            nr = min(table.shape[0], self._export.horizon)
+            br[: nr * law.ny] = table[:nr].ravel()
             p_r = self._ptr[1]
         if u_prev is not None and layout.u_prev is not None:
-            bu[: mpc.nu] = np.asarray(u_prev, dtype=np.float64).reshape(mpc.nu)
+            bu[: law.nu] = np.asarray(u_prev, dtype=np.float64).reshape(law.nu)
             p_u = self._ptr[2]
         if v is not None and layout.v is not None:
             va = np.asarray(v, dtype=np.float64)
-            table = va.reshape(-1, mpc.nv) if va.ndim == 2 else va.reshape(1, mpc.nv)
-            rows = (layout.v.stop - layout.v.start) // mpc.nv
+            table = va.reshape(-1, law.nv) if va.ndim == 2 else va.reshape(1, law.nv)
+            rows = (layout.v.stop - layout.v.start) // law.nv
             nvr = min(table.shape[0], rows)
-            bv[: nvr * mpc.nv] = table[:nvr].ravel()
+            bv[: nvr * law.nv] = table[:nvr].ravel()
             p_v = self._ptr[3]
         start = time.perf_counter()
         code = int(self._c_step(self._ptr[0], p_r, ctypes.c_int(nr), p_u, p_v, ctypes.c_int(nvr), self._ptr[4]))
@@ -235,7 +223,7 @@ class CompiledExplicitMPC(Controller):
                 return Step.brief(Status.OPTIMAL, self._buffers[4][: self.nu].astype(np.float64), None, None, None,
                                   "")
         code, k, elapsed, theta = self._call_c(x, r, u_prev, v)
-        status = _STATUS_MAP.get(code, Status.NUMERICAL_ERROR)
+        status = STATUS_MAP.get(code, Status.NUMERICAL_ERROR)
         if status is not Status.OPTIMAL:
             return Step(status, None, None, None, theta,
                         f"generated C explicit law: {status.value} (outside every region)", 0, elapsed, _NAN, (),
@@ -252,9 +240,9 @@ class CompiledExplicitMPC(Controller):
         cost = self._export.qp.objective(z, theta)
         slack = float(z[-1]) if self._soft else 0.0
         return Step(Status.OPTIMAL, u, U, U, theta, f"explicit law (generated C), region {k}", 0, elapsed, cost,
-                    tuple(self.controller.regions[k].active_set), slack, self._prediction.of(z, theta))
+                    tuple(self._export.extra["regions"][k].active_set), slack, self._prediction.of(z, theta))
 
     def _summary(self) -> str:
         c = self.controller
-        return (f"nx={c.nx}, nu={c.nu}, regions={len(c.regions)}, tree_depth={self.tree_depth}, "
+        return (f"nx={c.nx}, nu={c.nu}, regions={len(self._export.extra['regions'])}, tree_depth={self.tree_depth}, "
                 f"prefix={self.prefix!r}, float_type={self.float_type!r}, library={str(self.library)!r}")

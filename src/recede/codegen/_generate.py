@@ -1,6 +1,7 @@
 """generate_c: library-free C99 for a condensed LinearMPC (problem data apart from the fixed solver).
 
-The generated QP is the controller's ``mpc.qp`` in least-distance form. With ``H = L L'`` and
+What is generated is decided by what ``controller.export()`` holds (``_source.read_source``), never by the
+controller's class. The generated QP is the exported ``qp`` in least-distance form. With ``H = L L'`` and
 ``w = L' z``, ``min 1/2 z'Hz + f'z`` becomes ``min 1/2 |w - w0|^2`` with ``w0 = -L^-1 f``, and every
 finite side of a bound or row becomes one unit-normal inequality ``n_i' w <= b_i``. The parameter
 vector theta = T q is a fixed linear function of ``q = [x; dr; u_prev; dv]``, where ``dr_k = r_k - r_{k-1}``
@@ -17,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import importlib.metadata
 import os
 import re
 from dataclasses import dataclass
@@ -30,28 +30,21 @@ from numpy.typing import NDArray
 
 from .._validate import as_choice, as_int, checked_keywords, describe
 from ..errors import InvalidParameterError
-from ..mpc import ExplicitMPC, LinearMPC, OffsetFreeMPC
+from ._c_text import c_array, fill_template, header_head, size_macros, status_enum, version
 from ._observer_c import OBSERVER_TEMPLATE
 from ._solver_c import SOLVER_TEMPLATE
+from ._source import Source, read_source
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["generate_c", "CodeData", "code_data", "write_sources", "check_prefix"]
+__all__ = ["generate_c", "CodeData", "code_data", "qp_data", "write_any", "write_sources", "check_prefix"]
 
 _OWNER = "generate_c"
 _REFACTOR = 50  # the C rebuilds the QR factors of the warm-start active set from scratch every 50 solves
-_STATUS = ("OPTIMAL", "INFEASIBLE", "ITERATION_LIMIT", "NUMERICAL_ERROR")
 _TOLERANCES = {  # primal feasibility (relative to 1 + |b_i|), dual ratio test, linear dependence
     "double": (1e-10, 1e-12, 1e-10),
     "float": (2e-6, 1e-6, 1e-5),
 }
-
-
-def _version() -> str:
-    try:
-        return importlib.metadata.version("recede")
-    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - a never-installed source tree
-        return "0+unknown"
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,30 +76,17 @@ class CodeData:
     digest: str
 
 
-def _check_controller(controller: Any, owner: str) -> Any:
-    """A supported controller: a condensed LinearMPC or an ExplicitMPC."""
-    if isinstance(controller, ExplicitMPC):
-        return controller
-    if isinstance(controller, OffsetFreeMPC):
-        _check_controller(controller.mpc, owner)
-        return controller
-    if not isinstance(controller, LinearMPC):
-        raise InvalidParameterError(
-            f"The 'controller' parameter of {owner} must be a LinearMPC, an OffsetFreeMPC or an "
-            f"ExplicitMPC; got "
-            f"{describe(controller)}.")
-    if controller.formulation != "condensed":
-        raise InvalidParameterError(
-            f"{owner} needs a LinearMPC with formulation='condensed'; got formulation="
-            f"{controller.formulation!r}. Use controller.replace(formulation='condensed').")
-    return controller
+def code_data(controller: Any, float_type: str = "double") -> CodeData:
+    """The generated data of a condensed LinearMPC (or of the QP inside an OffsetFreeMPC)."""
+    return qp_data(read_source(controller, _OWNER), float_type)
 
 
-def code_data(controller: LinearMPC, float_type: str = "double") -> CodeData:
-    """The generated data of a condensed LinearMPC (see the module docstring for the transform)."""
-    qp, lay = controller.qp, controller.layout
+def qp_data(source: Source, float_type: str) -> CodeData:
+    """The generated data of a source's QP (see the module docstring for the transform)."""
+    export, owner = source.export, source.qp_owner
+    qp, lay = export.qp, export.layout
     nz, nth = qp.n_variables, qp.n_parameters
-    nx, nu, ny, N = controller.nx, controller.nu, controller.ny, controller.horizon
+    nx, nu, ny, N = owner.nx, owner.nu, owner.ny, export.horizon
     H = np.asarray(qp.H, dtype=np.float64)
     try:
         L = np.linalg.cholesky(0.5 * (H + H.T))
@@ -117,7 +97,7 @@ def code_data(controller: LinearMPC, float_type: str = "double") -> CodeData:
     Linv = scipy.linalg.solve_triangular(L, np.eye(nz), lower=True)
     # theta = T q with q = [x; increments of r; u_prev; increments of v] (the blocks the layout uses)
     uses_r, uses_u, uses_v = lay.r is not None, lay.u_prev is not None, lay.v is not None
-    nv = controller.nv
+    nv = owner.nv
     v_rows = (lay.v.stop - lay.v.start) // nv if lay.v is not None else 0
     nq = nx + (N * ny if uses_r else 0) + (nu if uses_u else 0) + v_rows * nv
     T = np.zeros((nth, nq))
@@ -180,11 +160,11 @@ def code_data(controller: LinearMPC, float_type: str = "double") -> CodeData:
             raise InvalidParameterError(f"{_OWNER}: the generated array {name} is not finite; check the weights.")
         if float_type == "float" and np.abs(value).max(initial=0.0) > 3e38:
             raise InvalidParameterError(f"{_OWNER}: the array {name} overflows float; use float_type='double'.")
-    u_index = np.asarray(controller._u_index[0], dtype=np.intp)
+    u_index = np.asarray(export.u_index[0], dtype=np.intp)
     data_int = {"scan_start": scan_start, "scan_lo": np.array(scan_lo, dtype=np.intp)}
     sizes = dict(nx=nx, nu=nu, ny=ny, nv=nv, horizon=N, nz=nz, nc=nc, nq=nq, ncheck=nk, uses_r=int(uses_r),
                  uses_u_prev=int(uses_u), uses_v=int(uses_v), q_u_prev=q_u_prev, q_v=q_v, v_rows=v_rows,
-                 input_delay=controller.input_delay)
+                 input_delay=export.input_delay)
     digest = hashlib.sha256()
     digest.update(repr(sorted(sizes.items())).encode())
     digest.update(float_type.encode())
@@ -209,55 +189,30 @@ def check_prefix(prefix: Any, owner: str) -> str:
     return prefix
 
 
-def _literal(value: float, float_type: str) -> str:
-    if float_type == "float":
-        return f"{float(np.float32(value)):.9e}f"
-    return f"{value:.17e}"
-
-
-def _array(ctype: str, name: str, values: Any, float_type: str) -> str:
-    flat = np.asarray(values).ravel()
-    if flat.size == 0:  # C99 has no zero-length arrays
-        flat = np.zeros(1, dtype=flat.dtype)
-    if ctype == "int":
-        items = [str(int(v)) for v in flat]
-    else:
-        items = [_literal(float(v), float_type) for v in flat]
-    lines = []
-    for start in range(0, len(items), 4):
-        lines.append("    " + ", ".join(items[start:start + 4]) + ",")
-    return f"const {ctype} {name}[{flat.size}] = {{\n" + "\n".join(lines) + "\n};\n"
-
-
-def _header(prefix: str, data: CodeData, float_type: str, max_iter: int, controller: Any,
+def _header(prefix: str, data: CodeData, float_type: str, max_iter: int, source: Source,
             observer: dict[str, int] | None = None) -> str:
     """The public header of the QP path; ``observer`` (sizes) when the step starts with a Kalman update."""
     P, s = prefix.upper(), data.sizes
     ft = f"{prefix}_float"
     tol_p, tol_d, tol_dep = _TOLERANCES[float_type]
-    status = ",\n".join(f"    {P}_{name} = {i}" for i, name in enumerate(_STATUS))
-    macros = [("NX", s["nx"], "state length of the QP (with input delay: x, then queued inputs)"),
-              ("NU", s["nu"], "inputs"), ("NY", s["ny"], "outputs (columns of r)"),
-              ("NV", s["nv"], "measured disturbances (columns of v)"),
-              ("HORIZON", s["horizon"], "prediction horizon N (rows of the reference block)"),
-              ("CONTROL_HORIZON", controller.control_horizon, "free moves Nu"),
-              ("NZ", s["nz"], "QP variables"), ("NC", s["nc"], "one-sided QP constraints"),
-              ("NQ", s["nq"], "length of q = [x; dr; u_prev; dv] (used blocks)"),
-              ("NCHECK", s["ncheck"], "constraints on q alone"),
-              ("USES_R", s["uses_r"], "1 if r enters the problem"),
-              ("USES_U_PREV", s["uses_u_prev"], "1 if u_prev enters the problem"),
-              ("USES_V", s["uses_v"], "1 if v enters the problem"),
-              ("Q_U_PREV", s["q_u_prev"], "offset of u_prev in q"),
-              ("Q_V", s["q_v"], "offset of dv in q"),
-              ("V_ROWS", s["v_rows"], "rows of the disturbance block (d + N + 1)"),
-              ("INPUT_DELAY", s["input_delay"], "compensated input delay d"),
-              ("MAX_ITER", max_iter, "iteration cap of the QP solver"),
-              ("REFACTOR", _REFACTOR, "warm starts on kept factors between two rebuilds from scratch"),
-              ("OBSERVER", int(observer is not None), "1 if the step takes measured outputs (Kalman filter)")]
+    macros = size_macros(s, "state length of the QP (with input delay: x, then queued inputs)") + [
+        ("CONTROL_HORIZON", source.control_horizon, "free moves Nu"),
+        ("NZ", s["nz"], "QP variables"), ("NC", s["nc"], "one-sided QP constraints"),
+        ("NQ", s["nq"], "length of q = [x; dr; u_prev; dv] (used blocks)"),
+        ("NCHECK", s["ncheck"], "constraints on q alone"),
+        ("USES_R", s["uses_r"], "1 if r enters the problem"),
+        ("USES_U_PREV", s["uses_u_prev"], "1 if u_prev enters the problem"),
+        ("USES_V", s["uses_v"], "1 if v enters the problem"),
+        ("Q_U_PREV", s["q_u_prev"], "offset of u_prev in q"),
+        ("Q_V", s["q_v"], "offset of dv in q"),
+        ("V_ROWS", s["v_rows"], "rows of the disturbance block (d + N + 1)"),
+        ("INPUT_DELAY", s["input_delay"], "compensated input delay d"),
+        ("MAX_ITER", max_iter, "iteration cap of the QP solver"),
+        ("REFACTOR", _REFACTOR, "warm starts on kept factors between two rebuilds from scratch"),
+        ("OBSERVER", int(observer is not None), "1 if the step takes measured outputs (Kalman filter)")]
     if observer is not None:
         macros += [("NXA", observer["nxa"], "states of the filter's (augmented) model"),
                    ("NYM", observer["nym"], "measured outputs (length of y)")]
-    lines = "\n".join(f"#define {P}_{name} {value} /* {what} */" for name, value, what in macros)
     guard = f"{P}_H_INCLUDED"
     first = "y" if observer is not None else "x"
     v_arg = f"const {ft} *v, " if s["nv"] else ""
@@ -273,36 +228,18 @@ void {prefix}_estimate({ft} *x_hat);
         what_first = f"x has {P}_NX entries"
         extra_api = ""
         memory = "the solver works in static memory and keeps its last active set"
-    return f"""/* {prefix}.h -- generated by recede {_version()} from {type(controller).__name__}; do not edit.
- *
- * {controller!r}
- *
- * Call {prefix}_step({first}, r, u_prev, {"v, " if s["nv"] else ""}u) once per sample: {what_first}, r {P}_NY
- * (held over the horizon; NULL means zeros), u_prev {P}_NU (the input applied at the previous sample;
- * NULL means zeros{", or the queued input with input delay" if s["input_delay"] else ""}){f", v {P}_NV (held; NULL means zeros)" if s["nv"] else ""}.
- * {prefix}_step_preview takes r as nr rows of {P}_NY (row k-1 for y_k) and v as nvr rows of {P}_NV
- * (row k for v(t+k)), row-major, the last row held. On {P}_OPTIMAL the first move is written into u
- * ({P}_NU entries); otherwise u is left unchanged.
- * Not reentrant: {memory}.
- */
-#ifndef {guard}
-#define {guard}
-
-typedef {float_type} {ft};
-
-#define {P}_VERSION "{_version()}"
-#define {P}_DATA_HASH "{data.digest}"
-
-{lines}
-
+    outcome = (f"On {P}_OPTIMAL the first move is written into u\n * ({P}_NU entries); otherwise u is left "
+               f"unchanged.\n * Not reentrant: {memory}.")
+    controller = source.controller
+    head = header_head(prefix, type(controller).__name__, controller, first, what_first, s, outcome, float_type,
+                       data.digest, macros)
+    return head + f"""
 #define {P}_SQRT {"sqrtf" if float_type == "float" else "sqrt"} /* square root of {ft} (libm) */
 #define {P}_TOL_PRIMAL (({ft}){tol_p!r})
 #define {P}_TOL_DUAL (({ft}){tol_d!r})
 #define {P}_TOL_DEPENDENT (({ft}){tol_dep!r})
 
-typedef enum {{
-{status}
-}} {prefix}_status;
+{status_enum(prefix)}
 
 /* The first move u (nu); returns a {prefix}_status. */
 int {prefix}_step(const {ft} *{first}, const {ft} *r, const {ft} *u_prev, {v_arg}{ft} *u);
@@ -336,7 +273,7 @@ def _data_files(prefix: str, data: CodeData, float_type: str,
               ("ck0", "conditions on q alone: 0 <= ck0 + Sk q"), ("Sk", "(ncheck x nq)"),
               ("scan", "a_i / |n_i| on its nonzero columns, all rows concatenated (the z-space scan)")]
     decl = "\n".join(f"extern const {ft} {prefix}_data_{name}[]; /* {what} */" for name, what in arrays + described)
-    header = f"""/* {prefix}_data.h -- generated by recede {_version()}; do not edit. Internal to the solver. */
+    header = f"""/* {prefix}_data.h -- generated by recede {version()}; do not edit. Internal to the solver. */
 #ifndef {P}_DATA_H_INCLUDED
 #define {P}_DATA_H_INCLUDED
 
@@ -354,24 +291,20 @@ void {prefix}_observer_reset(void);
 
 #endif /* {P}_DATA_H_INCLUDED */
 """
-    body = [f"""/* {prefix}_data.c -- generated by recede {_version()}; do not edit.
+    body = [f"""/* {prefix}_data.c -- generated by recede {version()}; do not edit.
  * Problem data of the QP in least-distance form; data hash {data.digest}.
  */
 #include "{prefix}_data.h"
 """]
     for name, what in arrays:
-        body.append(f"/* {what} */\n" + _array(ft, f"{prefix}_data_{name}", getattr(data, name), float_type))
-    body.append(_array("int", f"{prefix}_data_u_index", data.u_index, float_type))
+        body.append(f"/* {what} */\n" + c_array(ft, f"{prefix}_data_{name}", getattr(data, name), float_type))
+    body.append(c_array("int", f"{prefix}_data_u_index", data.u_index, float_type))
     body.append("/* row i of the scan: scan[scan_start[i]..scan_start[i+1]) on columns scan_lo[i].. */\n"
-                + _array("int", f"{prefix}_data_scan_start", data.scan_start, float_type)
-                + _array("int", f"{prefix}_data_scan_lo", data.scan_lo, float_type))
+                + c_array("int", f"{prefix}_data_scan_start", data.scan_start, float_type)
+                + c_array("int", f"{prefix}_data_scan_lo", data.scan_lo, float_type))
     for name, what in described:
-        body.append(f"/* {what} */\n" + _array(ft, f"{prefix}_data_{name}", extra[name], float_type))
+        body.append(f"/* {what} */\n" + c_array(ft, f"{prefix}_data_{name}", extra[name], float_type))
     return header, "\n".join(body)
-
-
-def _solver_file(prefix: str) -> str:
-    return SOLVER_TEMPLATE.replace("RCG", prefix.upper()).replace("rcg", prefix)
 
 
 @checked_keywords
@@ -416,24 +349,24 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
     a dense dual active-set method (Goldfarb-Idnani) warm-started from the last active set; an explicit
     law is evaluated after point location in a binary search tree. See docs/codegen.md.
     """
-    controller = _check_controller(controller, _OWNER)
+    source = read_source(controller, _OWNER)
     float_type = as_choice(float_type, "float_type", owner=_OWNER, choices=("double", "float"))
     check_prefix(prefix, _OWNER)
     if not isinstance(out_dir, (str, os.PathLike)):
         raise InvalidParameterError(
             f"The 'out_dir' parameter of {_OWNER} must be a path (str or os.PathLike). "
             f"Got {describe(out_dir)} instead.")
-    return write_any(controller, Path(out_dir), prefix, float_type, max_iter)[0]
+    return write_any(source, Path(out_dir), prefix, float_type, max_iter)[0]
 
 
-def write_any(controller: Any, directory: Path, prefix: str, float_type: str,
+def write_any(source: Source, directory: Path, prefix: str, float_type: str,
               max_iter: int | None) -> tuple[dict[str, Path], Any]:
-    """Write the sources of any supported controller (already checked by ``_check_controller``)."""
-    if isinstance(controller, ExplicitMPC):
+    """Write the sources of a controller read by ``read_source``: an explicit law's, or a QP's."""
+    if source.kind == "explicit":
         from ._generate_explicit import write_explicit_sources
 
-        return write_explicit_sources(controller, directory, prefix, float_type, max_iter)
-    return write_sources(controller, directory, prefix, float_type, max_iter)
+        return write_explicit_sources(source, directory, prefix, float_type, max_iter)
+    return write_sources(source, directory, prefix, float_type, max_iter)
 
 
 _OBSERVER_ARRAYS = (("obs_A", "A of the filter's model (NXA x NXA)"), ("obs_B", "B (NXA x NU)"),
@@ -442,16 +375,16 @@ _OBSERVER_ARRAYS = (("obs_A", "A of the filter's model (NXA x NXA)"), ("obs_B", 
                     ("obs_x0", "prior x(0|-1) (NXA)"))
 
 
-def observer_data(controller: OffsetFreeMPC) -> dict[str, FloatArray]:
-    """The steady-state Kalman filter of an OffsetFreeMPC, from its public ``observer``."""
-    obs = controller.observer
+def observer_data(source: Source) -> dict[str, FloatArray]:
+    """The steady-state Kalman filter of the export (``extra["observer"]``, its gain ``extra["kalman_gain"]``)."""
+    obs = source.extra["observer"]
     model = obs.system
     rows = list(obs.measured)
     if np.any(model.D[rows]):
         raise InvalidParameterError(f"{_OWNER}: the filter's model has D != 0 on the measured outputs; the "
                                     "generated filter supports strictly proper models only.")
     arrays = {"obs_A": model.A, "obs_B": model.B, "obs_Bv": model.Bv, "obs_C": obs.C_m, "obs_Dv": model.Dv[rows],
-              "obs_M": obs.M, "obs_x0": obs.initial_state().x}
+              "obs_M": source.extra["kalman_gain"], "obs_x0": obs.initial_state().x}
     out = {name: np.ascontiguousarray(value, dtype=np.float64) for name, value in arrays.items()}
     for name, value in out.items():
         if not np.all(np.isfinite(value)):
@@ -459,19 +392,18 @@ def observer_data(controller: OffsetFreeMPC) -> dict[str, FloatArray]:
     return out
 
 
-def write_sources(controller: LinearMPC | OffsetFreeMPC, directory: Path, prefix: str, float_type: str,
+def write_sources(source: Source, directory: Path, prefix: str, float_type: str,
                   max_iter: int | None) -> tuple[dict[str, Path], CodeData]:
-    """Write the files (arguments already checked); also return the data written.
+    """Write the files of a QP source (arguments already checked); also return the data written.
 
-    A LinearMPC gets four files; an OffsetFreeMPC also ``<prefix>_observer.c`` (the filter) and the
-    filter's matrices in the data file.
+    A QP gets four files; with an observer, also ``<prefix>_observer.c`` (the filter) and the filter's
+    matrices in the data file.
     """
-    observer = isinstance(controller, OffsetFreeMPC)
-    mpc = controller.mpc if isinstance(controller, OffsetFreeMPC) else controller
-    data = code_data(mpc, float_type)
+    observer = source.kind == "observer"
+    data = qp_data(source, float_type)
     extra: dict[str, FloatArray] = {}
-    if isinstance(controller, OffsetFreeMPC):
-        extra = observer_data(controller)
+    if observer:
+        extra = observer_data(source)
         digest = hashlib.sha256(data.digest.encode())
         for name in sorted(extra):
             digest.update(name.encode())
@@ -486,14 +418,19 @@ def write_sources(controller: LinearMPC | OffsetFreeMPC, directory: Path, prefix
     if observer:
         sizes = {"nxa": int(extra["obs_A"].shape[0]), "nym": int(extra["obs_C"].shape[0])}
     files = {
-        "header": (directory / f"{prefix}.h", _header(prefix, data, float_type, cap, controller, sizes)),
+        "header": (directory / f"{prefix}.h", _header(prefix, data, float_type, cap, source, sizes)),
         "data_header": (directory / f"{prefix}_data.h", data_header),
         "data": (directory / f"{prefix}_data.c", data_source),
-        "solver": (directory / f"{prefix}_qp.c", _solver_file(prefix)),
+        "solver": (directory / f"{prefix}_qp.c", fill_template(SOLVER_TEMPLATE, prefix)),
     }
     if observer:
         files["observer"] = (directory / f"{prefix}_observer.c",
-                             OBSERVER_TEMPLATE.replace("RCG", prefix.upper()).replace("rcg", prefix))
+                             fill_template(OBSERVER_TEMPLATE, prefix))
+    return write_files(files), data
+
+
+def write_files(files: dict[str, tuple[Path, str]]) -> dict[str, Path]:
+    """Write each ``(path, text)``; the paths by key."""
     for path, text in files.values():
         path.write_text(text)
-    return {key: path for key, (path, _) in files.items()}, data
+    return {key: path for key, (path, _) in files.items()}

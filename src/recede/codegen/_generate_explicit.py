@@ -1,8 +1,8 @@
 """generate_c for an ExplicitMPC: the region table and a point-location tree as data, a fixed C evaluator.
 
-Only the controller's public data is read: ``empc.regions`` (``polytope`` (A, b) over theta, ``gain``,
-``offset``) and the parameter layout ``empc.mpc.layout`` (theta = [x; r_1..r_N; u_prev; v_0..]).
-The tree is built here (:func:`recede.codegen._tree.build_tree`), not taken from the controller.
+Only the controller's export is read: ``extra["regions"]`` (``polytope`` (A, b) over theta, ``gain``,
+``offset``) and the parameter layout (theta = [x; r_1..r_N; u_prev; v_0..]), with the sizes of the protocol.
+The tree is built here (``recede.sets.search_tree``, as the controller builds its own), not taken from it.
 """
 
 from __future__ import annotations
@@ -17,9 +17,10 @@ from numpy.typing import NDArray
 
 from .._validate import as_int
 from ..errors import InvalidParameterError
-from ..mpc import ExplicitMPC
+from ._c_text import c_array, fill_template, header_head, size_macros, status_enum, version
 from ._explicit_c import EXPLICIT_TEMPLATE
-from ._generate import _STATUS, _array, _version
+from ._generate import write_files
+from ._source import Source
 from ._tree import SearchTree, build_tree
 
 FloatArray = NDArray[np.float64]
@@ -45,18 +46,18 @@ def _block_start(block: slice | None) -> int:
     return -1 if block is None else int(block.start)
 
 
-def explicit_data(empc: ExplicitMPC, float_type: str) -> ExplicitData:
-    """Region table and tree of an ExplicitMPC (public data only)."""
-    mpc = empc.mpc
-    lay = mpc.layout
+def explicit_data(source: Source, float_type: str) -> ExplicitData:
+    """Region table and tree of an explicit law (its export and its sizes only)."""
+    export, law = source.export, source.controller
+    lay = export.layout
     nth = int(lay.size)
-    regions = empc.regions
+    regions = export.extra["regions"]
     if not regions:
         raise InvalidParameterError(f"{_OWNER}: the ExplicitMPC has no region (its problem is infeasible on the "
                                     "whole parameter region), so there is no law to generate.")
     polytopes = [reg.polytope for reg in regions]
     tree = build_tree(polytopes, nth)
-    nu = mpc.nu
+    nu = law.nu
     A = np.vstack([P.A for P in polytopes])
     b = np.concatenate([P.b for P in polytopes])
     row_start = np.concatenate([[0], np.cumsum([P.b.shape[0] for P in polytopes])]).astype(np.intp)
@@ -73,12 +74,12 @@ def explicit_data(empc: ExplicitMPC, float_type: str) -> ExplicitData:
             raise InvalidParameterError(f"{_OWNER}: the explicit law's array {name} is not finite.")
         if float_type == "float" and np.abs(value).max(initial=0.0) > 3e38:
             raise InvalidParameterError(f"{_OWNER}: the array {name} overflows float; use float_type='double'.")
-    n_v = mpc.nv
-    sizes = dict(nx=mpc.nx, nu=nu, ny=mpc.ny, nv=n_v, horizon=mpc.horizon, ntheta=nth, regions=len(regions),
+    n_v = law.nv
+    sizes = dict(nx=law.nx, nu=nu, ny=law.ny, nv=n_v, horizon=export.horizon, ntheta=nth, regions=len(regions),
                  rows=int(b.shape[0]), nodes=tree.n_nodes, depth=tree.depth, max_leaf=tree.max_leaf,
                  theta_r=_block_start(lay.r), theta_u_prev=_block_start(lay.u_prev), theta_v=_block_start(lay.v),
                  v_rows=0 if lay.v is None else (lay.v.stop - lay.v.start) // max(n_v, 1),
-                 input_delay=mpc.input_delay)
+                 input_delay=export.input_delay)
     digest = hashlib.sha256()
     digest.update(b"explicit")
     digest.update(repr(sorted(sizes.items())).encode())
@@ -89,13 +90,9 @@ def explicit_data(empc: ExplicitMPC, float_type: str) -> ExplicitData:
     return ExplicitData(arrays, tree, sizes, digest.hexdigest())
 
 
-def _header(prefix: str, data: ExplicitData, float_type: str, empc: ExplicitMPC) -> str:
+def _header(prefix: str, data: ExplicitData, float_type: str, source: Source) -> str:
     P, s = prefix.upper(), data.sizes
-    status = ",\n".join(f"    {P}_{name} = {i}" for i, name in enumerate(_STATUS))
-    macros = [("NX", s["nx"], "state length (with input delay: x, then queued inputs)"),
-              ("NU", s["nu"], "inputs"), ("NY", s["ny"], "outputs (columns of r)"),
-              ("NV", s["nv"], "measured disturbances (columns of v)"),
-              ("HORIZON", s["horizon"], "prediction horizon N (rows of the reference block)"),
+    macros = size_macros(s, "state length (with input delay: x, then queued inputs)") + [
               ("NTHETA", s["ntheta"], "length of theta"),
               ("THETA_R", s["theta_r"], "offset of r_1..r_N in theta (-1: not used)"),
               ("THETA_U_PREV", s["theta_u_prev"], "offset of u_prev in theta (-1: not used)"),
@@ -105,37 +102,18 @@ def _header(prefix: str, data: ExplicitData, float_type: str, empc: ExplicitMPC)
               ("REGIONS", s["regions"], "regions of the law"), ("ROWS", s["rows"], "half-spaces of all regions"),
               ("NODES", s["nodes"], "nodes of the search tree"), ("DEPTH", s["depth"], "depth of the search tree"),
               ("MAX_LEAF", s["max_leaf"], "most candidate regions in one leaf")]
-    lines = "\n".join(f"#define {P}_{name} {value} /* {what} */" for name, value, what in macros)
     guard = f"{P}_H_INCLUDED"
     ft = f"{prefix}_float"
     v_arg = f"const {ft} *v, " if s["nv"] else ""
-    return f"""/* {prefix}.h -- generated by recede {_version()} from an ExplicitMPC; do not edit.
- *
- * {empc!r}
- *
- * Call {prefix}_step(x, r, u_prev, {"v, " if s["nv"] else ""}u) once per sample: x has {P}_NX entries, r {P}_NY
- * (held over the horizon; NULL means zeros), u_prev {P}_NU (the input applied at the previous sample;
- * NULL means zeros{", or the queued input with input delay" if s["input_delay"] else ""}){f", v {P}_NV (held; NULL means zeros)" if s["nv"] else ""}.
- * {prefix}_step_preview takes r as nr rows of {P}_NY (row k-1 for y_k) and v as nvr rows of {P}_NV
- * (row k for v(t+k)), row-major, the last row held. On {P}_OPTIMAL the move is written into u
- * ({P}_NU entries); outside every region {P}_INFEASIBLE is returned and u is left unchanged.
- * No state is kept between calls except the index of the last region ({prefix}_region).
- */
-#ifndef {guard}
-#define {guard}
-
-typedef {float_type} {ft};
-
-#define {P}_VERSION "{_version()}"
-#define {P}_DATA_HASH "{data.digest}"
-
-{lines}
-
+    outcome = (f"On {P}_OPTIMAL the move is written into u\n * ({P}_NU entries); outside every region "
+               f"{P}_INFEASIBLE is returned and u is left unchanged.\n * No state is kept between calls except "
+               f"the index of the last region ({prefix}_region).")
+    head = header_head(prefix, "an ExplicitMPC", source.controller, "x", f"x has {P}_NX entries", s, outcome,
+                       float_type, data.digest, macros)
+    return head + f"""
 #define {P}_TOL_REGION (({ft}){REGION_TOL[float_type]!r}) /* A theta - b <= TOL (1 + max|theta|) */
 
-typedef enum {{
-{status}
-}} {prefix}_status;
+{status_enum(prefix)}
 
 /* The move u (nu) at state x; returns a {prefix}_status. */
 int {prefix}_step(const {ft} *x, const {ft} *r, const {ft} *u_prev, {v_arg}{ft} *u);
@@ -173,7 +151,7 @@ def _data_files(prefix: str, data: ExplicitData, float_type: str) -> tuple[str, 
         return ft if kind == "float" else "int"
 
     decl = "\n".join(f"extern const {ctype(kind)} {prefix}_data_{name}[]; /* {what} */" for name, kind, what in _ARRAYS)
-    header = f"""/* {prefix}_data.h -- generated by recede {_version()}; do not edit. Internal to the evaluator. */
+    header = f"""/* {prefix}_data.h -- generated by recede {version()}; do not edit. Internal to the evaluator. */
 #ifndef {P}_DATA_H_INCLUDED
 #define {P}_DATA_H_INCLUDED
 
@@ -183,31 +161,28 @@ def _data_files(prefix: str, data: ExplicitData, float_type: str) -> tuple[str, 
 
 #endif /* {P}_DATA_H_INCLUDED */
 """
-    body = [f"""/* {prefix}_data.c -- generated by recede {_version()}; do not edit.
+    body = [f"""/* {prefix}_data.c -- generated by recede {version()}; do not edit.
  * Region table and point-location tree of an explicit MPC law; data hash {data.digest}.
  */
 #include "{prefix}_data.h"
 """]
     for name, kind, what in _ARRAYS:
-        body.append(f"/* {what} */\n" + _array(ctype(kind), f"{prefix}_data_{name}", data.arrays[name], float_type))
+        body.append(f"/* {what} */\n" + c_array(ctype(kind), f"{prefix}_data_{name}", data.arrays[name], float_type))
     return header, "\n".join(body)
 
 
-def write_explicit_sources(empc: ExplicitMPC, directory: Path, prefix: str, float_type: str,
+def write_explicit_sources(source: Source, directory: Path, prefix: str, float_type: str,
                            max_iter: int | None) -> tuple[dict[str, Path], ExplicitData]:
     """Write ``<prefix>.h``, ``<prefix>_data.h``, ``<prefix>_data.c`` and ``<prefix>_explicit.c``."""
     if max_iter is not None:
         as_int(max_iter, "max_iter", owner=_OWNER, minimum=1)  # checked, but an explicit law does not iterate
-    data = explicit_data(empc, float_type)
+    data = explicit_data(source, float_type)
     directory.mkdir(parents=True, exist_ok=True)
     data_header, data_source = _data_files(prefix, data, float_type)
     files = {
-        "header": (directory / f"{prefix}.h", _header(prefix, data, float_type, empc)),
+        "header": (directory / f"{prefix}.h", _header(prefix, data, float_type, source)),
         "data_header": (directory / f"{prefix}_data.h", data_header),
         "data": (directory / f"{prefix}_data.c", data_source),
-        "solver": (directory / f"{prefix}_explicit.c",
-                   EXPLICIT_TEMPLATE.replace("RCG", prefix.upper()).replace("rcg", prefix)),
+        "solver": (directory / f"{prefix}_explicit.c", fill_template(EXPLICIT_TEMPLATE, prefix)),
     }
-    for path, text in files.values():
-        path.write_text(text)
-    return {key: path for key, (path, _) in files.items()}, data
+    return write_files(files), data

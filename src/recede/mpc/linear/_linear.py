@@ -135,11 +135,14 @@ class LinearMPC(DesignedController):
 
     def export(self) -> Export:
         """The ParametricQP, its parameter layout, the plan's indices and the predictions' expressions; ``extra``
-        holds ``parameters`` (theta with the controller's checks), the controller and ``prediction`` (the lazy
-        X/Y of a QP point or of an input plan: ``prediction.of(z, theta, U)``)."""
+        holds ``parameters`` (theta with the controller's checks), the controller, ``prediction`` (the lazy
+        X/Y of a QP point or of an input plan: ``prediction.of(z, theta, U)``), ``control_horizon`` (Nu) and
+        ``slack`` (the index in z of the soft-constraint slack, None without soft constraints)."""
         d = self.design
+        slack = d.qp.n_variables - 1 if d.resolved.soft else None
         return Export(d.qp, d.layout, d.u_index, d.expressions, d.model, d.horizon, d.input_delay, d.formulation,
-                      self.solver, {"parameters": self.parameters, "controller": self, "prediction": d.prediction})
+                      self.solver, {"parameters": self.parameters, "controller": self, "prediction": d.prediction,
+                                    "control_horizon": d.control_horizon, "slack": slack})
 
     def _summary(self) -> str:
         qp = self.qp

@@ -1,0 +1,114 @@
+"""What code generation reads of a controller: its exported problem and the protocol, never its class.
+
+A controller is generated from ``controller.export()`` (``recede._controller.Export``). What the export holds
+decides the code:
+
+- ``extra["regions"]`` (an explicit law's regions, first-move laws over theta): the region table and a search
+  tree (``kind="explicit"``);
+- ``extra["observer"]`` with ``extra["kalman_gain"]``, for a controller that ``measures_outputs``: a
+  steady-state Kalman filter on the measurements, then the QP at the estimate (``kind="observer"``);
+- otherwise the QP itself, when it is the controller's own step (``extra["controller"]`` is the controller)
+  and its move is the first planned input ``z[u_index[0]]`` (``kind="qp"``).
+
+Each needs what the export of a LinearMPC carries besides the QP (``extra["parameters"]``, the map
+to theta with its checks; ``extra["prediction"]``; ``extra["control_horizon"]``; ``extra["slack"]``, the
+slack's index in z or None) and a condensed problem. Anything else is refused with the message below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .._controller import Export
+from .._validate import describe
+from ..errors import InvalidParameterError, RecedeError
+
+__all__ = ["Source", "read_source"]
+
+_NEEDS = ("controller", "parameters", "prediction", "control_horizon", "slack")
+
+
+@dataclass(frozen=True, eq=False)
+class Source:
+    """A controller as code generation reads it.
+
+    ``kind`` is ``"qp"``, ``"observer"`` or ``"explicit"``; ``export`` the controller's exported problem;
+    ``qp_owner`` the controller whose QP the export is (``extra["controller"]``: the given one, or the one
+    inside it), whose sizes, failure policy, costs and constraints the generated step has.
+    """
+
+    kind: str
+    controller: Any
+    export: Export
+    qp_owner: Any
+
+    @property
+    def extra(self) -> Any:
+        """The export's ``extra`` mapping."""
+        return self.export.extra
+
+    @property
+    def soft(self) -> bool:
+        """True when the QP's last variable is the soft-constraint slack."""
+        return self.export.extra.get("slack") is not None
+
+    @property
+    def control_horizon(self) -> int:
+        """The number of free moves Nu."""
+        return int(self.export.extra["control_horizon"])
+
+
+def _refuse(controller: Any, owner: str) -> InvalidParameterError:
+    return InvalidParameterError(
+        f"The 'controller' parameter of {owner} must be a LinearMPC, an OffsetFreeMPC or an ExplicitMPC; got "
+        f"{describe(controller)}.")
+
+
+def _exported(controller: Any) -> Export | None:
+    """``controller.export()``, or None when it has none (or refuses to give one)."""
+    export = getattr(controller, "export", None)
+    if not callable(export):
+        return None
+    try:
+        value = export()
+    except RecedeError:
+        return None
+    return value if isinstance(value, Export) else None
+
+
+def _moves_first_plan_row(export: Export) -> bool:
+    """True when the step's move is ``z[u_index[0]]`` (no ``extra["move"]``, or one that says just that)."""
+    move = export.extra.get("move")
+    if move is None:
+        return True
+    S = move.S.toarray() if hasattr(move.S, "toarray") else np.asarray(move.S, dtype=np.float64)
+    first = np.asarray(export.u_index)[0]
+    pick = np.zeros((first.shape[0], export.qp.n_variables))
+    pick[np.arange(first.shape[0]), first] = 1.0
+    return bool(S.shape == pick.shape and np.array_equal(S, pick) and not np.any(move.T) and not np.any(move.c))
+
+
+def read_source(controller: Any, owner: str) -> Source:
+    """The controller as code generation reads it; InvalidParameterError for one it cannot generate."""
+    export = _exported(controller)
+    if export is None:
+        raise _refuse(controller, owner)
+    extra = export.extra
+    if "regions" in extra:
+        kind = "explicit"
+    elif "observer" in extra and "kalman_gain" in extra and getattr(controller, "measures_outputs", False):
+        kind = "observer"
+    elif extra.get("controller") is controller:
+        kind = "qp"
+    else:
+        raise _refuse(controller, owner)
+    if not all(name in extra for name in _NEEDS) or not _moves_first_plan_row(export):
+        raise _refuse(controller, owner)
+    if export.formulation != "condensed":
+        raise InvalidParameterError(
+            f"{owner} needs a LinearMPC with formulation='condensed'; got formulation="
+            f"{export.formulation!r}. Use controller.replace(formulation='condensed').")
+    return Source(kind, controller, export, extra["controller"])
