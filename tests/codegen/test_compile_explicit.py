@@ -10,7 +10,7 @@ import pytest
 
 import recede as rc
 from recede.codegen import CFLAGS, find_compiler
-from recede.codegen._tree import build_tree
+from recede.sets import search_tree as build_tree
 from recede.errors import InfeasibleError
 from recede.examples import double_integrator, tracking
 

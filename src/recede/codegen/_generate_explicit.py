@@ -17,11 +17,11 @@ from numpy.typing import NDArray
 
 from .._validate import as_int
 from ..errors import InvalidParameterError
+from ..sets import SearchTree, search_tree
 from ._c_text import c_array, fill_template, header_head, size_macros, status_enum, version
 from ._explicit_c import EXPLICIT_TEMPLATE
 from ._generate import write_files
 from ._source import Source
-from ._tree import SearchTree, build_tree
 
 FloatArray = NDArray[np.float64]
 
@@ -56,7 +56,7 @@ def explicit_data(source: Source, float_type: str) -> ExplicitData:
         raise InvalidParameterError(f"{_OWNER}: the ExplicitMPC has no region (its problem is infeasible on the "
                                     "whole parameter region), so there is no law to generate.")
     polytopes = [reg.polytope for reg in regions]
-    tree = build_tree(polytopes, nth)
+    tree = search_tree(polytopes, nth)
     nu = law.nu
     A = np.vstack([P.A for P in polytopes])
     b = np.concatenate([P.b for P in polytopes])

@@ -17,6 +17,8 @@ disturbance_reachable_sets   E_0..E_k of an autonomous loop driven by W
 is_invariant                 LP certificate of (robust) invariance
 InvarianceCertificate        what ``is_invariant`` returns
 feasible_set                 states where a regulation LinearMPC's QP is feasible
+search_tree, SearchTree      a binary search tree over the facets of a polytopic partition (point location
+                             for explicit laws, in Python and in generated C)
 
 Tolerances: every yes/no check (``x in P``, ``contains``, ``P <= Q``, ``is_subset``, ``is_empty``,
 ``is_invariant``) compares unit-normal margins with ``-tol * scale``, ``scale`` the size of the data it
@@ -38,10 +40,11 @@ from ._invariance import (
     pre_set,
 )
 from ._polytope import Box, Polytope, hull
+from ._search_tree import SearchTree, search_tree
 from ._zonotope import Zonotope
 
 __all__ = [
     "Polytope", "Box", "Zonotope", "Ellipsoid", "ConvexSet", "hull", "pre_set", "maximal_invariant_set",
     "minimal_invariant_set", "control_invariant_set", "controllable_set", "disturbance_reachable_sets",
-    "is_invariant", "InvarianceCertificate", "feasible_set",
+    "is_invariant", "InvarianceCertificate", "feasible_set", "SearchTree", "search_tree",
 ]

@@ -23,7 +23,7 @@ from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Signal
 from ..._validate import as_choice, describe
 from ...errors import DimensionError, InfeasibleError, InvalidParameterError
 from ...qp import Status
-from ...sets import Polytope
+from ...sets import Polytope, SearchTree, search_tree
 from ..linear import LinearMPC
 from ._mpqp import CriticalRegion, _vertices, solve_mpqp
 
@@ -66,88 +66,13 @@ class Region:
         return f"Region(halfspaces={self.polytope.n_constraints}, active_set={self.active_set})"
 
 
-class _Tree:
-    """A binary search tree over region facets; leaves hold the regions to check exactly."""
-
-    __slots__ = ("normal", "offset", "left", "right", "leaf", "depth")
-
-    def __init__(self, regions: list[Polytope], tol: float, centers: list[FloatArray | None] | None = None) -> None:
-        self.normal: list[FloatArray] = []
-        self.offset: list[float] = []
-        self.left: list[int] = []
-        self.right: list[int] = []
-        self.leaf: list[tuple[int, ...]] = []
-        self.depth = 0
-        n = regions[0].dim if regions else 0
-        # candidate hyperplanes: every region facet, sign-normalised and deduplicated
-        planes: dict[tuple[float, ...], tuple[FloatArray, float]] = {}
-        for P in regions:
-            for j in range(P.b.shape[0]):
-                s = float(np.linalg.norm(P.A[j]))
-                a, b = P.A[j] / s, float(P.b[j]) / s
-                k = int(np.flatnonzero(np.abs(a) > 1e-9)[0])
-                if a[k] < 0:
-                    a, b = -a, -b
-                key: tuple[float, ...] = tuple(float(v) for v in np.round(np.append(a, b), 9))
-                planes.setdefault(key, (a, b))
-        H = np.array([p[0] for p in planes.values()]).reshape(-1, n)
-        h = np.array([p[1] for p in planes.values()])
-        # range of each candidate's value over each region: vertices when cheap, support LPs otherwise
-        lo = np.empty((len(regions), H.shape[0]))
-        hi = np.empty_like(lo)
-        for i, P in enumerate(regions):
-            if n <= 6:
-                center = centers[i] if centers is not None else None
-                V = _vertices(P.A, P.b, center) if center is not None else None
-                V = P.vertices() if V is None else V
-                vals = V @ H.T
-                lo[i], hi[i] = vals.min(axis=0), vals.max(axis=0)
-            else:
-                hi[i] = P.support(H)
-                lo[i] = -P.support(-H)
-        lo -= h
-        hi -= h
-        self._build(list(range(len(regions))), lo, hi, H, h, tol, 0)
-
-    def _build(self, members: list[int], lo: FloatArray, hi: FloatArray, H: FloatArray, h: FloatArray,
-               tol: float, depth: int) -> int:
-        node = len(self.leaf)
-        self.normal.append(np.zeros(H.shape[1]))
-        self.offset.append(0.0)
-        self.left.append(-1)
-        self.right.append(-1)
-        self.leaf.append(tuple(members))
-        self.depth = max(self.depth, depth)
-        if len(members) <= 1 or depth >= 60:
-            return node
-        m = np.array(members)
-        on_left = lo[m] < -tol  # part of the region has a' theta < b
-        on_right = hi[m] > tol
-        n_left, n_right = on_left.sum(axis=0), on_right.sum(axis=0)
-        score = np.maximum(n_left, n_right) * (len(members) + 1) + n_left + n_right
-        best = int(np.argmin(score))
-        if max(n_left[best], n_right[best]) >= len(members):
-            return node  # no hyperplane separates anything: check the members one by one
-        self.normal[node], self.offset[node] = H[best], float(h[best])
-        self.leaf[node] = ()
-        left = self._build([int(i) for i in m[on_left[:, best]]], lo, hi, H, h, tol, depth + 1)
-        self.left[node] = left
-        right = self._build([int(i) for i in m[on_right[:, best]]], lo, hi, H, h, tol, depth + 1)
-        self.right[node] = right
-        return node
-
-    @property
-    def n_nodes(self) -> int:
-        return len(self.leaf)
-
-
 def _linear(coefficients: Any, constant: float | None = None) -> str:
     """Python source of ``sum_j c_j t_j (+ constant)``; zero coefficients kept so that NaN propagates."""
     terms = " + ".join(f"{float(c)!r}*t{j}" for j, c in enumerate(coefficients))
     return terms if constant is None else f"{terms} + {float(constant)!r}"
 
 
-def _compile_point(tree: _Tree, regions: tuple[Region, ...], n: int, tol: float) -> Callable[..., Any]:
+def _compile_point(tree: SearchTree, regions: tuple[Region, ...], n: int, tol: float) -> Callable[..., Any]:
     """The tree as one generated Python function ``point(t0, .., t{n-1}) -> (k, u)``, ``(-1, None)`` outside.
 
     Every node is an ``if`` on its hyperplane; every leaf checks its regions' rows (``<= b + tol``) and
@@ -164,7 +89,7 @@ def _compile_point(tree: _Tree, regions: tuple[Region, ...], n: int, tol: float)
             lines.append(f"{pad}else:")
             emit(tree.right[node], depth + 1)
             return
-        for k in tree.leaf[node]:
+        for k in tree.candidates(node).tolist():
             reg = regions[k]
             rows = " and ".join(f"{_linear(a)} <= {float(b) + tol!r}" for a, b in zip(reg.polytope.A, reg.polytope.b))
             law = ", ".join(_linear(g, o) for g, o in zip(reg.gain, reg.offset))
@@ -232,7 +157,7 @@ class ExplicitMPC(Controller):
     _critical: tuple[CriticalRegion, ...]
     _members: tuple[tuple[int, ...], ...]
     _stack: tuple[FloatArray, FloatArray, NDArray[np.intp]]
-    _tree: _Tree
+    _tree: SearchTree
     _tol: float
     _point: Callable[..., Any]
     _x_only: bool
@@ -268,9 +193,10 @@ class ExplicitMPC(Controller):
         A = np.vstack([r.polytope.A for r in regions]) if regions else np.zeros((0, bound.dim))
         b = np.concatenate([r.polytope.b for r in regions]) if regions else np.zeros(0)
         starts = np.cumsum([0] + [r.polytope.b.shape[0] for r in regions])[:-1].astype(np.intp)
-        centers: list[FloatArray | None] = ([cr.center for cr in sol.regions] if not merge
-                                            else [None] * len(regions))
-        tree = _Tree([r.polytope for r in regions], 1e-9, centers)
+        tree = search_tree([r.polytope for r in regions], bound.dim,
+                           vertices=None if merge else lambda k: _vertices(regions[k].polytope.A,
+                                                                           regions[k].polytope.b,
+                                                                           sol.regions[k].center))
         extent = sol.bound.support(np.vstack([np.eye(bound.dim), -np.eye(bound.dim)]))
         tol = 1e-8 * (1.0 + float(np.max(np.abs(extent))))
         self._set(mpc=mpc, regions=tuple(regions), bound=sol.bound, location=location, _critical=sol.regions,
