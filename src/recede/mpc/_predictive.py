@@ -9,17 +9,12 @@ from .._controller import rebuild
 from .._validate import reject_unknown_keywords
 from ._parameters import fill_preview as _fill_preview
 
-__all__ = ["reject_keywords", "rebuild_controller", "_Predictor", "_fill_preview"]
+__all__ = ["reject_keywords", "rebuild_controller", "_fill_preview"]
 
 
 def rebuild_controller(cls: type, args: Mapping[str, Any]) -> Any:
     """Construct ``cls(**args)``: how every controller is unpickled (controllers travel as their arguments)."""
     return rebuild(cls, args)
-
-
-def _Predictor(ctrl: Any, z: Any, theta: Any, U: Any = None) -> Any:
-    """The lazy X/Y of a LinearMPC-like controller's plan (its ``design.prediction``)."""
-    return ctrl.design.prediction.of(z, theta, U)
 
 
 def reject_keywords(owner: str, unknown: Mapping[str, Any]) -> NoReturn:
