@@ -27,7 +27,7 @@ from ._source import Source, read_source
 FloatArray = NDArray[np.float64]
 
 __all__ = ["compile", "CompiledMPC", "find_compiler", "build_library", "CFLAGS", "Build", "build_controller",
-           "prebuilt", "take_build", "is_explicit", "source_views", "CMemory", "STATUS_MAP"]
+           "prebuilt", "take_build", "is_explicit", "source_views", "write_rows", "CMemory", "STATUS_MAP"]
 
 _OWNER = "compile"
 CFLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
@@ -152,6 +152,18 @@ def source_views(*names: str) -> tuple[Any, ...]:
         return property(lambda self: getattr(self.controller, name), doc=_VIEWS[name])
 
     return tuple(view(name) for name in names)
+
+
+def write_rows(value: Any, view: NDArray[Any], width: int) -> int:
+    """Write a held vector or a preview (already checked) into the C buffer ``view`` (rows of ``width``, as many
+    as it holds); the number of rows written."""
+    arr = value if type(value) is np.ndarray else np.asarray(value, dtype=np.float64)
+    if arr.ndim <= 1:
+        view[:width] = arr
+        return 1
+    rows = min(arr.shape[0], view.shape[0] // width)
+    view[: rows * width] = arr[:rows].ravel()
+    return rows
 
 
 class CMemory(Memory):
@@ -322,16 +334,6 @@ class CompiledMPC(Controller):
         return self._export
 
     # -- per step ------------------------------------------------------------------------------
-    def _table(self, value: Any, view: FloatArray, width: int) -> int:
-        """Write a held vector or a preview into ``view`` (rows of ``width``); the number of rows written."""
-        arr = value if type(value) is np.ndarray else np.asarray(value, dtype=np.float64)
-        if arr.ndim <= 1:
-            view[:width] = arr
-            return 1
-        rows = min(arr.shape[0], view.shape[0] // width)
-        view[: rows * width] = arr[:rows].ravel()
-        return rows
-
     def _first(self, x: Any) -> FloatArray:
         """The first argument as the C takes it: the state, or the measured outputs."""
         xa = x if type(x) is np.ndarray else np.asarray(x, dtype=np.float64)
@@ -368,7 +370,7 @@ class CompiledMPC(Controller):
         nr = nvr = 1
         p_r = p_u = p_v = None
         if r is not None and layout.r is not None:
-            nr = self._table(r, qr, ny)
+            nr = write_rows(r, qr, ny)
             p_r = self._ptr[1]
         if u_prev is not None and layout.u_prev is not None:
             qu[:] = u_prev
@@ -378,7 +380,7 @@ class CompiledMPC(Controller):
                               broadcast=nu == 1)
             p_u = self._ptr[2]
         if v is not None and nv:
-            nvr = self._table(v, qv, nv)
+            nvr = write_rows(v, qv, nv)
             p_v = self._ptr[3]
         if self._cq is not self._q:
             self._cq[:] = self._q

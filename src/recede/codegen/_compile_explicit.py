@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from .._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
 from ..qp import QPBackend, Status, make_backend
-from ._compile import STATUS_MAP, CMemory, source_views, take_build
+from ._compile import STATUS_MAP, CMemory, source_views, take_build, write_rows
 from ._generate_explicit import ExplicitData
 
 FloatArray = NDArray[np.float64]
@@ -188,20 +188,13 @@ class CompiledExplicitMPC(Controller):
         p_u: Any = None
         p_v: Any = None
         if r is not None and layout.r is not None:
-            ra = np.asarray(r, dtype=np.float64)
-            table = ra.reshape(-1, law.ny) if ra.ndim == 2 else ra.reshape(1, law.ny)
-            nr = min(table.shape[0], self._export.horizon)
-            br[: nr * law.ny] = table[:nr].ravel()
+            nr = write_rows(r, br, law.ny)  # (br holds N rows)
             p_r = self._ptr[1]
         if u_prev is not None and layout.u_prev is not None:
             bu[: law.nu] = np.asarray(u_prev, dtype=np.float64).reshape(law.nu)
             p_u = self._ptr[2]
         if v is not None and layout.v is not None:
-            va = np.asarray(v, dtype=np.float64)
-            table = va.reshape(-1, law.nv) if va.ndim == 2 else va.reshape(1, law.nv)
-            rows = (layout.v.stop - layout.v.start) // law.nv
-            nvr = min(table.shape[0], rows)
-            bv[: nvr * law.nv] = table[:nvr].ravel()
+            nvr = write_rows(v, bv, law.nv)  # (bv holds the V_ROWS rows of theta's block)
             p_v = self._ptr[3]
         start = time.perf_counter()
         code = int(self._c_step(self._ptr[0], p_r, ctypes.c_int(nr), p_u, p_v, ctypes.c_int(nvr), self._ptr[4]))
