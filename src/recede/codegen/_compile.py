@@ -133,7 +133,7 @@ def take_build(controller: Any, prefix: str, float_type: str, max_iter: int | No
 
 
 def is_explicit(build: Build) -> bool:
-    """True when the build is of an explicit law (its data is the region table's, not a QP's)."""
+    """True when the build is of an explicit law (its data is the region table, not a QP)."""
     return build.source.kind == "explicit"
 
 
