@@ -129,6 +129,16 @@ def _chunks(runs: int, chunk_size: int) -> list[tuple[int, int]]:
     return [(s, min(s + chunk_size, runs)) for s in range(0, runs, chunk_size)]
 
 
+def _collect(pool: concurrent.futures.Executor, token: str, payload: bytes, chunks: list[tuple[int, int]],
+             outputs: dict[int, dict[str, Any]], progress: _Progress) -> None:
+    """Submit every chunk to ``pool`` and store each chunk's output at its index as it completes."""
+    futures = {pool.submit(run_payload, token, payload, start, stop): k for k, (start, stop) in enumerate(chunks)}
+    for future in concurrent.futures.as_completed(futures):
+        k = futures[future]
+        outputs[k] = future.result()
+        progress.update(chunks[k][1] - chunks[k][0])
+
+
 def _execute(task: Task, chunks: list[tuple[int, int]], executor: Any, workers: int | None,
              progress: _Progress) -> tuple[list[dict[str, Any]], str]:
     """Run every chunk; return the chunk outputs in chunk order and a description of the executor."""
@@ -144,12 +154,7 @@ def _execute(task: Task, chunks: list[tuple[int, int]], executor: Any, workers: 
         n = _DEFAULT_WORKERS if workers is None else workers
         context = _process_context()
         with concurrent.futures.ProcessPoolExecutor(max_workers=n, mp_context=context) as pool:
-            futures = {pool.submit(run_payload, token, payload, start, stop): k
-                       for k, (start, stop) in enumerate(chunks)}
-            for future in concurrent.futures.as_completed(futures):
-                k = futures[future]
-                outputs[k] = future.result()
-                progress.update(chunks[k][1] - chunks[k][0])
+            _collect(pool, token, payload, chunks, outputs, progress)
         return [outputs[k] for k in range(len(chunks))], f"processes ({n} workers, {context.get_start_method()})"
     if _is_dask_client(executor):
         from distributed import as_completed
@@ -166,12 +171,7 @@ def _execute(task: Task, chunks: list[tuple[int, int]], executor: Any, workers: 
         n_workers = len(executor.scheduler_info().get("workers", {}))
         return [outputs[k] for k in range(len(chunks))], f"dask ({n_workers} workers)"
     if isinstance(executor, concurrent.futures.Executor):
-        futures = {executor.submit(run_payload, token, payload, start, stop): k
-                   for k, (start, stop) in enumerate(chunks)}
-        for future in concurrent.futures.as_completed(futures):
-            k = futures[future]
-            outputs[k] = future.result()
-            progress.update(chunks[k][1] - chunks[k][0])
+        _collect(executor, token, payload, chunks, outputs, progress)
         return [outputs[k] for k in range(len(chunks))], type(executor).__name__
     raise InvalidParameterError(
         f"The 'executor' parameter of {_OWNER} must be None (serial), 'processes', a "
