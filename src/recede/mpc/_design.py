@@ -17,8 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._controller import ConstraintSpec, Controller, CostTerms, Step
-from .._validate import as_int, as_vector, as_weight, describe
-from ..control import dare
+from .._validate import as_int, as_vector, describe
 from ..errors import InvalidParameterError, RecedeWarning
 from ..qp import ParametricQP
 from ..sets import Polytope
@@ -28,7 +27,7 @@ from ._formulation import Expression, ParameterLayout, Problem, transcribe
 from ._parameters import ParameterBuilder
 from ._prediction import Prediction
 from ._terminal import mpi_terminal_set
-from ._weights import Weights
+from ._weights import Weights, lqr_terminal_weight, resolve_weights
 
 FloatArray = NDArray[np.float64]
 
@@ -80,28 +79,16 @@ def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, w
     delay = as_int(input_delay, "input_delay", owner=owner, minimum=0)
     nx, nu, ny = model.nx, model.nu, model.ny
 
-    def weight(value: Any, name: str, size: int, label: str) -> FloatArray:
-        if value is None:
-            return np.zeros((size, size))
-        return as_weight(value, f"Weights.{name}", size=size, label=label)
-
-    Qy, Qx = weight(weights.y, "y", ny, "ny"), weight(weights.x, "x", nx, "nx")
-    Ru, Rdu = weight(weights.u, "u", nu, "nu"), weight(weights.du, "du", nu, "nu")
+    Qy, Qx, Ru, Rdu, P_given = resolve_weights(weights, nx, nu, ny)
     Qt = Qx + model.C.T @ Qy @ model.C
-    if isinstance(weights.terminal, str):  # "lqr"
+    if isinstance(P_given, str):  # "lqr"
         if not lqr_terminal:
             raise InvalidParameterError(
                 f"Weights.terminal='lqr' is a quadratic construction and has no meaning in {owner}; "
                 "pass a matrix P (used inside the norm, ||P (x_N - x_ref)||) or use LinearMPC.")
-        if np.linalg.eigvalsh(Ru).min() <= 1e-12 * max(1.0, float(np.abs(Ru).max())):
-            raise InvalidParameterError(
-                "Weights.terminal='lqr' needs Weights.u (Ru) symmetric positive definite; "
-                f"got min eigenvalue {np.linalg.eigvalsh(Ru).min():.3g}."
-            )
-        P = dare(model.A, model.B, Qt, Ru) - Qt
-        P = 0.5 * (P + P.T)
+        P = lqr_terminal_weight(model.A, model.B, Qt, Ru)
     else:
-        P = weight(weights.terminal, "terminal", nx, "nx")
+        P = P_given
     u_ref_ = np.zeros(nu) if u_ref is None else as_vector(u_ref, "u_ref", owner=owner, size=nu, label="nu")
     x_ref_ = np.zeros(nx) if x_ref is None else as_vector(x_ref, "x_ref", owner=owner, size=nx, label="nx")
     resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, owner)

@@ -21,7 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .._validate import as_int, as_matrix, as_weight, describe
+from .._validate import as_int, as_matrix, describe
 from ..control import dare, dlqr
 from ..errors import DimensionError, InvalidParameterError, RecedeWarning
 from ..qp import ParametricQP, Status, solve_lp
@@ -30,7 +30,7 @@ from ..systems import LinearSystem
 from ._constraints import ResolvedConstraints
 from ._design import checked_design
 from ._formulation import Expression, ParameterLayout, QPBuilder
-from ._weights import Weights
+from ._weights import Weights, resolve_weights
 
 FloatArray = NDArray[np.float64]
 
@@ -183,20 +183,14 @@ def resolve_robust(owner: str, model: Any, disturbance: Any, horizon: Any, weigh
     resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, owner)
     X, U = _constraint_sets(resolved, model.C, owner)
 
-    def weight(value: Any, name: str, size: int, label: str) -> FloatArray:
-        return np.zeros((size, size)) if value is None else as_weight(value, f"Weights.{name}", size=size, label=label)
-
-    Qt = weight(weights.x, "x", nx, "nx") + model.C.T @ weight(weights.y, "y", ny, "ny") @ model.C
-    R = weight(weights.u, "u", nu, "nu")
+    Qy, Qx, R, _, P_given = resolve_weights(weights, nx, nu, ny)
+    Qt = Qx + model.C.T @ Qy @ model.C
     r_min = float(np.linalg.eigvalsh(R).min())
     if r_min <= 1e-12 * max(1.0, float(np.abs(R).max())):
         raise InvalidParameterError(
             f"Weights.u of {owner} must be positive definite (the nominal QP and the LQR gain need it); got "
             f"min eigenvalue {r_min:.3g}.")
-    if isinstance(weights.terminal, str):
-        P_total = dare(model.A, model.B, Qt, R)
-    else:
-        P_total = Qt + weight(weights.terminal, "terminal", nx, "nx")
+    P_total = dare(model.A, model.B, Qt, R) if isinstance(P_given, str) else Qt + P_given
     P_total = 0.5 * (P_total + P_total.T)
     K_ = dlqr(model.A, model.B, Qt, R)[0] if K is None else check_gain(K, model.A, model.B, owner)
     return RobustSetup(model, model.A, model.B, model.C, W, X, U, Qt, R, P_total, K_, N, resolved,

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import as_matrix, check_psd, checked_keywords
+from .._validate import as_matrix, as_weight, check_psd, checked_keywords
+from ..control import dare
 from ..errors import InvalidParameterError
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Weights"]
+__all__ = ["Weights", "StageWeights", "resolve_weights", "lqr_terminal_weight"]
 
 _FIELDS = ("y", "x", "u", "du")
 
@@ -139,3 +140,44 @@ class Weights:
                  else f"{name}=<{np.shape(getattr(self, name))}>"
                  for name in (*_FIELDS, "terminal") if getattr(self, name) is not None]
         return f"Weights({', '.join(given)})"
+
+
+class StageWeights(NamedTuple):
+    """Weights resolved at a model's sizes: ``Qy`` (ny, ny), ``Qx`` (nx, nx), ``Ru`` and ``Rdu`` (nu, nu), zeros
+    where absent; ``P`` the terminal matrix (nx, nx), zeros when absent, or the string ``"lqr"``."""
+
+    Qy: FloatArray
+    Qx: FloatArray
+    Ru: FloatArray
+    Rdu: FloatArray
+    P: FloatArray | str
+
+
+def resolve_weights(weights: Weights, nx: int, nu: int, ny: int) -> StageWeights:
+    """``weights`` at the sizes ``nx``, ``nu``, ``ny`` (scalars become multiples of I, vectors diagonals)."""
+
+    def weight(value: Any, name: str, size: int, label: str) -> FloatArray:
+        if value is None:
+            return np.zeros((size, size))
+        return as_weight(value, f"Weights.{name}", size=size, label=label)
+
+    terminal = weights.terminal
+    return StageWeights(weight(weights.y, "y", ny, "ny"), weight(weights.x, "x", nx, "nx"),
+                        weight(weights.u, "u", nu, "nu"), weight(weights.du, "du", nu, "nu"),
+                        "lqr" if isinstance(terminal, str) else weight(terminal, "terminal", nx, "nx"))
+
+
+def lqr_terminal_weight(A: Any, B: Any, Qt: FloatArray, Ru: FloatArray) -> FloatArray:
+    """``P = P_dare - Qt`` (symmetrised): with it the weight on ``x_N`` is the LQR cost-to-go of ``(A, B, Qt, Ru)``.
+
+    Raises
+    ------
+    InvalidParameterError
+        When ``Ru`` is not positive definite (the DARE needs it).
+    """
+    low = float(np.linalg.eigvalsh(Ru).min())
+    if low <= 1e-12 * max(1.0, float(np.abs(Ru).max())):
+        raise InvalidParameterError("Weights.terminal='lqr' needs Weights.u (Ru) symmetric positive definite; "
+                                    f"got min eigenvalue {low:.3g}.")
+    P = dare(A, B, Qt, Ru) - Qt
+    return np.asarray(0.5 * (P + P.T))

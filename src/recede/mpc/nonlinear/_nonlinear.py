@@ -13,15 +13,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, CostTerms, Memory, Solution, Step
-from ..._validate import as_choice, as_float, as_int, as_vector, as_weight, describe
-from ...control import dare
+from ..._validate import as_choice, as_float, as_int, as_vector, describe
 from ...errors import DimensionError, InvalidParameterError, RecedeWarning
 from ...qp import Status
 from ...systems import NonlinearSystem
 from ...systems import casadi_function
 from .._constraints import Constraints
 from .._design import checked_design
-from .._weights import Weights
+from .._weights import Weights, lqr_terminal_weight, resolve_weights
 from ._constraint_specs import resolved_specs
 from ._sqp import Iterate, Transcription, check_solver_options, sqp, transcribe_nlp
 
@@ -70,18 +69,7 @@ class _Memory(Memory):
 
 
 def _resolve_weights(weights: Any, system: NonlinearSystem) -> dict[str, FloatArray | str]:
-    def weight(value: Any, name: str, size: int, label: str) -> FloatArray:
-        if value is None:
-            return np.zeros((size, size))
-        return as_weight(value, f"Weights.{name}", size=size, label=label)
-
-    nx, nu, ny = system.nx, system.nu, system.ny
-    out: dict[str, FloatArray | str] = {
-        "Qy": weight(weights.y, "y", ny, "ny"), "Qx": weight(weights.x, "x", nx, "nx"),
-        "Ru": weight(weights.u, "u", nu, "nu"), "Rdu": weight(weights.du, "du", nu, "nu"),
-    }
-    out["P"] = "lqr" if isinstance(weights.terminal, str) else weight(weights.terminal, "terminal", nx, "nx")
-    return out
+    return dict(resolve_weights(weights, system.nx, system.nu, system.ny)._asdict())
 
 
 class NonlinearMPC(Controller):
@@ -429,10 +417,4 @@ def _lqr_terminal(system: NonlinearSystem, W: dict[str, Any], x_ref: FloatArray,
     """``P = P_dare - Qt`` for the linearisation at (x_ref, u_ref), ``Qt = Qx + C' Qy C``."""
     A, B = system.jacobians(x_ref, u_ref)
     C, _ = system.output_jacobians(x_ref, u_ref)
-    Qt = W["Qx"] + C.T @ W["Qy"] @ C
-    Ru = W["Ru"]
-    if np.linalg.eigvalsh(Ru).min() <= 1e-12 * max(1.0, float(np.abs(Ru).max())):
-        raise InvalidParameterError("Weights.terminal='lqr' needs Weights.u (Ru) symmetric positive definite; got "
-                                    f"min eigenvalue {np.linalg.eigvalsh(Ru).min():.3g}.")
-    P = dare(A, B, Qt, Ru) - Qt
-    return np.asarray(0.5 * (P + P.T))
+    return lqr_terminal_weight(A, B, W["Qx"] + C.T @ W["Qy"] @ C, W["Ru"])
