@@ -117,11 +117,11 @@ def test_set_membership_pickles_with_its_directions():
 def test_bad_calls_name_the_method_and_the_argument():
     est = SetMembershipEstimator(Box([-1.0, -1.0], [2.0, 2.0]), Box([-0.1], [0.2]))
     state = est.initial_state()
-    # update checks phi and y through consistent_set, whose name the message carries
-    for call in (lambda *a: est.update(state, *a), est.consistent_set):
-        with pytest.raises(DimensionError, match=r"phi of SetMembershipEstimator\.consistent_set"):
+    # each method names itself as the owner of a bad phi or y (update used to name consistent_set)
+    for method, call in (("update", lambda *a: est.update(state, *a)), ("consistent_set", est.consistent_set)):
+        with pytest.raises(DimensionError, match=rf"^phi of SetMembershipEstimator\.{method} .*n_params=2"):
             call([1.0, 2.0, 3.0], 1.0)
-        with pytest.raises(DimensionError, match=r"y of SetMembershipEstimator\.consistent_set"):
+        with pytest.raises(DimensionError, match=rf"^y of SetMembershipEstimator\.{method} must have ny=1 entries; got 2"):
             call([1.0, 2.0], [1.0, 2.0])
     with pytest.raises(InvalidParameterError, match=r"\bSetMembershipEstimator\.update\b"):
         est.update(est.initial_state().estimate, [1.0, 0.0], 0.5)

@@ -159,7 +159,10 @@ class SetMembershipEstimator:
 
     def consistent_set(self, phi: Any, y: Any) -> Polytope:
         """``Delta = {theta : y - Phi theta in V}`` for one sample (unbounded in general)."""
-        Phi, yv = self._data(phi, y, "SetMembershipEstimator.consistent_set")
+        return self._consistent(phi, y, "SetMembershipEstimator.consistent_set")
+
+    def _consistent(self, phi: Any, y: Any, owner: str) -> Polytope:
+        Phi, yv = self._data(phi, y, owner)  # a bad phi or y is reported as an argument of owner
         V = self.noise_set
         return Polytope(-V.A @ Phi, V.b - V.A @ yv)
 
@@ -198,7 +201,7 @@ class SetMembershipEstimator:
             raise InvalidParameterError(
                 f"The 'state' argument of {owner} must be a SetMembershipState of this estimator "
                 f"(start from initial_state()); got {describe(state)}.")
-        D = self.consistent_set(phi, y)
+        D = self._consistent(phi, y, owner)
         P = state.parameter_set
         lp = LinearProgram(np.vstack([P.A, D.A]), np.concatenate([P.b, D.b]), tolerance=1e-10)
         values, statuses = lp.minimize_many(-self.directions)
