@@ -218,3 +218,36 @@ def test_bad_call_inputs_raise():
         kf.predict(state, [0.0], w=[0.0])
     with pytest.raises(DimensionError):
         EstimatorState(np.zeros(3), np.eye(2))
+
+
+@pytest.mark.parametrize("Filter", [KalmanFilter, SteadyStateKalmanFilter])
+def test_bad_noise_covariances_name_the_argument_and_the_size_expected(Filter):
+    owner = Filter.__name__
+    with pytest.raises(DimensionError, match=rf"^Q of {owner} must be nx=3x3 \(or a vector of 3\); got shape \(2, 2\)"):
+        Filter(plant(), np.eye(2), R)
+    with pytest.raises(DimensionError,
+                       match=rf"^R of {owner} must be len\(measured\)=1x1 \(or a vector of 1\); got shape \(2, 2\)"):
+        Filter(plant(), Q, R, measured=[1])
+    with pytest.raises(InvalidParameterError, match=rf"^R of {owner} must be symmetric positive definite"):
+        Filter(plant(), Q, np.diag([1.0, 0.0]))
+
+
+def test_innovation_gain_names_itself_for_a_bad_state():
+    kf = KalmanFilter(plant(), Q, R)
+    with pytest.raises(InvalidParameterError, match=r"^The 'state' parameter of KalmanFilter\.innovation_gain must be"):
+        kf.innovation_gain((np.zeros(3), np.eye(3)))
+    with pytest.raises(DimensionError, match=r"^state\.x given to KalmanFilter\.innovation_gain must have nx=3"):
+        kf.innovation_gain(EstimatorState(np.zeros(2), np.eye(2)))
+
+
+def test_unexcited_marginal_mode_has_no_stabilising_filter_and_the_message_says_why():
+    # x+ = x, y = x, Q = 0: the DARE's solution P = 0 gives L = 0, and A - L C = 1 is not stable.
+    # (A, C) is observable, so the detectability check passes and the stabilising-solution check refuses it.
+    sys = rc.LinearSystem(np.eye(1), np.eye(1), np.eye(1), dt=1.0)
+    with pytest.raises(InvalidParameterError) as info:
+        SteadyStateKalmanFilter(sys, 0.0, 1.0)
+    message = str(info.value)
+    assert message.startswith("The filter DARE of SteadyStateKalmanFilter has no stabilising solution")
+    assert "max|eig(A - L C_m)| is 1 >= 1" in message
+    assert "Q positive definite" in message  # the fix it suggests names the argument
+    SteadyStateKalmanFilter(sys, 1e-6, 1.0)  # any excitation of the mode makes it stabilising
