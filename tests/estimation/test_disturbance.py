@@ -263,3 +263,59 @@ def test_disturbance_model_default_names_and_summary_with_more_disturbances_than
         DisturbanceModel(np.zeros((3, 2)), np.ones((1, 2)), names="ab")
     with pytest.raises(InvalidParameterError, match="names"):
         DisturbanceModel(np.zeros((3, 2)), np.ones((1, 2)), names=7)
+
+
+def _pbh_detectable(A, C):
+    """Detectable by the PBH rank test written out: rank [z I - A; C] = n at every |z| >= 1."""
+    n = A.shape[0]
+    return all(np.linalg.matrix_rank(np.vstack([z * np.eye(n) - A, C]), tol=1e-9) == n
+               for z in np.linalg.eigvals(A) if abs(z) >= 1.0 - 1e-9)
+
+
+def test_the_plant_check_of_augment_and_input_disturbance_model_names_the_plant():
+    sys = rc.LinearSystem(np.diag([1.0, 0.5]), np.ones((2, 1)), [[0.0, 1.0]], dt=1.0)
+    with pytest.raises(InvalidParameterError, match=r"^The plant given to augment is not detectable"):
+        augment(sys, DisturbanceModel(np.zeros((2, 1)), [[1.0]]))
+    with pytest.raises(InvalidParameterError, match=r"^The plant given to input_disturbance_model is not detectable"):
+        input_disturbance_model(sys)
+
+
+def test_a_plant_mode_seen_only_through_another_state_is_not_blamed_on_a_disturbance():
+    # x1 is an integrator seen only through x2 (y = x2): the plant is observable, and so is the plant with an
+    # output integrator on y2, although the leading block (x1 alone, C = 0) is not.
+    sys = rc.LinearSystem([[1.0, 0.0], [1.0, 0.5]], [[0.0], [1.0]], [[0.0, 1.0], [0.0, 1.0]], dt=1.0)
+    aug = augment(sys, DisturbanceModel(np.zeros((2, 1)), [[0.0], [1.0]]))
+    assert _pbh_detectable(aug.A, aug.C)
+    assert aug.nx == 3
+
+
+def test_the_first_disturbance_state_that_breaks_detectability_is_named():
+    # d1 enters nothing (invisible), d2 is an output integrator on y2: d1 is the culprit, not d2
+    sys = rc.LinearSystem([[0.5]], [[1.0]], [[1.0], [0.0]], dt=1.0)
+    model = DisturbanceModel(np.zeros((1, 2)), [[0.0, 0.0], [0.0, 1.0]])
+    with pytest.raises(InvalidParameterError, match=r"^The disturbance state d1 makes the augmented model undetectable"):
+        augment(sys, model)
+
+
+def test_coupled_disturbance_states_are_checked_together():
+    # Abar couples d1 and d2 both ways, d1 is seen only through d2 (y = x + d2): detectable as a whole,
+    # although (x, d1) alone is not; a third state that enters nothing is then found and named.
+    sys = rc.LinearSystem([[0.5]], [[1.0]], [[1.0]], dt=1.0)
+    Abar = [[1.0, 0.1], [0.1, 0.5]]
+    aug = augment(sys, DisturbanceModel(np.zeros((1, 2)), [[0.0, 1.0]], Abar=Abar))
+    assert _pbh_detectable(aug.A, aug.C)
+    Abar3 = [[1.0, 0.1, 0.0], [0.1, 0.5, 0.0], [0.0, 0.0, 1.0]]
+    A3 = np.zeros((4, 4))
+    A3[0, 0], A3[1:, 1:] = 0.5, Abar3
+    assert not _pbh_detectable(A3, np.array([[1.0, 0.0, 1.0, 0.0]]))
+    with pytest.raises(InvalidParameterError, match=r"^The disturbance state d3 makes the augmented model undetectable"):
+        augment(sys, DisturbanceModel(np.zeros((1, 3)), [[0.0, 1.0, 0.0]], Abar=Abar3))
+
+
+def test_integrator_models_have_no_noise_states():
+    sys = stable_plant()
+    for model in (output_disturbance_model(sys), input_disturbance_model(sys)):
+        assert model.nxm == 0 and model.Atilde.shape == (0, 0) and model.Ctilde.shape == (sys.ny, 0)
+        assert "nxm" not in repr(model)
+    noisy = DisturbanceModel(np.zeros((1, 1)), [[1.0]], Abar=[[0.5]], Atilde=[[1.0]], Ctilde=[[1.0]])
+    assert repr(noisy) == "DisturbanceModel(nx=1, ny=1, nd=1, nxd=1, nxm=1)"
