@@ -219,3 +219,67 @@ def test_bad_calls_name_the_method_and_the_argument(est):
         est.predict(state, [1.0, 2.0, 3.0])
     with pytest.raises(DimensionError, match=rf"\b{name}\.predict\b"):
         est.predict(EstimatorState(np.zeros(3), np.eye(3)), [1.0, 2.0])
+
+
+def _posterior(seed=2):
+    rng = np.random.default_rng(seed)
+    est = BayesianRLS(2, prior_covariance=np.diag([1.0, 4.0]), noise_covariance=0.5)
+    state = est.initial_state()
+    for _ in range(3):
+        state = est.update(state, rng.normal(size=2), rng.normal())
+    return est, state
+
+
+def test_error_bound_is_the_farthest_point_of_the_confidence_ellipsoid():
+    est, state = _posterior()
+    for p in (0.5, 0.95, 0.999):
+        E = est.confidence_ellipsoid(state, p)
+        lam, V = np.linalg.eigh(state.P)
+        v = V[:, -1]  # the ellipsoid's longest semi-axis, of length sqrt(chi2 lambda_max)
+        farthest = E.support(v) - v @ state.x
+        assert_allclose(est.error_bound(state, p), farthest, rtol=1e-10)
+        assert_allclose(est.error_bound(state, p), np.sqrt(scipy.stats.chi2.ppf(p, 2) * lam[-1]), rtol=1e-12)
+    # the defaults are probability 0.95
+    assert est.error_bound(state) == est.error_bound(state, 0.95)
+    assert_allclose(est.confidence_ellipsoid(state).shape, est.confidence_ellipsoid(state, 0.95).shape,
+                    rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("p", [0.0, -0.1, 1.0, 1.5, float("nan"), "0.9"])
+def test_probability_outside_the_open_unit_interval_is_refused(p):
+    est, state = _posterior()
+    for method in (est.error_bound, est.confidence_ellipsoid):
+        with pytest.raises(InvalidParameterError, match=r"^The 'probability' parameter of BayesianRLS must be"):
+            method(state, p)
+    with pytest.raises(InvalidParameterError, match=r"must be a finite number > 0\.0\. Got -0\.1"):
+        est.error_bound(state, -0.1)
+
+
+def test_bayesian_queries_name_themselves_for_a_bad_state():
+    est, _ = _posterior()
+    for method in ("error_bound", "confidence_ellipsoid"):
+        with pytest.raises(InvalidParameterError, match=rf"^The 'state' argument of BayesianRLS\.{method} must be"):
+            getattr(est, method)((np.zeros(2), np.eye(2)))
+        with pytest.raises(DimensionError, match=rf"^The state given to BayesianRLS\.{method} must hold n_params=2"):
+            getattr(est, method)(EstimatorState(np.zeros(3), np.eye(3)))
+
+
+@pytest.mark.parametrize("est", [RLS(2), BayesianRLS(2, prior_covariance=1.0, noise_covariance=0.1)])
+def test_measurement_vectors_of_any_orientation_and_their_size_message(est):
+    name = type(est).__name__
+    state = est.initial_state()
+    Phi = np.array([[1.0, 0.5], [0.2, -1.0]])
+    flat = est.update(state, Phi, [1.0, 2.0])
+    for y in ([[1.0], [2.0]], [[1.0, 2.0]]):  # a column or a row reads as the vector
+        again = est.update(state, Phi, y)
+        assert_allclose(again.x, flat.x, rtol=0, atol=0)
+    with pytest.raises(DimensionError, match=rf"^y of {name}\.update must have rows of phi=2 entries; got 3"):
+        est.update(state, Phi, [1.0, 2.0, 3.0])
+
+
+def test_summaries_of_the_least_squares_estimators():
+    assert repr(RLS(2)) == "RLS(n_params=2, forgetting=1, reset=none)"
+    assert repr(RLS(2, forgetting=0.98, reset=1e-3)) == "RLS(n_params=2, forgetting=0.98, reset=trace < 0.001)"
+    assert repr(BayesianRLS(2, prior_covariance=1.0, noise_covariance=0.1)) == "BayesianRLS(n_params=2, noise=scalar)"
+    assert repr(BayesianRLS(2, prior_covariance=1.0, noise_covariance=np.diag([0.1, 0.2, 0.3]))) == (
+        "BayesianRLS(n_params=2, noise=3x3)")
