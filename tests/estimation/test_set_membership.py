@@ -127,3 +127,29 @@ def test_bad_calls_name_the_method_and_the_argument():
         est.update(est.initial_state().estimate, [1.0, 0.0], 0.5)
     width = est.update(state, [1.0, 0.0], 0.5).width()
     assert width.dtype == np.float64 and width.shape == (2,)
+
+
+def test_a_sample_inconsistent_by_far_more_than_the_lp_tolerance_is_refused():
+    # theta1 <= 2 and y - theta1 in [-0.1, 0.2] need y <= 2.2: y = 2.2 + 1e-8 misses by 1e-8, a hundred
+    # times the support LPs' feasibility tolerance 1e-10 (HiGHS' default, 1e-7, would let it through)
+    est = SetMembershipEstimator(Box([-1.0, -1.0], [2.0, 2.0]), Box([-0.1], [0.2]))
+    state = est.initial_state()
+    with pytest.raises(InfeasibleError):
+        est.update(state, [1.0, 0.0], 2.2 + 1e-8)
+    edge = est.update(state, [1.0, 0.0], 2.2 - 1e-8)  # inside by 1e-8: theta1 pinned to [2 - 1e-8, 2]
+    assert_allclose(edge.interval_hull().lo[0], 2.0 - 1e-8, atol=1e-9)
+
+
+def test_summaries_and_column_measurements_of_a_two_output_estimator():
+    H = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 1.0], [-1.0, -1.0]])
+    est = SetMembershipEstimator(Box([-1.0, -1.0], [2.0, 2.0]), Box([-0.1, -0.1], [0.1, 0.1]), directions=H)
+    assert repr(est) == "SetMembershipEstimator(n_params=2, ny=2, directions=6)"
+    state = est.initial_state()
+    Phi = np.array([[1.0, 0.5], [0.0, 1.0]])
+    flat = est.update(state, Phi, [0.7, 0.4])
+    column = est.update(state, Phi, [[0.7], [0.4]])  # a column reads as the vector
+    assert_allclose(column.h, flat.h, rtol=0, atol=0)
+    assert repr(flat) == (f"SetMembershipState(steps=1, estimate={np.array2string(flat.estimate, precision=4)}, "
+                          f"radius={flat.radius:.4g})")
+    text = repr(SetMembershipEstimator(Box([0.0], [1.0 / 3.0]), Box([-1.0], [1.0])).initial_state())
+    assert text == "SetMembershipState(steps=0, estimate=[0.1667], radius=0.1667)"
