@@ -293,7 +293,8 @@ def test_the_first_disturbance_state_that_breaks_detectability_is_named():
     # d1 enters nothing (invisible), d2 is an output integrator on y2: d1 is the culprit, not d2
     sys = rc.LinearSystem([[0.5]], [[1.0]], [[1.0], [0.0]], dt=1.0)
     model = DisturbanceModel(np.zeros((1, 2)), [[0.0, 0.0], [0.0, 1.0]])
-    with pytest.raises(InvalidParameterError, match=r"^The disturbance state d1 makes the augmented model undetectable"):
+    with pytest.raises(InvalidParameterError,
+                       match=r"^The disturbance state d1 makes the augmented model undetectable"):
         augment(sys, model)
 
 
@@ -308,7 +309,8 @@ def test_coupled_disturbance_states_are_checked_together():
     A3 = np.zeros((4, 4))
     A3[0, 0], A3[1:, 1:] = 0.5, Abar3
     assert not _pbh_detectable(A3, np.array([[1.0, 0.0, 1.0, 0.0]]))
-    with pytest.raises(InvalidParameterError, match=r"^The disturbance state d3 makes the augmented model undetectable"):
+    with pytest.raises(InvalidParameterError,
+                       match=r"^The disturbance state d3 makes the augmented model undetectable"):
         augment(sys, DisturbanceModel(np.zeros((1, 3)), [[0.0, 1.0, 0.0]], Abar=Abar3))
 
 

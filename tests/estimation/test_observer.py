@@ -123,7 +123,8 @@ def test_a_hidden_mode_just_outside_the_unit_circle_is_found(z):
 
 def test_poles_are_checked_before_placement_and_the_message_names_them():
     for poles in ([0.1, 0.2], [0.1, 0.2, np.nan]):
-        with pytest.raises(InvalidParameterError, match=r"^The 'poles' parameter of LuenbergerObserver must hold nx=3 "):
+        with pytest.raises(InvalidParameterError,
+                           match=r"^The 'poles' parameter of LuenbergerObserver must hold nx=3 "):
             LuenbergerObserver(plant(), poles=poles)
     for poles in ([0.1, 0.2, 1.0], [0.1, 0.2, 1.5], [0.1, 0.2, -2.5]):
         with pytest.raises(InvalidParameterError,

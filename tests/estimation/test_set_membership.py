@@ -121,7 +121,8 @@ def test_bad_calls_name_the_method_and_the_argument():
     for method, call in (("update", lambda *a: est.update(state, *a)), ("consistent_set", est.consistent_set)):
         with pytest.raises(DimensionError, match=rf"^phi of SetMembershipEstimator\.{method} .*n_params=2"):
             call([1.0, 2.0, 3.0], 1.0)
-        with pytest.raises(DimensionError, match=rf"^y of SetMembershipEstimator\.{method} must have ny=1 entries; got 2"):
+        with pytest.raises(DimensionError,
+                           match=rf"^y of SetMembershipEstimator\.{method} must have ny=1 entries; got 2"):
             call([1.0, 2.0], [1.0, 2.0])
     with pytest.raises(InvalidParameterError, match=r"\bSetMembershipEstimator\.update\b"):
         est.update(est.initial_state().estimate, [1.0, 0.0], 0.5)
