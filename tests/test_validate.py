@@ -29,6 +29,13 @@ def test_as_matrix_rejects_strings_and_ragged():
         v.as_matrix([[1, 2], [3]], "A")
 
 
+@pytest.mark.parametrize("bad", [np.array([1.0 + 2.0j, 3.0]), 1.0 + 2.0j, np.complex128(1.0), [1.0 + 2.0j, 2.0]])
+def test_complex_input_is_refused_naming_the_argument(bad):
+    # a complex array used to pass with its imaginary part dropped (numpy's ComplexWarning only)
+    with pytest.raises(InvalidParameterError, match=r"x0 of simulate must be (real|numeric)"):
+        v.as_vector(bad, "x0", owner="simulate", size=None if np.ndim(bad) == 0 else 2)
+
+
 def test_as_vector_broadcasts_scalars_and_checks_size():
     np.testing.assert_array_equal(v.as_vector(3, "u", size=2), [3.0, 3.0])
     with pytest.raises(DimensionError, match="x0 must have nx=3 entries; got 2"):

@@ -62,6 +62,9 @@ def _where(name: str, owner: str | None) -> str:
 def _to_float_array(value: Any, name: str, owner: str | None) -> FloatArray:
     if isinstance(value, (str, bytes)) or value is None:
         raise InvalidParameterError(f"{_where(name, owner)} must be numeric; got {describe(value)}.")
+    dtype = getattr(value, "dtype", None)
+    if isinstance(value, complex) or (isinstance(dtype, np.dtype) and dtype.kind == "c"):
+        raise InvalidParameterError(f"{_where(name, owner)} must be real; got the complex {describe(value)}.")
     try:
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:

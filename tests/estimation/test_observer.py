@@ -113,8 +113,6 @@ def test_the_detectability_verdict_does_not_depend_on_the_output_units():
     SteadyStateKalmanFilter(_two_state(1e6 * np.array([[1e-3, 0.0], [0.0, 1.0]])), np.eye(2), np.eye(2))
 
 
-@pytest.mark.xfail(strict=True, reason="defect: _candidate_modes snaps an eigenvalue within 1e-6 of +-1 to +-1 "
-                   "before the PBH test, whose tolerance is 1e-8, so a hidden mode at 1 +- 5e-7 passes")
 @pytest.mark.parametrize("z", [1.0 + 5e-7, -1.0 - 5e-7])
 def test_a_hidden_mode_just_outside_the_unit_circle_is_found(z):
     with pytest.raises(InvalidParameterError, match="not detectable"):
@@ -205,3 +203,12 @@ def test_bad_constructor_arguments_name_the_observer():
         EstimatorState("ab")
     with pytest.raises(DimensionError, match=r"^P of EstimatorState must have shape \(nx, nx\) = \(2, 2\)"):
         EstimatorState([1.0, 2.0], np.eye(3))
+
+
+@pytest.mark.parametrize("y", [[1.0 + 1.0j, 0.5], np.array([1.0 + 1.0j, 0.5]), [["a"], ["b"]], [[1.0], [1.0, 2.0]]])
+def test_a_complex_or_malformed_measurement_is_refused_naming_y(y):
+    # with one of two outputs measured, a full-length y used to be converted first: a complex list raised a
+    # bare TypeError, a complex array lost its imaginary part, text raised a bare ValueError
+    obs = LuenbergerObserver(plant(), poles=[0.1, 0.2, 0.3], measured=[0])
+    with pytest.raises(InvalidParameterError, match=r"\by\b.*LuenbergerObserver\.update"):
+        obs.update(obs.initial_state(), y)

@@ -60,17 +60,18 @@ class EstimatorState:
 
 
 def _candidate_modes(A: FloatArray) -> list[complex]:
-    """Eigenvalues of A with |lambda| >= 1, clusters averaged and values near +-1 snapped."""
+    """Eigenvalues of A with |lambda| >= 1 to put to the PBH test: each computed value, and +-1 as well for a value
+    within 1e-6 of it (a repeated eigenvalue at 1 comes out of ``eigvals`` split by up to the square root of the
+    round-off); values closer than 1e-12 are tested once."""
     modes: list[complex] = []
     for lam in np.linalg.eigvals(A):
         lam = complex(lam)
         if abs(lam) < _MARGINAL:
             continue
-        for target in (1.0, -1.0):
-            if abs(lam - target) < 1e-6:
-                lam = complex(target)
-        if not any(abs(lam - m) < 1e-6 for m in modes):
-            modes.append(lam)
+        near = [complex(target) for target in (1.0, -1.0) if abs(lam - target) < 1e-6]
+        for value in [lam, *near]:
+            if not any(abs(value - m) < 1e-12 for m in modes):
+                modes.append(value)
     return modes
 
 
@@ -174,10 +175,13 @@ class _LinearObserver:
         return as_vector(value, name, owner=f"{self._owner}.{method}", size=size, label=label, broadcast=size == 1)
 
     def _measurement(self, y: Any, method: str) -> FloatArray:
-        arr = np.asarray(y, dtype=np.float64) if not isinstance(y, (str, bytes)) else None
+        try:  # the shape alone decides whether y holds every output; _signal checks the values
+            shape = None if isinstance(y, (str, bytes)) else np.shape(y)
+        except ValueError:  # a ragged nesting: _signal names it
+            shape = None
         nm, ny = len(self.measured), self.system.ny
-        if arr is not None and arr.ndim == 1 and arr.size == ny and nm < ny:
-            return self._signal(arr, "y", method, ny, "ny")[list(self.measured)]
+        if shape == (ny,) and nm < ny:
+            return self._signal(y, "y", method, ny, "ny")[list(self.measured)]
         return self._signal(y, "y", method, nm, "len(measured)")
 
     @checked_keywords
