@@ -16,16 +16,15 @@ implements ``_step(x, r, u_prev, v, detail)``, and describes itself through the 
 
 from __future__ import annotations
 
-import functools
-import inspect
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, NamedTuple, Self
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validate import reject_missing, as_choice, reject_unknown_keywords
+from ._frozen import Frozen, rebuild
+from ._validate import as_choice, reject_unknown_keywords
 from .errors import InfeasibleError, InvalidParameterError, SolverError
 from .qp import Status
 
@@ -275,51 +274,7 @@ class Export:
 
 
 # -- the base class --------------------------------------------------------------------------------------
-def rebuild(cls: type, params: Mapping[str, Any]) -> Any:
-    """``cls(**params)``: how a controller is unpickled (it travels as its constructor arguments)."""
-    return cls(**params)
-
-
-def _restore(cls: type, fields: Mapping[str, Any]) -> Any:
-    """A controller from its stored fields (for the few that pickle what they computed, not their arguments)."""
-    obj: Any = object.__new__(cls)
-    for name, value in fields.items():
-        object.__setattr__(obj, name, value)
-    return obj
-
-
-def _recording(cls: type, init: Callable[..., None]) -> Callable[..., None]:
-    """``init`` with unknown keywords rejected, missing ones named, and the arguments recorded in ``_params``."""
-    signature = inspect.signature(init)
-    names = [p.name for p in signature.parameters.values()][1:]
-    allowed = frozenset(p.name for p in signature.parameters.values()
-                        if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)) - {"self"}
-    owner = cls.__name__
-    has_policy = "on_failure" in signature.parameters
-
-    @functools.wraps(init)
-    def __init__(self: Controller, *args: Any, **kwargs: Any) -> None:
-        if not allowed.issuperset(kwargs):
-            reject_unknown_keywords(owner, {k: v for k, v in kwargs.items() if k not in allowed}, allowed)
-        try:
-            bound = signature.bind(self, *args, **kwargs)
-        except TypeError:
-            reject_missing(owner, signature, (self, *args), kwargs)
-            raise
-        bound.apply_defaults()
-        params = {name: bound.arguments[name] for name in names if name in bound.arguments}
-        object.__setattr__(self, "_params", params)
-        if has_policy:
-            object.__setattr__(self, "_policy", FailurePolicy(params["on_failure"], owner))
-        init(self, *args, **kwargs)
-        if not hasattr(self, "_policy"):
-            object.__setattr__(self, "_policy", FailurePolicy("raise", owner))
-        object.__setattr__(self, "_memory", self._new_memory())
-
-    return __init__
-
-
-class Controller:
+class Controller(Frozen):
     """The base of every controller; see the module docstring for what a subclass provides.
 
     Every controller is an immutable callable: ``u = ctrl(x, r=..., u_prev=..., v=...)``, and
@@ -328,8 +283,7 @@ class Controller:
     estimates, warm starts of the controller's own). Pickling sends the constructor arguments.
     """
 
-    __slots__ = ("_params", "_memory", "_policy")
-    _params: dict[str, Any]
+    __slots__ = ("_memory", "_policy")
     _memory: Memory
     _policy: FailurePolicy
 
@@ -339,70 +293,26 @@ class Controller:
     solution_type: ClassVar[type[Solution]] = Solution
     #: Attributes that hold inner controllers or estimators, reset with this controller.
     _parts: ClassVar[tuple[str, ...]] = ()
-    #: The constructor argument holding an inner controller that takes the ``replace`` keywords this class does
-    #: not (``empc.replace(horizon=7)`` builds ``ExplicitMPC(mpc.replace(horizon=7), ...)``); None: no such.
-    _replace_through: ClassVar[str | None] = None
+    _immutable: ClassVar[str] = "{cls} is immutable; use ctrl.replace(...) for a changed design."
 
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        init = cls.__dict__.get("__init__")
-        if init is not None:
-            cls.__init__ = _recording(cls, init)  # type: ignore[method-assign]
+    # -- construction (Frozen records the arguments in ``_params``) -------------------------------
+    def _begin(self, params: dict[str, Any]) -> None:
+        if "on_failure" in params:  # validated before the body runs
+            object.__setattr__(self, "_policy", FailurePolicy(params["on_failure"], type(self).__name__))
 
-    # -- construction ---------------------------------------------------------------------------
-    def _set(self, **fields: Any) -> None:
-        """Store fields during construction; arrays become read-only."""
-        for name, value in fields.items():
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
-            object.__setattr__(self, name, value)
+    def _end(self) -> None:
+        if not hasattr(self, "_policy"):
+            object.__setattr__(self, "_policy", FailurePolicy("raise", type(self).__name__))
+        object.__setattr__(self, "_memory", self._new_memory())
 
     def _new_memory(self) -> Memory:
         """A fresh per-loop memory (a subclass with more state returns its own Memory subclass)."""
         return Memory()
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; use ctrl.replace(...) for a changed design.")
-
-    def __delattr__(self, name: str) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; use ctrl.replace(...) for a changed design.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle as the constructor arguments (unpickling rebuilds a fresh controller), unless the class
-        keeps what it computed (``_portable_fields``)."""
-        fields = self._portable_fields()
-        if fields is not None:
-            return _restore, (type(self), fields)
-        return rebuild, (type(self), self._params)
-
-    def _portable_fields(self) -> dict[str, Any] | None:
-        """Fields to pickle instead of the arguments (for controllers whose construction is expensive)."""
-        return None
-
     @property
     def params(self) -> dict[str, Any]:
         """The constructor arguments, as given (a copy)."""
-        return dict(self._params)
-
-    def replace(self, **changes: Any) -> Self:
-        """A new controller with some constructor arguments changed (fresh per-loop state); with
-        ``_replace_through``, the inner controller's arguments too (they go to its ``replace``)."""
-        params, through = self._params, self._replace_through
-        unknown = {k: v for k, v in changes.items() if k not in params}
-        if unknown and through is not None:
-            own = {k: v for k, v in changes.items() if k not in unknown}
-            inner = own.get(through, params[through])
-            if isinstance(inner, Controller):  # an unknown name raises UnknownParameterError in its replace
-                return type(self)(**{**params, **self._replace_kept(), **own, through: inner.replace(**unknown)})
-            type(self)(**{**params, **own})  # the constructor names the bad inner argument
-        if unknown:
-            reject_unknown_keywords(f"{type(self).__name__}.replace", unknown, params)
-        return type(self)(**{**params, **changes})
-
-    def _replace_kept(self) -> dict[str, Any]:
-        """Arguments held at the values in force when ``replace`` changes the inner controller's design (default
-        none; ScaledMPC keeps its scale factors)."""
-        return {}
+        return dict(self._arguments())
 
     def reset(self) -> None:
         """Forget the per-loop state (the fallback plan, estimates): as a new controller, but keeping the
