@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_float, as_matrix, as_vector, as_weight, check_psd, checked_keywords
 from ..errors import DimensionError, InvalidParameterError
 from ._polytope import Box
@@ -34,7 +35,7 @@ def _frozen(arr: FloatArray) -> FloatArray:
     return out
 
 
-class Ellipsoid:
+class Ellipsoid(Frozen):
     """The ellipsoid ``{x : (x - c)' S^{-1} (x - c) <= 1}`` = ``{c + S^{1/2} u : ||u||_2 <= 1}``.
 
     Parameters
@@ -67,6 +68,8 @@ class Ellipsoid:
     _eigvals: FloatArray
     _eigvecs: FloatArray
     _rank: int
+    _immutable = "Ellipsoid is immutable; build a new set instead."
+    _fields = ("center", "shape")
     __array_ufunc__ = None  # so that ``M @ E`` and ``v + E`` reach the reflected methods
 
     @checked_keywords
@@ -120,15 +123,6 @@ class Ellipsoid:
         return cls(c, lvl * np.linalg.inv(mat))
 
     # ----------------------------------------------------------------- attributes
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("Ellipsoid is immutable; build a new set instead.")
-
-    def __delattr__(self, name: str) -> None:
-        raise AttributeError("Ellipsoid is immutable; build a new set instead.")
-
-    def __reduce__(self) -> tuple[type[Ellipsoid], tuple[FloatArray, FloatArray]]:
-        return (type(self), (np.array(self._center), np.array(self._shape)))
-
     @property
     def center(self) -> FloatArray:
         """The centre c, shape (dim,)."""

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_float, as_matrix, as_vector
 from ..errors import DimensionError, InfeasibleError, InvalidParameterError
 from . import _polytope_ops as ops
@@ -42,7 +43,7 @@ def _as_set(value: Any, name: str, owner: str, dim: int) -> Polytope:
     return value
 
 
-class Polytope:
+class Polytope(Frozen):
     """The polyhedron ``{x : A x <= b}`` (bounded or not), stored in halfspace form.
 
     Parameters
@@ -70,6 +71,9 @@ class Polytope:
     _A: FloatArray
     _b: FloatArray
     _cache: dict[str, Any]
+    _immutable = "{cls} is immutable; build a new set instead."
+    _fields = ("A", "b")  # pickled and copied as its data (the LP/vertex cache is dropped)
+    _shared_copies = True
     __array_ufunc__ = None  # so that ``M @ P`` reaches ``P.__rmatmul__``
 
     def __init__(self, A: Any, b: Any) -> None:
@@ -81,18 +85,6 @@ class Polytope:
         object.__setattr__(self, "_A", _frozen(A_))
         object.__setattr__(self, "_b", _frozen(b_))
         object.__setattr__(self, "_cache", {})
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; build a new set instead.")
-
-    def __reduce__(self) -> tuple[Any, ...]:  # rebuild from the data; the LP/vertex cache is dropped
-        return (Polytope, (np.array(self._A), np.array(self._b)))
-
-    def __copy__(self) -> Polytope:
-        return self
-
-    def __deepcopy__(self, memo: dict[int, Any]) -> Polytope:
-        return self
 
     # ------------------------------------------------------------------ construction
     @classmethod

@@ -25,6 +25,7 @@ class Box(Polytope):
     __slots__ = ("_lo", "_hi")
     _lo: FloatArray
     _hi: FloatArray
+    _fields = ("lo", "hi")
 
     def __init__(self, lo: Any, hi: Any) -> None:
         lo_arr = as_vector(lo, "lo", owner="Box", allow_inf=True)
@@ -123,9 +124,6 @@ class Box(Polytope):
                 return Box(np.zeros(self.dim), np.zeros(self.dim))
             return Box(np.minimum(a, c), np.maximum(a, c))
         return super().linear_map(M)
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return (Box, (np.array(self._lo), np.array(self._hi)))
 
     def __repr__(self) -> str:
         return f"Box(lo={self._lo.tolist()}, hi={self._hi.tolist()})"

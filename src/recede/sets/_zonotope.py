@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import HalfspaceIntersection
 
+from .._frozen import Frozen
 from .._validate import as_float, as_matrix, as_vector, checked_keywords
 from ..errors import DimensionError, InvalidParameterError, SolverError
 from ..qp import LinearProgram, Status
@@ -122,7 +123,7 @@ def _facet_normals(H: FloatArray) -> FloatArray:
     return normals[np.sort(first)]
 
 
-class Zonotope:
+class Zonotope(Frozen):
     """The zonotope ``{c + G xi : xi in [-1, 1]^ng}`` (centre c, generator matrix G).
 
     Parameters
@@ -150,6 +151,8 @@ class Zonotope:
     __slots__ = ("_center", "_generators")
     _center: FloatArray
     _generators: FloatArray
+    _immutable = "Zonotope is immutable; build a new set instead."
+    _fields = ("center", "generators")
     __array_ufunc__ = None  # so that ``M @ Z`` and ``v + Z`` reach the reflected methods
 
     @checked_keywords
@@ -198,15 +201,6 @@ class Zonotope:
         return cls(0.5 * (box.lo + box.hi), G)
 
     # ----------------------------------------------------------------- attributes
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("Zonotope is immutable; build a new set instead.")
-
-    def __delattr__(self, name: str) -> None:
-        raise AttributeError("Zonotope is immutable; build a new set instead.")
-
-    def __reduce__(self) -> tuple[type[Zonotope], tuple[FloatArray, FloatArray]]:
-        return (type(self), (np.array(self._center), np.array(self._generators)))
-
     @property
     def center(self) -> FloatArray:
         """The centre c, shape (dim,)."""
