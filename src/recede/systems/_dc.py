@@ -23,6 +23,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen, slot_values
 from .._validate import as_matrix, as_vector, describe
 from ..errors import DimensionError, InvalidParameterError
 
@@ -80,21 +81,11 @@ def _points(z: Any, n: int, owner: str) -> tuple[FloatArray, bool]:
     return arr, single
 
 
-def _slot_values(obj: Any) -> dict[str, Any]:
-    names = [n for cls in type(obj).__mro__ for n in getattr(cls, "__slots__", ())]
-    return {n: getattr(obj, n) for n in names if hasattr(obj, n)}
+class DCModelBase(Frozen):
+    """Shared evaluation of a DC model from its batch methods ``_g, _h, _jg, _jh`` on (m, n) arrays.
 
-
-def _restore(cls: type, fields: dict[str, Any]) -> Any:
-    """Unpickle a slotted immutable model (its constructor is not re-run)."""
-    obj: Any = object.__new__(cls)
-    for name, value in fields.items():
-        object.__setattr__(obj, name, value)
-    return obj
-
-
-class DCModelBase:
-    """Shared evaluation of a DC model from its batch methods ``_g, _h, _jg, _jh`` on (m, n) arrays."""
+    Immutable; pickled as its fields (the constructor is not re-run), ``replace`` rebuilds it.
+    """
 
     __slots__ = ("n_inputs", "n_outputs")
     n_inputs: int
@@ -147,17 +138,8 @@ class DCModelBase:
         """Jacobian of ``f``."""
         return self._apply(z, lambda Z: self._jg(Z) - self._jh(Z))
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _restore, (type(self), _slot_values(self))
-
-    def _set(self, **fields: Any) -> None:
-        for name, value in fields.items():
-            if isinstance(value, np.ndarray):
-                value.flags.writeable = False
-            object.__setattr__(self, name, value)
+    def _portable_fields(self) -> dict[str, Any]:
+        return slot_values(self)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(n_inputs={self.n_inputs}, n_outputs={self.n_outputs})"
@@ -182,6 +164,7 @@ class DCCombination(DCModelBase):
     __slots__ = ("models", "weights")
     models: tuple[Any, ...]
     weights: FloatArray
+    _fields = ("models", "weights")
 
     def __init__(self, models: Sequence[Any], weights: Any) -> None:
         owner = "DCCombination"
@@ -321,7 +304,7 @@ class DCDynamics(DCModelBase):
         return f"DCDynamics(nx={self.nx}, nu={self.nu}, phi={self.phi!r})"
 
 
-class ParametricDC:
+class ParametricDC(Frozen):
     """``x+ = f(z) + F(z) theta`` with ``F(z) = [F_1(z), ..., F_p(z)]`` (columns), each a DC model.
 
     ``at(theta)`` is the DC model for one parameter value; ``regressor(z)`` is ``F(z)``, shape
@@ -334,6 +317,8 @@ class ParametricDC:
     n_inputs: int
     n_outputs: int
     n_params: int
+    _immutable = "ParametricDC is immutable."
+    _fields = ("nominal", "columns")
 
     def __init__(self, nominal: Any, columns: Sequence[Any]) -> None:
         owner = "ParametricDC"
@@ -347,11 +332,8 @@ class ParametricDC:
                             ("n_outputs", int(f.n_outputs)), ("n_params", len(cols))):
             object.__setattr__(self, name, value)
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("ParametricDC is immutable.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _restore, (type(self), _slot_values(self))
+    def _portable_fields(self) -> dict[str, Any]:
+        return slot_values(self)
 
     def at(self, theta: Any) -> DCCombination:
         """The DC model ``f + F theta`` at one parameter vector."""
@@ -385,6 +367,7 @@ class QuadraticOverLinear(DCModelBase):
     a0: float
     b: FloatArray
     b0: float
+    _fields = ("a", "a0", "b", "b0")
 
     def __init__(self, a: Any, a0: float, b: Any, b0: float) -> None:
         owner = "QuadraticOverLinear"

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_float, as_matrix, as_vector, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError
 from ..qp import MIQP, MIQPSolver, Status
@@ -60,7 +61,7 @@ def _vec(value: Any, name: str, owner: str, size: int, label: str) -> FloatArray
     return as_vector(value, name, owner=owner, size=size, label=label)
 
 
-class PWASystem:
+class PWASystem(Frozen):
     """A piecewise affine system ``x+ = A_i x + B_i u + f_i`` if ``(x, u)`` lies in region i.
 
     Parameters
@@ -95,6 +96,8 @@ class PWASystem:
     dt: float
     _G: tuple[FloatArray, ...]
     _g: tuple[FloatArray, ...]
+    _immutable = "PWASystem is immutable; build a new one."
+    _fields = ("A", "B", "regions", "f", "C", "dt")
 
     @checked_keywords
     def __init__(self, A: Sequence[Any], B: Sequence[Any], regions: Sequence[Polytope], f: Sequence[Any] | None = None,
@@ -138,12 +141,6 @@ class PWASystem:
                       dt=as_float(dt, "dt", owner=owner, minimum=0.0, strict=True), _G=tuple(Gs), _g=tuple(gs))
         for name, value in fields.items():
             object.__setattr__(self, name, value)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("PWASystem is immutable; build a new one.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _rebuild_pwa, (self.A, self.B, self.regions, self.f, self.C, self.dt)
 
     @property
     def nx(self) -> int:
@@ -312,11 +309,7 @@ class PWASystem:
         return f"PWASystem(nx={self.nx}, nu={self.nu}, ny={self.ny}, modes={self.n_modes}, dt={self.dt:g})"
 
 
-def _rebuild_pwa(A: Any, B: Any, regions: Any, f: Any, C: Any, dt: float) -> PWASystem:
-    return PWASystem(list(A), list(B), list(regions), f=list(f), C=C, dt=dt)
-
-
-class MLDSystem:
+class MLDSystem(Frozen):
     """A mixed logical dynamical system (Bemporad & Morari 1999).
 
     ``x+ = A x + B1 u + B2 delta + B3 z``,  ``y = C x``,  ``E2 delta + E3 z <= E1 u + E4 x + E5``,
@@ -359,6 +352,8 @@ class MLDSystem:
     dt: float
     modes: tuple[int, ...] | None
     _feasibility: Any
+    _immutable = "MLDSystem is immutable; build a new one."
+    _fields = ("A", "B1", "B2", "B3", "E1", "E2", "E3", "E4", "E5", "C", "dt", "modes")
 
     @checked_keywords
     def __init__(self, A: Any, B1: Any, B2: Any, B3: Any, E1: Any, E2: Any, E3: Any, E4: Any, E5: Any,
@@ -428,13 +423,6 @@ class MLDSystem:
         if nw < nx:
             raise DimensionError(f"rows of MLDSystem.from_rows have nw={nw} columns for (x, u); nx={nx} alone is more.")
         return cls(A, B1, B2, B3, -W[:, nx:], rows.delta, rows.z, -W[:, :nx], rows.rhs, C=C, dt=dt, modes=modes)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("MLDSystem is immutable; build a new one.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _rebuild_mld, ((self.A, self.B1, self.B2, self.B3, self.E1, self.E2, self.E3, self.E4, self.E5),
-                              self.C, self.dt, self.modes)
 
     nx = property(lambda self: int(self.A.shape[0]), doc="Number of states.")
     nu = property(lambda self: int(self.B1.shape[1]), doc="Number of inputs.")
@@ -545,8 +533,3 @@ class MLDSystem:
     def __repr__(self) -> str:
         return (f"MLDSystem(nx={self.nx}, nu={self.nu}, n_delta={self.n_delta}, n_z={self.n_z}, "
                 f"rows={self.n_rows}, dt={self.dt:g})")
-
-
-def _rebuild_mld(data: tuple[Any, ...], C: Any, dt: float, modes: Any) -> MLDSystem:
-    A, B1, B2, B3, E1, E2, E3, E4, E5 = data
-    return MLDSystem(A, B1, B2, B3, E1, E2, E3, E4, E5, C=C, dt=dt, modes=modes)

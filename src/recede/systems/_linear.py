@@ -9,6 +9,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_choice, as_float, as_int, as_matrix, as_vector, checked_keywords, describe
 from ..errors import InvalidParameterError
 
@@ -103,7 +104,7 @@ def _coefficients(value: Any, name: str, owner: str) -> FloatArray:
     return np.trim_zeros(as_vector(value, name, owner=owner, broadcast=False), "f")
 
 
-class LinearSystem:
+class LinearSystem(Frozen):
     """A discrete-time LTI system ``x+ = A x + B u + Bv v + w``, ``y = C x + D u + Dv v``.
 
     ``x`` (nx,) is the state, ``u`` (nu,) the manipulated input, ``v`` (nv,) a measured
@@ -155,6 +156,9 @@ class LinearSystem:
     nv: int
     _names: dict[str, tuple[str, ...]]
     _has_D: bool
+    _immutable = "LinearSystem is immutable; cannot set {name!r}. Build a new LinearSystem instead."
+    _immutable_delete = "LinearSystem is immutable; cannot delete {name!r}."
+    _fields = ("A", "B", "C", "D", "dt", "Bv", "Dv", "names")  # (also for the systems built by _trusted)
 
     @checked_keywords
     def __init__(
@@ -475,18 +479,3 @@ class LinearSystem:
         extra = (f", nv={self.nv}" if self.nv else "") + (", D != 0" if self._has_D else "")
         return f"LinearSystem(nx={self.nx}, nu={self.nu}, ny={self.ny}{extra}, dt={self.dt:g})"
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"LinearSystem is immutable; cannot set {name!r}. Build a new LinearSystem instead.")
-
-    def __delattr__(self, name: str) -> None:
-        raise AttributeError(f"LinearSystem is immutable; cannot delete {name!r}.")
-
-    def __getstate__(self) -> dict[str, Any]:
-        return {key: getattr(self, key) for key in self.__slots__}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        for key, value in state.items():
-            if isinstance(value, np.ndarray):
-                value = np.array(value, dtype=np.float64)
-                value.flags.writeable = False
-            object.__setattr__(self, key, value)

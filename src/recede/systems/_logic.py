@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_float, as_int, as_matrix, as_vector, describe
 from ..errors import DimensionError, InvalidParameterError
 from ..qp import LinearProgram, Status
@@ -30,7 +31,7 @@ FloatArray = NDArray[np.float64]
 __all__ = ["LogicRows", "implication", "equivalence", "exactly_one", "product", "domain_rows", "extremes"]
 
 
-class LogicRows:
+class LogicRows(Frozen):
     """Inequalities ``w_coef @ w + delta_coef @ delta + z_coef @ z <= rhs`` (immutable).
 
     Parameters
@@ -50,6 +51,8 @@ class LogicRows:
     delta: FloatArray
     z: FloatArray
     rhs: FloatArray
+    _immutable = "LogicRows is immutable."
+    _fields = ("w", "delta", "z", "rhs")
 
     def __init__(self, w: Any, delta: Any, z: Any, rhs: Any) -> None:
         owner = "LogicRows"
@@ -65,12 +68,6 @@ class LogicRows:
         for name, value in zip(("w", "delta", "z", "rhs"), (*mats, r)):
             value.flags.writeable = False
             object.__setattr__(self, name, value)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("LogicRows is immutable.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return LogicRows, (self.w, self.delta, self.z, self.rhs)
 
     @property
     def n_rows(self) -> int:

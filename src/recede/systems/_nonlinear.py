@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_choice, as_float, as_int, as_matrix, as_vector, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError, RecedeWarning
 from ._linear import LinearSystem, _check_names
@@ -172,7 +173,7 @@ def _collocation(f: Any, nx: int, nu: int, dt: float, substeps: int, degree: int
     return ca.Function("F", [x, u], [integrator(x0=x, p=u)["xf"]])
 
 
-class NonlinearSystem:
+class NonlinearSystem(Frozen):
     """A nonlinear system ``x+ = F(x, u) + w``, ``y = h(x, u)``, with CasADi derivatives.
 
     ``F`` is ``f`` itself (``time="discrete"``) or the discretisation of ``dx/dt = f(x, u)`` over
@@ -215,9 +216,8 @@ class NonlinearSystem:
         An unknown keyword argument.
     """
 
-    __slots__ = ("_args", "nx", "nu", "ny", "nv", "dt", "time", "integrator", "substeps", "derivatives",
+    __slots__ = ("nx", "nu", "ny", "nv", "dt", "time", "integrator", "substeps", "derivatives",
                  "output_is_identity", "_F", "_h", "_sym", "_jac", "_out_jac", "_keep", "_names")
-    _args: dict[str, Any]
     nx: int
     nu: int
     ny: int
@@ -235,15 +235,14 @@ class NonlinearSystem:
     _out_jac: Any
     _keep: list[Any]
     _names: dict[str, tuple[str, ...]]
+    _immutable = "NonlinearSystem is immutable; cannot set {name!r}. Build a new one instead."
+    _immutable_delete = "NonlinearSystem is immutable; cannot delete {name!r}."
 
-    @checked_keywords
     def __init__(
         self, f: Any, nx: int | None = None, nu: int | None = None, *, dt: float, output: Any = None,
         time: str = "continuous", integrator: str = "rk4", substeps: int | None = None,
         collocation_degree: int = 3, names: Mapping[str, Any] | None = None,
     ) -> None:
-        args = dict(f=f, nx=nx, nu=nu, dt=dt, output=output, time=time, integrator=integrator, substeps=substeps,
-                    collocation_degree=collocation_degree, names=names)
         dt = as_float(dt, "dt", owner=_OWNER, minimum=0.0, strict=True)
         time = as_choice(time, "time", owner=_OWNER, choices=_TIMES)
         integrator = as_choice(integrator, "integrator", owner=_OWNER, choices=_INTEGRATORS)
@@ -309,7 +308,7 @@ class NonlinearSystem:
         jac = ca.Function("jacobians", [xs, us], [ca.jacobian(x_next, xs), ca.jacobian(x_next, us)])
         out_jac = ca.Function("output_jacobians", [xs, us], [ca.jacobian(y, xs), ca.jacobian(y, us)])
         labels = _check_names(names, {"x": nx, "u": nu, "y": ny, "v": 0}, _OWNER)
-        fields = dict(_args=args, nx=nx, nu=nu, ny=ny, nv=0, dt=dt, time=time, integrator=integrator,
+        fields = dict(nx=nx, nu=nu, ny=ny, nv=0, dt=dt, time=time, integrator=integrator,
                       substeps=steps, derivatives="finite differences" if notes else "casadi",
                       output_is_identity=identity, _F=F, _h=h, _sym=sym, _jac=jac, _out_jac=out_jac, _keep=keep,
                       _names=labels)
@@ -544,19 +543,3 @@ class NonlinearSystem:
         how = "discrete" if self.time == "discrete" else f"continuous, {self.integrator} x{self.substeps}"
         return (f"NonlinearSystem(nx={self.nx}, nu={self.nu}, ny={self.ny}, dt={self.dt:g}, {how}, "
                 f"derivatives by {self.derivatives})")
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"NonlinearSystem is immutable; cannot set {name!r}. Build a new one instead.")
-
-    def __delattr__(self, name: str) -> None:
-        raise AttributeError(f"NonlinearSystem is immutable; cannot delete {name!r}.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        """Pickle as the constructor arguments (a callable f must itself be picklable)."""
-        return _rebuild, (self._args,)
-
-
-def _rebuild(args: dict[str, Any]) -> NonlinearSystem:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RecedeWarning)
-        return NonlinearSystem(**args)
