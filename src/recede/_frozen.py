@@ -28,7 +28,7 @@ from typing import Any, ClassVar, Self
 import numpy as np
 
 from ._validate import reject_missing, reject_unknown_keywords
-from .errors import RecedeWarning
+from .errors import InvalidParameterError, RecedeWarning
 
 __all__ = ["Frozen", "rebuild", "restore", "slot_values"]
 
@@ -50,9 +50,9 @@ def restore(cls: type, fields: Mapping[str, Any]) -> Any:
 
 
 def slot_values(obj: Any) -> dict[str, Any]:
-    """The values of every set slot of ``obj`` (its whole class hierarchy), but the recorded arguments."""
+    """The values of every set slot of ``obj`` (its whole class hierarchy, the recorded arguments too)."""
     names = [n for cls in type(obj).__mro__ for n in cls.__dict__.get("__slots__", ())]
-    return {n: getattr(obj, n) for n in names if n != "_params" and hasattr(obj, n)}
+    return {n: getattr(obj, n) for n in names if hasattr(obj, n)}
 
 
 def _recording(cls: type, init: Callable[..., None]) -> Callable[..., None]:
@@ -155,9 +155,14 @@ class Frozen:
         names = self._fields
         if names is None and dataclasses.is_dataclass(self):
             names = tuple(f.name for f in dataclasses.fields(self) if f.init)
-        if names is None:
+        if names is not None:
+            return {name: getattr(self, name) for name in names}
+        try:
             return self._params
-        return {name: getattr(self, name) for name in names}
+        except AttributeError:
+            raise InvalidParameterError(
+                f"This {type(self).__name__} was not built by its constructor, so it has no arguments to rebuild "
+                "it from; build a new one.") from None
 
     def _portable_fields(self) -> dict[str, Any] | None:
         """Fields to pickle instead of the arguments (for objects whose construction is expensive, or that

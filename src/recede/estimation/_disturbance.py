@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen, slot_values
 from .._validate import as_matrix, check_measured, checked_keywords, describe, format_mode
 from ..errors import DimensionError, InvalidParameterError
 from ..systems import LinearSystem
@@ -31,7 +32,7 @@ def _names(names: Any, size: int, owner: str) -> tuple[str, ...]:
     return labels
 
 
-class DisturbanceModel:
+class DisturbanceModel(Frozen):
     """Unmeasured disturbances (and optional measurement noise) added to a plant for estimation.
 
     With the plant ``x+ = A x + B u + Bv v``, ``y = C x + D u + Dv v``, the model of the notes is
@@ -84,8 +85,9 @@ class DisturbanceModel:
     Ctilde: FloatArray
     names: tuple[str, ...]
     _channels: tuple[str, ...]
+    _immutable = "DisturbanceModel is immutable; cannot set {name!r}. Build a new one instead."
+    _immutable_delete = "DisturbanceModel is immutable; cannot delete {name!r}."
 
-    @checked_keywords
     def __init__(
         self, Bd: Any, Dd: Any, *, Abar: Any = None, Cbar: Any = None, Atilde: Any = None, Ctilde: Any = None,
         names: Sequence[str] | None = None,
@@ -162,16 +164,8 @@ class DisturbanceModel:
         noise = f", nxm={self.nxm}" if self.nxm else ""
         return f"DisturbanceModel(nx={self.Bd.shape[0]}, ny={self.Dd.shape[0]}, nd={self.nd}, nxd={self.nxd}{noise})"
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"DisturbanceModel is immutable; cannot set {name!r}. Build a new one instead.")
-
-    def __setstate__(self, state: tuple[Any, dict[str, Any]]) -> None:
-        """Unpickle: the default state of a slotted object is ``(None, {slot: value})``."""
-        for key, value in state[1].items():
-            object.__setattr__(self, key, value)
-
-    def __delattr__(self, name: str) -> None:
-        raise AttributeError(f"DisturbanceModel is immutable; cannot delete {name!r}.")
+    def _portable_fields(self) -> dict[str, Any]:  # (the integrator models carry their own channel words)
+        return slot_values(self)
 
 
 def _augmented_matrices(system: LinearSystem, model: DisturbanceModel) -> tuple[FloatArray, FloatArray]:

@@ -8,7 +8,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from .._validate import as_weight, checked_keywords, format_mode
+from .._validate import as_weight, format_mode
 from ..errors import InvalidParameterError
 from ..systems import LinearSystem
 from ._observer import EstimatorState, _frozen, _LinearObserver, undetectable_mode
@@ -72,7 +72,6 @@ class KalmanFilter(_LinearObserver):
     R: FloatArray
     _P0: FloatArray
 
-    @checked_keywords
     def __init__(
         self, system: LinearSystem, Q: Any, R: Any, *, x0: Any = None, P0: Any = None, measured: Any = None
     ) -> None:
@@ -184,7 +183,6 @@ class SteadyStateKalmanFilter(_LinearObserver):
     M: FloatArray
     L: FloatArray
 
-    @checked_keywords
     def __init__(
         self, system: LinearSystem, Q: Any, R: Any, *, x0: Any = None, measured: Any = None
     ) -> None:

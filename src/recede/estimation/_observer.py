@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_matrix, as_vector, check_measured, checked_keywords, describe, format_mode
 from ..errors import DimensionError, InvalidParameterError
 from ..systems import LinearSystem
@@ -94,7 +95,7 @@ def check_system(system: Any, owner: str) -> LinearSystem:
     return system
 
 
-class _LinearObserver:
+class _LinearObserver(Frozen):
     """Shared machinery: the measurement update ``x(k|k) = x(k|k-1) + M (y_m - yhat_m)`` and the
     time update ``x(k+1|k) = A x(k|k) + B u + Bv v``. Subclasses say how M and P evolve."""
 
@@ -107,6 +108,8 @@ class _LinearObserver:
     _Dvm: FloatArray | None
     _x0: FloatArray
     _owner: str
+    _immutable = "{cls} is immutable; cannot set {name!r}. Build a new one instead."
+    _immutable_delete = "{cls} is immutable; cannot delete {name!r}."
 
     def _setup(self, system: Any, x0: Any, measured: Any, owner: str) -> None:
         system = check_system(system, owner)
@@ -305,16 +308,6 @@ class _LinearObserver:
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self._describe()})"
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; cannot set {name!r}. Build a new one instead.")
-
-    def __delattr__(self, name: str) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; cannot delete {name!r}.")
-
-    def __setstate__(self, state: tuple[Any, dict[str, Any]]) -> None:
-        """Unpickle: the default state of a slotted object is ``(None, {slot: value})``."""
-        for key, value in state[1].items():
-            object.__setattr__(self, key, value)
 
 
 class LuenbergerObserver(_LinearObserver):
@@ -361,7 +354,6 @@ class LuenbergerObserver(_LinearObserver):
     M: FloatArray
     L: FloatArray
 
-    @checked_keywords
     def __init__(
         self, system: LinearSystem, *, poles: Any = None, gain: Any = None, x0: Any = None, measured: Any = None
     ) -> None:

@@ -7,7 +7,6 @@ and whose ``P`` is its covariance (shape ``(n_params, n_params)``), as for the K
 
 from __future__ import annotations
 
-import functools
 from typing import Any
 
 import numpy as np
@@ -15,6 +14,7 @@ import scipy.linalg
 import scipy.stats
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_float, as_int, as_matrix, as_vector, as_weight, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError
 from ..sets import Ellipsoid
@@ -67,7 +67,7 @@ def _gain_update(a: FloatArray, P: FloatArray, Phi: FloatArray, y: FloatArray, S
     return a_new, 0.5 * (P_new + P_new.T)
 
 
-class RLS:
+class RLS(Frozen):
     """Recursive least squares with a forgetting factor and a covariance reset.
 
     After samples ``(Phi_1, y_1) .. (Phi_t, y_t)`` the estimate minimises
@@ -115,6 +115,8 @@ class RLS:
     initial_covariance: FloatArray
     initial_estimate: FloatArray
     reset: float | None
+    _immutable = "{cls} is immutable; build a new one instead."
+    _fields = ("n_params", "forgetting", "initial_covariance", "initial_estimate", "reset")
 
     @checked_keywords
     def __init__(self, n_params: int, *, forgetting: float = 1.0, initial_covariance: Any = 1e3,
@@ -142,14 +144,6 @@ class RLS:
         set_(self, "initial_covariance", _frozen(P0))
         set_(self, "initial_estimate", _frozen(a0))
         set_(self, "reset", floor)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return functools.partial(RLS, self.n_params, forgetting=self.forgetting, reset=self.reset,
-                                 initial_covariance=np.array(self.initial_covariance),
-                                 initial_estimate=np.array(self.initial_estimate)), ()
 
     def initial_state(self) -> EstimatorState:
         """The state before any data: ``(a_0, P_0)``."""
@@ -193,7 +187,7 @@ class RLS:
         return f"RLS(n_params={self.n_params}, forgetting={self.forgetting:g}, reset={reset})"
 
 
-class BayesianRLS:
+class BayesianRLS(Frozen):
     """The Gaussian posterior of ``a`` in ``y = Phi a + v``, ``v ~ N(0, R)``, ``a ~ N(a_0, Sigma_0)``.
 
     The state after ``t`` samples is the exact posterior ``N(a_hat, Sigma)`` with
@@ -233,8 +227,8 @@ class BayesianRLS:
     prior_mean: FloatArray
     noise_covariance: FloatArray
     _scalar_noise: bool
+    _immutable = "{cls} is immutable; build a new one instead."
 
-    @checked_keywords
     def __init__(self, n_params: int, *, prior_covariance: Any, noise_covariance: Any,
                  prior_mean: Any = None) -> None:
         owner = "BayesianRLS"
@@ -255,14 +249,6 @@ class BayesianRLS:
         set_(self, "prior_mean", _frozen(a0))
         set_(self, "noise_covariance", _frozen(R))
         set_(self, "_scalar_noise", scalar)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        R = float(self.noise_covariance[0, 0]) if self._scalar_noise else np.array(self.noise_covariance)
-        return functools.partial(BayesianRLS, self.n_params, prior_covariance=np.array(self.prior_covariance),
-                                 noise_covariance=R, prior_mean=np.array(self.prior_mean)), ()
 
     def initial_state(self) -> EstimatorState:
         """The prior ``(a_0, Sigma_0)``."""

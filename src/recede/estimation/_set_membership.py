@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_matrix, as_vector, checked_keywords, describe
 from ..errors import DimensionError, InfeasibleError, InvalidParameterError, SolverError
 from ..qp import LinearProgram, Status
@@ -68,7 +68,7 @@ class SetMembershipState:
                 f"radius={self.radius:.4g})")
 
 
-class SetMembershipEstimator:
+class SetMembershipEstimator(Frozen):
     """Set-membership estimation of ``theta`` in ``y = Phi theta + v``, ``v`` in a polytope ``V``.
 
     Each sample gives the data-consistent set ``Delta = {theta : y - Phi theta in V}``; the new set
@@ -106,6 +106,8 @@ class SetMembershipEstimator:
     n_params: int
     ny: int
     _h0: FloatArray
+    _immutable = "{cls} is immutable; build a new one instead."
+    _fields = ("initial_set", "noise_set", "directions")
 
     @checked_keywords
     def __init__(self, initial_set: Any, noise_set: Any, *, directions: Any = None) -> None:
@@ -139,13 +141,6 @@ class SetMembershipEstimator:
         set_(self, "n_params", n)
         set_(self, "ny", noise_set.dim)
         set_(self, "_h0", _frozen(h0))
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return functools.partial(SetMembershipEstimator, self.initial_set, self.noise_set,
-                                 directions=np.array(self.directions)), ()
 
     def _state(self, h: FloatArray, steps: int) -> SetMembershipState:
         Theta = self.initial_set
