@@ -17,6 +17,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_choice, as_float, as_matrix, as_vector, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError
 
@@ -134,7 +135,7 @@ def _rk4(derivative: Callable[[float, FloatArray, float, float], FloatArray],
     return t_grid, Z, U, R
 
 
-class MRAC:
+class MRAC(Frozen):
     """Model-reference adaptive control of a first-order plant, with the MIT rule or the Lyapunov rule.
 
     Plant ``dy/dt = -a y + b u`` (``a``, ``b`` unknown to the controller, ``b > 0`` assumed by the
@@ -171,6 +172,8 @@ class MRAC:
     b_m: float
     gamma: float
     rule: str
+    _immutable = "{cls} is immutable; build a new one instead."
+    _fields = ("a_m", "b_m", "gamma", "rule")
 
     @checked_keywords
     def __init__(self, a_m: float, b_m: float, gamma: float, *, rule: str = "lyapunov") -> None:
@@ -180,9 +183,6 @@ class MRAC:
         set_(self, "b_m", as_float(b_m, "b_m", owner=owner))
         set_(self, "gamma", as_float(gamma, "gamma", owner=owner, minimum=0.0))
         set_(self, "rule", as_choice(rule, "rule", owner=owner, choices=("lyapunov", "mit")))
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead.")
 
     def ideal_parameters(self, a: float, b: float) -> FloatArray:
         """``(theta_1, theta_2) = (b_m / b, (a_m - a) / b)`` for the plant ``dy/dt = -a y + b u``."""
@@ -277,9 +277,6 @@ class MRAC:
             out[3] = out[4] = 0.0
         return out
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _rebuild, (MRAC, (self.a_m, self.b_m, self.gamma), {"rule": self.rule})
-
     def __repr__(self) -> str:
         return f"MRAC(rule={self.rule!r}, a_m={self.a_m:g}, b_m={self.b_m:g}, gamma={self.gamma:g})"
 
@@ -320,7 +317,7 @@ def projection(theta: Any, y: Any, bound: float, epsilon: float = 0.1) -> FloatA
     return yv
 
 
-class L1AdaptiveController:
+class L1AdaptiveController(Frozen):
     """L1 adaptive state-feedback control with a state predictor, projection adaptation and a low-pass filter.
 
     Plant ``dx/dt = A_m x + b (u + theta' x)`` with ``A_m`` Hurwitz (the desired closed loop),
@@ -372,6 +369,8 @@ class L1AdaptiveController:
     epsilon: float
     P: FloatArray
     k_g: float
+    _immutable = "{cls} is immutable; build a new one instead."
+    _fields = ("A_m", "b", "adaptation_rate", "bandwidth", "theta_bound", "c", "epsilon")
 
     @checked_keywords
     def __init__(self, A_m: Any, b: Any, *, adaptation_rate: float, bandwidth: float, theta_bound: float,
@@ -403,9 +402,6 @@ class L1AdaptiveController:
         set_(self, "theta_bound", as_float(theta_bound, "theta_bound", owner=owner, minimum=0.0, strict=True))
         set_(self, "epsilon", as_float(epsilon, "epsilon", owner=owner, minimum=0.0, strict=True))
         set_(self, "k_g", -1.0 / dc)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead.")
 
     @property
     def n(self) -> int:
@@ -487,17 +483,12 @@ class L1AdaptiveController:
         out[2 * n] = self.bandwidth * (self.k_g * r - th @ x - u)
         return out
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _rebuild, (L1AdaptiveController, (self.A_m, self.b), {
-            "adaptation_rate": self.adaptation_rate, "bandwidth": self.bandwidth,
-            "theta_bound": self.theta_bound, "c": self.c, "epsilon": self.epsilon})
-
     def __repr__(self) -> str:
         return (f"L1AdaptiveController(n={self.n}, adaptation_rate={self.adaptation_rate:g}, "
                 f"bandwidth={self.bandwidth:g}, theta_bound={self.theta_bound:g})")
 
 
-class StateFeedbackMRAC:
+class StateFeedbackMRAC(Frozen):
     """Direct state-feedback MRAC with projection for ``dx/dt = A_m x + b (u + theta' x)``: L1's MRAC counterpart.
 
     Reference model ``dx_m/dt = A_m x_m + b k_g r``; control ``u = k_g r - theta_hat' x``;
@@ -525,16 +516,13 @@ class StateFeedbackMRAC:
     __slots__ = ("_design",)
 
     _design: L1AdaptiveController
+    _immutable = "{cls} is immutable; build a new one instead."
 
-    @checked_keywords
     def __init__(self, A_m: Any, b: Any, *, adaptation_rate: float, theta_bound: float, c: Any = None,
                  epsilon: float = 0.1) -> None:
         design = L1AdaptiveController(A_m, b, adaptation_rate=adaptation_rate, bandwidth=1.0,
                                       theta_bound=theta_bound, c=c, epsilon=epsilon)
         object.__setattr__(self, "_design", design)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError(f"{type(self).__name__} is immutable; build a new one instead.")
 
     @property
     def adaptation_rate(self) -> float:
@@ -618,12 +606,6 @@ class StateFeedbackMRAC:
                                                    des.theta_bound, des.epsilon)
         return out
 
-    def __reduce__(self) -> tuple[Any, ...]:
-        des = self._design
-        return _rebuild, (StateFeedbackMRAC, (des.A_m, des.b), {
-            "adaptation_rate": des.adaptation_rate, "theta_bound": des.theta_bound, "c": des.c,
-            "epsilon": des.epsilon})
-
     def __repr__(self) -> str:
         return f"StateFeedbackMRAC(n={self._design.n}, adaptation_rate={self.adaptation_rate:g})"
 
@@ -658,8 +640,3 @@ def _state_feedback_loop(ctrl: Any, A: FloatArray, bv: FloatArray, owner: str, t
     z0 = np.concatenate([x_init, ctrl.initial_state(x_init, th_init)])
     t, Z, U, R = _rk4(derivative, control, z0, r_of, steps, h, d)
     return t, Z, U, R, th_true, d
-
-
-def _rebuild(cls: type, args: tuple[Any, ...], kwargs: dict[str, Any]) -> Any:
-    """Unpickle an immutable design by calling its constructor again."""
-    return cls(*args, **kwargs)

@@ -28,6 +28,7 @@ import highspy
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_choice, as_int, as_matrix, as_vector, check_psd, describe
 from ..errors import DimensionError, InvalidParameterError
 from ._daqp import DAQP_INF as _DAQP_INF
@@ -44,7 +45,7 @@ MIQP_SOLVERS = ("daqp", "bnb", "highs")
 _INT_TOL = 1e-6  # a relaxed binary within this of 0 or 1 counts as integral
 
 
-class MIQP:
+class MIQP(Frozen):
     """A mixed-integer QP (or LP, ``H=None``) with binary variables; see the module docstring.
 
     Parameters
@@ -72,6 +73,8 @@ class MIQP:
     lb: FloatArray
     ub: FloatArray
     binary: NDArray[np.intp]
+    _immutable = "MIQP is immutable; build a new one."
+    _fields = ("H", "f", "A", "lower", "upper", "lb", "ub", "binary")
 
     def __init__(self, H: Any, f: Any, A: Any, lower: Any, upper: Any, lb: Any = None, ub: Any = None, *,
                  binary: Any = ()) -> None:
@@ -117,12 +120,6 @@ class MIQP:
                 value.flags.writeable = False
             object.__setattr__(self, name, value)
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("MIQP is immutable; build a new one.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _rebuild, ((self.H, self.f, self.A, self.lower, self.upper, self.lb, self.ub), tuple(self.binary))
-
     @property
     def n_variables(self) -> int:
         """Number of variables n."""
@@ -154,10 +151,6 @@ class MIQP:
         return f"MIQP({kind}: {self.n_variables} variables ({self.n_binary} binary), {self.n_constraints} rows)"
 
 
-def _rebuild(data: tuple[Any, ...], binary: tuple[int, ...]) -> MIQP:
-    return MIQP(*data, binary=binary)
-
-
 class MIQPResult(NamedTuple):
     """What a mixed-integer solve returns (QPResult's fields, plus the branch-and-bound node count).
 
@@ -182,7 +175,7 @@ def _failed(n: int, status: Status, iterations: int, elapsed: float, nodes: int,
     return MIQPResult(np.full(n, np.nan), float(value), status, iterations, elapsed, nodes, message)
 
 
-class MIQPSolver:
+class MIQPSolver(Frozen):
     """A mixed-integer problem set up once on one solver, then solved for new vectors.
 
     Parameters
@@ -200,6 +193,7 @@ class MIQPSolver:
     problem: MIQP
     solver: str
     _impl: Any
+    _immutable = "MIQPSolver is immutable."
 
     def __init__(self, problem: MIQP, solver: str | None = None, options: Mapping[str, Any] | None = None) -> None:
         owner = "MIQPSolver"
@@ -226,12 +220,6 @@ class MIQPSolver:
         object.__setattr__(self, "problem", problem)
         object.__setattr__(self, "solver", solver)
         object.__setattr__(self, "_impl", impl)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("MIQPSolver is immutable.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return MIQPSolver, (self.problem, self.solver)
 
     def solve(self, f: Any = None, lower: Any = None, upper: Any = None, *, incumbent: Any = None) -> MIQPResult:
         """Solve with new cost and row bounds (None keeps the problem's own).

@@ -19,6 +19,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from ..errors import DimensionError
 from ._status import Status
 
@@ -33,8 +34,8 @@ def _dense(M: Matrix) -> FloatArray:
 
 
 @dataclass(frozen=True, eq=False)
-class ParametricQP:
-    """A parametric QP; see the module docstring for the exact form."""
+class ParametricQP(Frozen):
+    """A parametric QP; see the module docstring for the exact form (pickled as its fields)."""
 
     # __slots__ written out: dataclass(slots=True) breaks frozen __setattr__ on Python 3.11
     __slots__ = ("H", "F", "f0", "A", "wl", "Sl", "wu", "Su", "lb", "ub", "equality", "Y", "y0", "c0")

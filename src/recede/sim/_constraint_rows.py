@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import describe
 from ..errors import DimensionError, InvalidParameterError
 from ..sets import Polytope, Zonotope
@@ -40,7 +41,7 @@ KINDS = ("x", "u", "du", "y")
 
 
 @dataclass(frozen=True, eq=False)
-class ConstraintRows:
+class ConstraintRows(Frozen):
     """The rows ``G z <= g`` of one constraint set, each with unit-norm ``G[j]``.
 
     Attributes
@@ -66,9 +67,6 @@ class ConstraintRows:
     labels: tuple[str, ...]
     tolerance: FloatArray
     source: str
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return ConstraintRows, (self.kind, self.G, self.g, self.labels, self.tolerance, self.source)
 
     @property
     def n_rows(self) -> int:

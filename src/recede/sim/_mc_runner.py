@@ -21,7 +21,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InfeasibleError, InvalidParameterError, SolverError
-from .._controller import rebuild as rebuild_controller
 from ..qp import Status
 from ._constraint_rows import ConstraintRows
 from ._sampling import SetSampler
@@ -41,27 +40,11 @@ def resets_in_place(controller: Any) -> bool:
     return callable(getattr(controller, "reset", None))
 
 
-class Portable:
-    """Wraps a controller for shipping: pickled as ``(type, _args)`` when it follows that convention.
-
-    Unpickling gives the rebuilt controller itself (not a ``Portable``), freshly constructed.
-    """
-
-    __slots__ = ("controller",)
-
-    def __init__(self, controller: Any) -> None:
-        self.controller = controller
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        ctrl = self.controller
-        args = getattr(ctrl, "_args", None)
-        if isinstance(args, dict) and callable(getattr(ctrl, "replace", None)):
-            return rebuild_controller, (type(ctrl), dict(args))
-        return _identity, (ctrl,)
-
-
-def _identity(value: Any) -> Any:
-    return value
+def Portable(controller: Any) -> Any:  # noqa: N802 (the name its callers use; it no longer wraps)
+    """The controller as shipped: itself, since a recede controller pickles as its constructor arguments
+    (``recede._frozen``), so another process gets a freshly constructed one. Kept for the callers of the
+    former wrapper class; to be inlined by them."""
+    return controller
 
 
 def _restore_slots(cls: type, state: dict[str, Any]) -> Any:
@@ -221,7 +204,7 @@ class Checks:
 
 
 def _unwrap(controller: Any) -> Any:
-    return controller.controller if isinstance(controller, Portable) else controller
+    return controller
 
 
 def run_chunk(task: Task, start: int, stop: int) -> dict[str, Any]:

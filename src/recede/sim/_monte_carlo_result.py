@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_int, describe
 from ..errors import InvalidParameterError
 from ..sets import Box, Polytope
@@ -28,7 +29,7 @@ _PERCENTILES = (5, 50, 95)
 
 
 @dataclass(frozen=True, eq=False, repr=False)
-class MonteCarloResult:
+class MonteCarloResult(Frozen):
     """A batch of ``runs`` closed loops of ``steps`` steps produced by :func:`recede.monte_carlo`.
 
     Arrays are read-only, run first, then time. Status codes per step: 0 ok (the solve succeeded),
@@ -119,9 +120,6 @@ class MonteCarloResult:
     executor: str
     elapsed: float
     cpu_seconds: float
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return _rebuild_result, (tuple(getattr(self, f.name) for f in fields(self)),)
 
     # -- per step and per run ------------------------------------------------------------------
     @property
@@ -361,10 +359,6 @@ class MonteCarloResult:
         bad = np.any(rows.excess(X) > rows.tolerance, axis=1)
         out: FloatArray = X[bad]
         return out
-
-
-def _rebuild_result(values: tuple[Any, ...]) -> MonteCarloResult:
-    return MonteCarloResult(*values)
 
 
 def _projected_polygon(rows: ConstraintRows, dims: tuple[int, ...], X: FloatArray) -> FloatArray | None:

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Signals, Step
+from ..._frozen import Frozen
 from ..._validate import as_choice, describe
 from ...errors import DimensionError, InfeasibleError, InvalidParameterError
 from ...qp import Status
@@ -39,7 +40,7 @@ _OUTSIDE = ("outside every region of the explicit law (the QP is infeasible here
 
 
 @dataclass(frozen=True, eq=False)
-class Region:
+class Region(Frozen):
     """One region of an explicit law: ``u = gain @ theta + offset`` for theta in ``polytope``.
 
     Attributes
@@ -58,9 +59,6 @@ class Region:
     gain: FloatArray
     offset: FloatArray
     active_set: tuple[int, ...]
-
-    def __reduce__(self) -> tuple[Any, ...]:  # frozen with written-out slots: rebuild through __init__
-        return type(self), (self.polytope, self.gain, self.offset, self.active_set)
 
     def __repr__(self) -> str:
         return f"Region(halfspaces={self.polytope.n_constraints}, active_set={self.active_set})"

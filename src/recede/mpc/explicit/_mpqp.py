@@ -37,6 +37,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 from scipy.spatial import HalfspaceIntersection, QhullError
 
+from ..._frozen import Frozen
 from ...errors import DimensionError, InvalidParameterError, RecedeWarning
 from ...qp import ParametricQP, Status, make_backend, solve_lp
 from ...sets import Polytope
@@ -49,7 +50,7 @@ _OWNER = "solve_mpqp"
 
 
 @dataclass(frozen=True, eq=False)
-class CriticalRegion:
+class CriticalRegion(Frozen):
     """One critical region of an mpQP: ``z*(theta) = F theta + g`` for theta in ``polytope``.
 
     Attributes
@@ -83,12 +84,9 @@ class CriticalRegion:
     center: FloatArray
     radius: float
 
-    def __reduce__(self) -> tuple[Any, ...]:  # frozen with written-out slots: rebuild through __init__
-        return type(self), tuple(getattr(self, name) for name in self.__slots__)
-
 
 @dataclass(frozen=True, eq=False)
-class MPQPSolution:
+class MPQPSolution(Frozen):
     """The partition found by ``solve_mpqp``.
 
     Attributes
@@ -107,9 +105,6 @@ class MPQPSolution:
     bound: Polytope
     build_time: float
     qp_solves: int
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return type(self), tuple(getattr(self, name) for name in self.__slots__)
 
 
 class _Rows:
