@@ -9,7 +9,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import as_bounds, as_float, as_vector, checked_keywords, describe
+from .._frozen import Frozen
+from .._validate import as_bounds, as_float, as_vector, describe
 from ..errors import DimensionError, InvalidParameterError
 from ..sets import Box, Polytope
 
@@ -112,7 +113,7 @@ def _check_terminal(value: Any) -> Polytope | str | None:
     )
 
 
-class Constraints:
+class Constraints(Frozen):
     """Constraints of the linear MPC problem (sizes are checked against the model later).
 
     Parameters
@@ -139,8 +140,8 @@ class Constraints:
     _x: Any
     _soft: dict[str, SoftSpec]
     _terminal_set: Polytope | str | None
+    _immutable = "Constraints is immutable; use constraints.replace(...)."
 
-    @checked_keywords
     def __init__(
         self,
         u: Any = None,
@@ -160,28 +161,12 @@ class Constraints:
                     f"Constraints.soft softens {key!r}, but no {key!r} constraint is given."
                 )
 
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("Constraints is immutable; use constraints.replace(...).")
-
-    def __reduce__(self) -> tuple[Any, ...]:  # rebuilt (and re-checked) from the fields as given
-        soft = {k: {"rho": v.rho, "v_min": v.v_min, "v_max": v.v_max} for k, v in self._soft.items()}
-        return Constraints, (self._u, self._du, self._y, self._x, soft or None, self._terminal_set)
-
     u = property(lambda self: self._u, doc="Input constraint as given.")
     du = property(lambda self: self._du, doc="Input-increment constraint as given.")
     y = property(lambda self: self._y, doc="Output constraint as given.")
     x = property(lambda self: self._x, doc="State constraint as given.")
     soft = property(lambda self: dict(self._soft), doc="Softened fields: name -> SoftSpec.")
     terminal_set = property(lambda self: self._terminal_set, doc="Terminal set, or None.")
-
-    def replace(self, **changes: Any) -> Constraints:
-        """A copy with some fields changed."""
-        fields: dict[str, Any] = {name: getattr(self, f"_{name}") for name in _FIELDS}
-        fields["soft"] = {k: {"rho": s.rho, "v_min": s.v_min, "v_max": s.v_max}
-                          for k, s in self._soft.items()} or None
-        fields["terminal_set"] = self._terminal_set
-        fields.update(changes)
-        return Constraints(**fields)
 
     def resolve(self, sizes: Mapping[str, int], owner: str) -> ResolvedConstraints:
         """Resolve every field against the sizes ``{"u": nu, "du": nu, "y": ny, "x": nx}``."""

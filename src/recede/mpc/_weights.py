@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import Frozen
 from .._validate import as_matrix, check_psd, checked_keywords
 from ..errors import InvalidParameterError
 
@@ -46,7 +47,7 @@ def _normalise(value: Any, name: str) -> FloatArray | None:
     return arr
 
 
-class Weights:
+class Weights(Frozen):
     """Weights of the quadratic cost (the matrices of ``e' W e``).
 
     Parameters
@@ -75,6 +76,8 @@ class Weights:
     _u: FloatArray | None
     _du: FloatArray | None
     _terminal: FloatArray | str | None
+    _immutable = "Weights is immutable; use weights.replace(...) or build a new one."
+    _fields = (*_FIELDS, "terminal")  # rebuilt (and re-checked) from the fields
 
     @checked_keywords
     def __init__(
@@ -96,12 +99,6 @@ class Weights:
         else:
             term = _normalise(terminal, "terminal")
         object.__setattr__(self, "_terminal", term)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("Weights is immutable; use weights.replace(...) or build a new one.")
-
-    def __reduce__(self) -> tuple[Any, ...]:  # rebuilt (and re-checked) from the fields
-        return Weights, (self._y, self._x, self._u, self._du, self._terminal)
 
     @property
     def y(self) -> FloatArray | None:
@@ -127,12 +124,6 @@ class Weights:
     def terminal(self) -> FloatArray | str | None:
         """Terminal weight as given: a matrix, "lqr" or None."""
         return self._terminal
-
-    def replace(self, **changes: Any) -> Weights:
-        """A copy with some fields changed."""
-        fields = {name: getattr(self, name) for name in (*_FIELDS, "terminal")}
-        fields.update(changes)
-        return Weights(**fields)
 
     def __repr__(self) -> str:
         given = [f"{name}={getattr(self, name)!r}" if name == "terminal" and isinstance(self.terminal, str)

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._frozen import Frozen
 from ..._validate import as_int, as_matrix, as_vector, check_psd, describe
 from ...errors import DimensionError, InvalidParameterError
 
@@ -35,7 +36,7 @@ def _frozen(arr: FloatArray) -> FloatArray:
     return arr
 
 
-class Gaussian:
+class Gaussian(Frozen):
     """The Gaussian law ``N(mean, covariance)`` of an additive disturbance, i.i.d. over time.
 
     Parameters
@@ -59,6 +60,8 @@ class Gaussian:
     _mean: FloatArray
     _covariance: FloatArray
     _root: FloatArray
+    _immutable = "Gaussian is immutable; build a new one."
+    _fields = ("mean", "covariance")
 
     def __init__(self, mean: Any, covariance: Any) -> None:
         owner = "Gaussian"
@@ -73,12 +76,6 @@ class Gaussian:
         root = V * np.sqrt(np.clip(lam, 0.0, None))  # root @ root.T = S
         for name, value in (("_mean", _frozen(m)), ("_covariance", _frozen(S)), ("_root", _frozen(root))):
             object.__setattr__(self, name, value)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("Gaussian is immutable; build a new one.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return Gaussian, (self._mean.copy(), self._covariance.copy())
 
     @property
     def dim(self) -> int:
@@ -107,7 +104,7 @@ class Gaussian:
                f"std={np.array2string(np.sqrt(np.diag(self._covariance)), precision=4)})"
 
 
-class Empirical:
+class Empirical(Frozen):
     """The empirical law of a sample array: a draw is one of its rows, each with probability 1/M.
 
     Parameters
@@ -133,6 +130,8 @@ class Empirical:
     _samples: FloatArray
     _mean: FloatArray
     _covariance: FloatArray
+    _immutable = "Empirical is immutable; build a new one."
+    _fields = ("samples",)
 
     def __init__(self, samples: Any) -> None:
         owner = "Empirical"
@@ -148,12 +147,6 @@ class Empirical:
         for name, value in (("_samples", _frozen(X)), ("_mean", _frozen(mean)),
                             ("_covariance", _frozen(D.T @ D / X.shape[0]))):
             object.__setattr__(self, name, value)
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        raise AttributeError("Empirical is immutable; build a new one.")
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        return Empirical, (self._samples.copy(),)
 
     @property
     def dim(self) -> int:
