@@ -9,15 +9,15 @@ from __future__ import annotations
 
 import itertools
 import math
-from numbers import Real
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .._frozen import Frozen
 from .._validate import as_float, as_matrix, as_vector, as_weight, check_psd, checked_keywords
 from ..errors import DimensionError, InvalidParameterError
+from ._centred import CentredSet, fill_polygon
+from ._centred import frozen_copy as _frozen
 from ._polytope import Box
 from ._tolerance import check_tol
 
@@ -29,13 +29,7 @@ _RANK_TOL = 1e-12  # eigenvalues below this fraction of the largest count as zer
 _CORNER_LIMIT = 16  # inner_box enumerates the 2^(dim-1) box corners up to this dimension
 
 
-def _frozen(arr: FloatArray) -> FloatArray:
-    out = np.array(arr, dtype=np.float64)
-    out.flags.writeable = False
-    return out
-
-
-class Ellipsoid(Frozen):
+class Ellipsoid(CentredSet):
     """The ellipsoid ``{x : (x - c)' S^{-1} (x - c) <= 1}`` = ``{c + S^{1/2} u : ||u||_2 <= 1}``.
 
     Parameters
@@ -124,19 +118,9 @@ class Ellipsoid(Frozen):
 
     # ----------------------------------------------------------------- attributes
     @property
-    def center(self) -> FloatArray:
-        """The centre c, shape (dim,)."""
-        return self._center
-
-    @property
     def shape(self) -> FloatArray:
         """The shape matrix S, shape (dim, dim)."""
         return self._shape
-
-    @property
-    def dim(self) -> int:
-        """Dimension of the ambient space."""
-        return int(self._center.shape[0])
 
     @property
     def rank(self) -> int:
@@ -152,87 +136,26 @@ class Ellipsoid(Frozen):
         flat = "" if self._rank == self.dim else f", rank={self._rank}"
         return f"Ellipsoid(dim={self.dim}{flat})"
 
-    # ----------------------------------------------------------------- algebra
-    def _vector(self, value: Any, what: str) -> FloatArray:
-        return as_vector(value, what, owner="Ellipsoid", size=self.dim, label="dim",
-                         broadcast=self.dim == 1)
-
-    def __add__(self, other: Any) -> Ellipsoid:
+    # ----------------------------------------------------------------- algebra (see CentredSet)
+    def _add_set(self, other: Any) -> Any:
         if isinstance(other, Ellipsoid):
             raise TypeError(
                 "The Minkowski sum of two ellipsoids is not an ellipsoid; add their support "
                 "functions, or outer-approximate (for example by zonotopes or boxes)."
             )
-        if isinstance(other, (Real, np.ndarray, list, tuple)):
-            return Ellipsoid(self._center + self._vector(other, "translation"), self._shape)
         return NotImplemented
 
-    __radd__ = __add__
+    def _scaled(self, s: float) -> FloatArray:
+        return s * s * self._shape
 
-    def __sub__(self, other: Any) -> Ellipsoid:
-        if isinstance(other, (Real, np.ndarray, list, tuple)):
-            return Ellipsoid(self._center - self._vector(other, "translation"), self._shape)
-        return NotImplemented
+    def _mapped(self, M: FloatArray) -> FloatArray:
+        image = M @ self._shape @ M.T
+        return 0.5 * (image + image.T)
 
-    def __rsub__(self, other: Any) -> Ellipsoid:
-        if isinstance(other, (Real, np.ndarray, list, tuple)):
-            return Ellipsoid(self._vector(other, "translation") - self._center, self._shape)
-        return NotImplemented
-
-    def __neg__(self) -> Ellipsoid:
-        return Ellipsoid(-self._center, self._shape)
-
-    def __mul__(self, scalar: Any) -> Ellipsoid:
-        if isinstance(scalar, (Real, np.number)) and not isinstance(scalar, bool):
-            s = as_float(scalar, "scalar", owner="Ellipsoid.__mul__")
-            return Ellipsoid(s * self._center, s * s * self._shape)
-        return NotImplemented
-
-    __rmul__ = __mul__
-
-    def __rmatmul__(self, M: Any) -> Ellipsoid:
-        if np.ndim(M) == 0:
-            return self * float(M) if isinstance(M, (Real, np.number)) else NotImplemented
-        mat = as_matrix(M, "M", owner="the linear map M @ Ellipsoid", shape=(None, self.dim),
-                        labels=("rows", "dim"))
-        image = mat @ self._shape @ mat.T
-        return Ellipsoid(mat @ self._center, 0.5 * (image + image.T))
-
-    @checked_keywords
-    def affine_map(self, M: Any, t: Any = None) -> Ellipsoid:
-        """The image ``{M x + t : x in E}``: centre ``M c + t``, shape ``M S M'``.
-
-        Parameters
-        ----------
-        M : array_like, shape (rows, dim), or a scalar
-            The linear part.
-        t : array_like, shape (rows,), optional
-            The translation (zero if omitted).
-        """
-        image = M @ self if np.ndim(M) else self * M
-        return image if t is None else image + t
+    def _spread(self, d: FloatArray) -> Any:  # sqrt(d' S d) = |S^{1/2} d|
+        return np.linalg.norm(d @ self._root, axis=1) if d.ndim == 2 else np.linalg.norm(self._root @ d)
 
     # ----------------------------------------------------------------- queries
-    def support(self, d: Any) -> float | FloatArray:
-        """The support function ``h(d) = c'd + sqrt(d' S d)``.
-
-        Parameters
-        ----------
-        d : array_like, shape (dim,) or (k, dim)
-            One direction, or k directions as rows.
-
-        Returns
-        -------
-        float or ndarray of shape (k,)
-        """
-        if np.ndim(d) == 2:
-            dirs = as_matrix(d, "d", owner="Ellipsoid.support", shape=(None, self.dim),
-                             labels=("k", "dim"))
-            return dirs @ self._center + np.linalg.norm(dirs @ self._root, axis=1)
-        vec = as_vector(d, "d", owner="Ellipsoid.support", size=self.dim, label="dim",
-                        broadcast=False)
-        return float(vec @ self._center + np.linalg.norm(self._root @ vec))
-
     def _gauge(self, R: FloatArray) -> tuple[FloatArray, FloatArray]:
         """For rows r of R: sqrt(r' S^+ r), and the norm of r's part outside range(S)."""
         coords = R @ self._eigvecs
@@ -358,15 +281,4 @@ class Ellipsoid(Frozen):
         """
         if self.dim != 2:
             raise DimensionError(f"Ellipsoid.plot draws 2-D ellipsoids; this one has dim={self.dim}.")
-        points = self.boundary_points(n_points)
-        from matplotlib.patches import Polygon as PolygonPatch
-
-        if ax is None:
-            from matplotlib.figure import Figure
-
-            ax = Figure().add_subplot()
-        style.setdefault("alpha", 0.4)
-        ax.add_patch(PolygonPatch(points, closed=True, **style))
-        ax.update_datalim(points)
-        ax.autoscale_view()
-        return ax
+        return fill_polygon(ax, self.boundary_points(n_points), style)

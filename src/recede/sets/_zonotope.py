@@ -9,17 +9,17 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Iterator
-from numbers import Real
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import HalfspaceIntersection
 
-from .._frozen import Frozen
 from .._validate import as_float, as_matrix, as_vector, checked_keywords
 from ..errors import DimensionError, InvalidParameterError, SolverError
 from ..qp import LinearProgram, Status
+from ._centred import CentredSet, fill_polygon
+from ._centred import frozen_copy as _frozen
 from ._polytope import Box, Polytope
 from ._tolerance import check_tol
 
@@ -31,12 +31,6 @@ __all__ = ["Zonotope"]
 MAX_SUBSETS = 1_000_000
 _CHUNK = 50_000
 _DIRECTION_DECIMALS = 10  # rounding used to recognise parallel generators and duplicate facets
-
-
-def _frozen(arr: FloatArray) -> FloatArray:
-    out = np.array(arr, dtype=np.float64)
-    out.flags.writeable = False
-    return out
 
 
 def _n_subsets(m: int, k: int, what: str) -> int:
@@ -123,7 +117,7 @@ def _facet_normals(H: FloatArray) -> FloatArray:
     return normals[np.sort(first)]
 
 
-class Zonotope(Frozen):
+class Zonotope(CentredSet):
     """The zonotope ``{c + G xi : xi in [-1, 1]^ng}`` (centre c, generator matrix G).
 
     Parameters
@@ -202,19 +196,9 @@ class Zonotope(Frozen):
 
     # ----------------------------------------------------------------- attributes
     @property
-    def center(self) -> FloatArray:
-        """The centre c, shape (dim,)."""
-        return self._center
-
-    @property
     def generators(self) -> FloatArray:
         """The generator matrix G, shape (dim, ng), one generator per column."""
         return self._generators
-
-    @property
-    def dim(self) -> int:
-        """Dimension of the ambient space."""
-        return int(self._center.shape[0])
 
     @property
     def n_generators(self) -> int:
@@ -229,12 +213,8 @@ class Zonotope(Frozen):
     def __repr__(self) -> str:
         return f"Zonotope(dim={self.dim}, generators={self.n_generators})"
 
-    # ----------------------------------------------------------------- algebra
-    def _vector(self, value: Any, what: str) -> FloatArray:
-        return as_vector(value, what, owner="Zonotope", size=self.dim, label="dim",
-                         broadcast=self.dim == 1)
-
-    def __add__(self, other: Any) -> Zonotope:
+    # ----------------------------------------------------------------- algebra (see CentredSet)
+    def _add_set(self, other: Any) -> Any:
         if isinstance(other, Zonotope):
             if other.dim != self.dim:
                 raise DimensionError(
@@ -248,75 +228,18 @@ class Zonotope(Frozen):
                     f"Cannot add a Box of dimension {other.dim} to a Zonotope of dimension {self.dim}."
                 )
             return self + Zonotope.from_box(other)
-        if isinstance(other, (Real, np.ndarray, list, tuple)):
-            return Zonotope(self._center + self._vector(other, "translation"), self._generators)
         return NotImplemented
 
-    __radd__ = __add__
+    def _scaled(self, s: float) -> FloatArray:
+        return s * self._generators
 
-    def __sub__(self, other: Any) -> Zonotope:
-        if isinstance(other, (Real, np.ndarray, list, tuple)):
-            return Zonotope(self._center - self._vector(other, "translation"), self._generators)
-        return NotImplemented
+    def _mapped(self, M: FloatArray) -> FloatArray:
+        return M @ self._generators
 
-    def __rsub__(self, other: Any) -> Zonotope:
-        if isinstance(other, (Real, np.ndarray, list, tuple)):
-            return Zonotope(self._vector(other, "translation") - self._center, -self._generators)
-        return NotImplemented
-
-    def __neg__(self) -> Zonotope:
-        return Zonotope(-self._center, -self._generators)
-
-    def __mul__(self, scalar: Any) -> Zonotope:
-        if isinstance(scalar, (Real, np.number)) and not isinstance(scalar, bool):
-            s = as_float(scalar, "scalar", owner="Zonotope.__mul__")
-            return Zonotope(s * self._center, s * self._generators)
-        return NotImplemented
-
-    __rmul__ = __mul__
-
-    def __rmatmul__(self, M: Any) -> Zonotope:
-        if np.ndim(M) == 0:
-            return self * float(M) if isinstance(M, (Real, np.number)) else NotImplemented
-        mat = as_matrix(M, "M", owner="the linear map M @ Zonotope", shape=(None, self.dim),
-                        labels=("rows", "dim"))
-        return Zonotope(mat @ self._center, mat @ self._generators)
-
-    @checked_keywords
-    def affine_map(self, M: Any, t: Any = None) -> Zonotope:
-        """The image ``{M x + t : x in Z}``.
-
-        Parameters
-        ----------
-        M : array_like, shape (rows, dim), or a scalar
-            The linear part.
-        t : array_like, shape (rows,), optional
-            The translation (zero if omitted).
-        """
-        image = M @ self if np.ndim(M) else self * M
-        return image if t is None else image + t
+    def _spread(self, d: FloatArray) -> Any:  # sum_j |g_j' d|
+        return np.abs(d @ self._generators).sum(axis=-1)
 
     # ----------------------------------------------------------------- queries
-    def support(self, d: Any) -> float | FloatArray:
-        """The support function ``h(d) = max_{x in Z} d'x = c'd + sum_j |g_j' d|``.
-
-        Parameters
-        ----------
-        d : array_like, shape (dim,) or (k, dim)
-            One direction, or k directions as rows.
-
-        Returns
-        -------
-        float or ndarray of shape (k,)
-        """
-        if np.ndim(d) == 2:
-            dirs = as_matrix(d, "d", owner="Zonotope.support", shape=(None, self.dim),
-                             labels=("k", "dim"))
-            return dirs @ self._center + np.abs(dirs @ self._generators).sum(axis=1)
-        vec = as_vector(d, "d", owner="Zonotope.support", size=self.dim, label="dim",
-                        broadcast=False)
-        return float(vec @ self._center + np.abs(vec @ self._generators).sum())
-
     def interval_hull(self) -> Box:
         """The smallest box containing Z: ``c -/+ sum_j |g_j|``."""
         radius = np.abs(self._generators).sum(axis=1)
@@ -521,18 +444,4 @@ class Zonotope(Frozen):
         """
         if self.dim != 2:
             raise DimensionError(f"Zonotope.plot draws 2-D zonotopes; this one has dim={self.dim}.")
-        from matplotlib.patches import Polygon as PolygonPatch
-
-        if ax is None:
-            from matplotlib.figure import Figure
-
-            ax = Figure().add_subplot()
-        style.setdefault("alpha", 0.4)
-        V = self.vertices()
-        if V.shape[0] == 1:
-            ax.plot(V[:, 0], V[:, 1], "o", **{k: v for k, v in style.items() if k != "alpha"})
-        else:
-            ax.add_patch(PolygonPatch(V, closed=True, **style))
-        ax.update_datalim(V)
-        ax.autoscale_view()
-        return ax
+        return fill_polygon(ax, self.vertices(), style)
