@@ -91,21 +91,22 @@ class DCModelBase(Frozen):
     n_inputs: int
     n_outputs: int
 
-    def _g(self, Z: FloatArray) -> FloatArray:
+    def _parts(self, Z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``g, h, Jg, Jh`` on the batch ``Z`` in one pass (every model provides it; ``_g``, ``_h``, ``_jg``,
+        ``_jh`` pick one of them, and a model overrides those where one alone is cheaper)."""
         raise NotImplementedError  # pragma: no cover
+
+    def _g(self, Z: FloatArray) -> FloatArray:
+        return self._parts(Z)[0]
 
     def _h(self, Z: FloatArray) -> FloatArray:
-        raise NotImplementedError  # pragma: no cover
+        return self._parts(Z)[1]
 
     def _jg(self, Z: FloatArray) -> FloatArray:
-        raise NotImplementedError  # pragma: no cover
+        return self._parts(Z)[2]
 
     def _jh(self, Z: FloatArray) -> FloatArray:
-        raise NotImplementedError  # pragma: no cover
-
-    def _parts(self, Z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``g, h, Jg, Jh`` in one pass (subclasses override when that shares work)."""
-        return self._g(Z), self._h(Z), self._jg(Z), self._jh(Z)
+        return self._parts(Z)[3]
 
     def _apply(self, z: Any, fn: Any) -> FloatArray:
         Z, single = _points(z, self.n_inputs, type(self).__name__)
@@ -197,18 +198,6 @@ class DCCombination(DCModelBase):
                 jh -= w * jgi
         return g, h, jg, jh
 
-    def _g(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[0]
-
-    def _h(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[1]
-
-    def _jg(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[2]
-
-    def _jh(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[3]
-
 
 class DCDynamics(DCModelBase):
     """The state update ``x+ = A x + B u + c + E phi(S [x; u] + s)`` as a DC model of ``z = [x; u]``.
@@ -282,18 +271,6 @@ class DCDynamics(DCModelBase):
             jg += np.einsum("ij,mjk,kl->mil", Ep, pjg, self.S) + np.einsum("ij,mjk,kl->mil", Em, pjh, self.S)
             jh += np.einsum("ij,mjk,kl->mil", Ep, pjh, self.S) + np.einsum("ij,mjk,kl->mil", Em, pjg, self.S)
         return g, h, jg, jh
-
-    def _g(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[0]
-
-    def _h(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[1]
-
-    def _jg(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[2]
-
-    def _jh(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[3]
 
     def step(self, x: Any, u: Any) -> FloatArray:
         """``x+ = f(x, u)`` for one state (nx,) and input (nu,)."""
@@ -384,14 +361,8 @@ class QuadraticOverLinear(DCModelBase):
         jg = (2 * num / den)[:, None, None] * self.a[None, None, :] - (num ** 2 / den ** 2)[:, None, None] * self.b
         return g, np.zeros_like(g), jg, np.zeros_like(jg)
 
-    def _g(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[0]
-
     def _h(self, Z: FloatArray) -> FloatArray:
         return np.zeros((Z.shape[0], 1))
-
-    def _jg(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[2]
 
     def _jh(self, Z: FloatArray) -> FloatArray:
         return np.zeros((Z.shape[0], 1, self.n_inputs))
@@ -439,15 +410,3 @@ class DCStack(DCModelBase):
             g, h, jg, jh = dc_parts(m, Z @ S.T + s)
             parts.append((g, h, jg @ S, jh @ S))
         return tuple(np.concatenate([p[i] for p in parts], axis=1) for i in range(4))  # type: ignore[return-value]
-
-    def _g(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[0]
-
-    def _h(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[1]
-
-    def _jg(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[2]
-
-    def _jh(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[3]

@@ -147,12 +147,6 @@ class PolynomialDC(DCModelBase):
     def _h(self, Z: FloatArray) -> FloatArray:
         return _basis(self._s(Z), self.exponents) @ self.coef_h.T
 
-    def _jg(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[2]
-
-    def _jh(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[3]
-
     def hessians(self, z: Any) -> tuple[FloatArray, FloatArray]:
         """Hessians of g and h at a point z: two arrays (n_outputs, n_inputs, n_inputs)."""
         s = self._s(np.asarray(z, dtype=np.float64).reshape(1, -1))
@@ -440,18 +434,6 @@ class DCNetwork(DCModelBase):
         jg = (np.einsum("ij,mjk->mik", Tp, J) + self.Phi[-1][None, :, :]) * k[None, :, None] / self.scale
         jh = np.einsum("ij,mjk->mik", Tm, J) * k[None, :, None] / self.scale
         return g, h, jg, jh
-
-    def _g(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[0]
-
-    def _h(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[1]
-
-    def _jg(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[2]
-
-    def _jh(self, Z: FloatArray) -> FloatArray:
-        return self._parts(Z)[3]
 
     def __repr__(self) -> str:
         widths = [P.shape[0] for P in self.Phi[:-1]]
