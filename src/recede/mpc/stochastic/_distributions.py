@@ -36,7 +36,39 @@ def _frozen(arr: FloatArray) -> FloatArray:
     return arr
 
 
-class Gaussian(Frozen):
+class _Law(Frozen):
+    """What Gaussian and Empirical share: the dimension, mean and covariance of w, and ``sample``."""
+
+    __slots__ = ("_mean", "_covariance")
+    __array_ufunc__ = None
+    _mean: FloatArray
+    _covariance: FloatArray
+
+    @property
+    def dim(self) -> int:
+        """Dimension of w."""
+        return int(self._mean.size)
+
+    @property
+    def mean(self) -> FloatArray:
+        """Mean of w (of the law), shape (dim,)."""
+        return self._mean
+
+    @property
+    def covariance(self) -> FloatArray:
+        """Covariance of w (of the law; an Empirical's divides by M), shape (dim, dim)."""
+        return self._covariance
+
+    def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
+        """``n`` independent draws, shape (n, dim) (how: ``_draw``)."""
+        owner = f"{type(self).__name__}.sample"
+        return self._draw(_generator(rng, owner), as_int(n, "n", owner=owner, minimum=0))
+
+    def _draw(self, gen: np.random.Generator, n: int) -> FloatArray:
+        raise NotImplementedError  # pragma: no cover
+
+
+class Gaussian(_Law):
     """The Gaussian law ``N(mean, covariance)`` of an additive disturbance, i.i.d. over time.
 
     Parameters
@@ -55,10 +87,7 @@ class Gaussian(Frozen):
         Non-finite entries, or a covariance that is not symmetric positive semidefinite.
     """
 
-    __slots__ = ("_mean", "_covariance", "_root")
-    __array_ufunc__ = None
-    _mean: FloatArray
-    _covariance: FloatArray
+    __slots__ = ("_root",)
     _root: FloatArray
     _immutable = "Gaussian is immutable; build a new one."
     _fields = ("mean", "covariance")
@@ -77,25 +106,8 @@ class Gaussian(Frozen):
         for name, value in (("_mean", _frozen(m)), ("_covariance", _frozen(S)), ("_root", _frozen(root))):
             object.__setattr__(self, name, value)
 
-    @property
-    def dim(self) -> int:
-        """Dimension of w."""
-        return int(self._mean.size)
-
-    @property
-    def mean(self) -> FloatArray:
-        """Mean of w, shape (dim,)."""
-        return self._mean
-
-    @property
-    def covariance(self) -> FloatArray:
-        """Covariance of w, shape (dim, dim)."""
-        return self._covariance
-
-    def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
-        """``n`` independent draws, shape (n, dim): ``mean + L xi`` with ``L L' = covariance``, xi standard normal."""
-        gen = _generator(rng, "Gaussian.sample")
-        n = as_int(n, "n", owner="Gaussian.sample", minimum=0)
+    def _draw(self, gen: np.random.Generator, n: int) -> FloatArray:
+        """``mean + L xi`` with ``L L' = covariance``, xi standard normal."""
         out: FloatArray = self._mean + gen.standard_normal((n, self.dim)) @ self._root.T
         return out
 
@@ -104,7 +116,7 @@ class Gaussian(Frozen):
                f"std={np.array2string(np.sqrt(np.diag(self._covariance)), precision=4)})"
 
 
-class Empirical(Frozen):
+class Empirical(_Law):
     """The empirical law of a sample array: a draw is one of its rows, each with probability 1/M.
 
     Parameters
@@ -125,11 +137,8 @@ class Empirical(Frozen):
     ``mean`` and ``covariance`` are those of the empirical law (the covariance divides by M).
     """
 
-    __slots__ = ("_samples", "_mean", "_covariance")
-    __array_ufunc__ = None
+    __slots__ = ("_samples",)
     _samples: FloatArray
-    _mean: FloatArray
-    _covariance: FloatArray
     _immutable = "Empirical is immutable; build a new one."
     _fields = ("samples",)
 
@@ -149,29 +158,12 @@ class Empirical(Frozen):
             object.__setattr__(self, name, value)
 
     @property
-    def dim(self) -> int:
-        """Dimension of w."""
-        return int(self._samples.shape[1])
-
-    @property
     def samples(self) -> FloatArray:
         """The sample array, shape (M, dim)."""
         return self._samples
 
-    @property
-    def mean(self) -> FloatArray:
-        """Mean of the empirical law, shape (dim,)."""
-        return self._mean
-
-    @property
-    def covariance(self) -> FloatArray:
-        """Covariance of the empirical law (divided by M), shape (dim, dim)."""
-        return self._covariance
-
-    def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
-        """``n`` independent draws, shape (n, dim): rows of ``samples`` picked uniformly with replacement."""
-        gen = _generator(rng, "Empirical.sample")
-        n = as_int(n, "n", owner="Empirical.sample", minimum=0)
+    def _draw(self, gen: np.random.Generator, n: int) -> FloatArray:
+        """Rows of ``samples`` picked uniformly with replacement."""
         return self._samples[gen.integers(self._samples.shape[0], size=n)]
 
     def __repr__(self) -> str:
