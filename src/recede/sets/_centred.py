@@ -65,6 +65,10 @@ class CentredSet(Frozen):
         """Dimension of the ambient space."""
         return int(self._center.shape[0])
 
+    def _new(self, center: FloatArray, part: FloatArray) -> Self:
+        """A set of this class from its constructor arguments."""
+        return type(self)(center, part)  # type: ignore[call-arg]  # (the subclasses' constructor)
+
     def _part(self) -> FloatArray:
         """The centred part as the constructor takes it (the second of ``_fields``)."""
         return getattr(self, "_" + self._fields[1])  # type: ignore[index]
@@ -92,30 +96,30 @@ class CentredSet(Frozen):
     def __add__(self, other: Any) -> Self:
         added = self._add_set(other)
         if added is not NotImplemented:
-            return added  # type: ignore[no-any-return]
+            return added
         if isinstance(other, _POINTS):
-            return type(self)(self._center + self._vector(other, "translation"), self._part())
+            return self._new(self._center + self._vector(other, "translation"), self._part())
         return NotImplemented
 
     __radd__ = __add__
 
     def __sub__(self, other: Any) -> Self:
         if isinstance(other, _POINTS):
-            return type(self)(self._center - self._vector(other, "translation"), self._part())
+            return self._new(self._center - self._vector(other, "translation"), self._part())
         return NotImplemented
 
     def __rsub__(self, other: Any) -> Self:
         if isinstance(other, _POINTS):
-            return type(self)(self._vector(other, "translation") - self._center, self._scaled(-1.0))
+            return self._new(self._vector(other, "translation") - self._center, self._scaled(-1.0))
         return NotImplemented
 
     def __neg__(self) -> Self:
-        return type(self)(-self._center, self._scaled(-1.0))
+        return self._new(-self._center, self._scaled(-1.0))
 
     def __mul__(self, scalar: Any) -> Self:
         if isinstance(scalar, (Real, np.number)) and not isinstance(scalar, bool):
             s = as_float(scalar, "scalar", owner=f"{type(self).__name__}.__mul__")
-            return type(self)(s * self._center, self._scaled(s))
+            return self._new(s * self._center, self._scaled(s))
         return NotImplemented
 
     __rmul__ = __mul__
@@ -125,7 +129,7 @@ class CentredSet(Frozen):
             return self * float(M) if isinstance(M, (Real, np.number)) else NotImplemented
         mat = as_matrix(M, "M", owner=f"the linear map M @ {type(self).__name__}", shape=(None, self.dim),
                         labels=("rows", "dim"))
-        return type(self)(mat @ self._center, self._mapped(mat))
+        return self._new(mat @ self._center, self._mapped(mat))
 
     @checked_keywords
     def affine_map(self, M: Any, t: Any = None) -> Self:
@@ -157,6 +161,6 @@ class CentredSet(Frozen):
         owner = f"{type(self).__name__}.support"
         if np.ndim(d) == 2:
             dirs = as_matrix(d, "d", owner=owner, shape=(None, self.dim), labels=("k", "dim"))
-            return dirs @ self._center + self._spread(dirs)  # type: ignore[no-any-return]
+            return dirs @ self._center + self._spread(dirs)
         vec = as_vector(d, "d", owner=owner, size=self.dim, label="dim", broadcast=False)
         return float(vec @ self._center + self._spread(vec))
