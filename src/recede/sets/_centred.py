@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._frozen import Frozen
-from .._validate import as_float, as_matrix, as_vector, checked_keywords
+from .._validate import as_float, as_matrix, as_vector, reject_unknown_keywords
 
 FloatArray = NDArray[np.float64]
 
@@ -131,8 +131,7 @@ class CentredSet(Frozen):
                         labels=("rows", "dim"))
         return self._new(mat @ self._center, self._mapped(mat))
 
-    @checked_keywords
-    def affine_map(self, M: Any, t: Any = None) -> Self:
+    def affine_map(self, M: Any, t: Any = None, **unknown: Any) -> Self:
         """The image ``{M x + t : x in the set}``.
 
         Parameters
@@ -142,6 +141,8 @@ class CentredSet(Frozen):
         t : array_like, shape (rows,), optional
             The translation (zero if omitted).
         """
+        if unknown:  # named for the subclass (Zonotope.affine_map), as checked_keywords would
+            reject_unknown_keywords(f"{type(self).__name__}.affine_map", unknown, ("M", "t"))
         image = M @ self if np.ndim(M) else self * M
         return image if t is None else image + t
 
