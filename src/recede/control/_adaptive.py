@@ -546,20 +546,10 @@ class StateFeedbackMRAC(Frozen):
 
         Parameters
         ----------
-        theta : array_like, shape (n,), or callable
-            The true parameter (constant) or ``theta(t)``.
-        command : float or callable
-            The reference ``r(t)``.
-        t_final : float
-            Duration (s).
-        dt : float, default 1e-3
-            RK4 step (s).
+        theta, command, t_final, dt, theta0, input_delay : see L1AdaptiveController.simulate
+            As in :meth:`L1AdaptiveController.simulate`.
         x0 : array_like, shape (n,), optional
             Initial plant state (zeros); the reference model starts at zero.
-        theta0 : array_like, shape (n,), optional
-            Initial estimate (zeros).
-        input_delay : float, default 0
-            Pure delay (s) between the controller and the plant, rounded to whole steps.
 
         Returns
         -------

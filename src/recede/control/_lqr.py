@@ -117,14 +117,8 @@ def dlqr(A: Any, B: Any, Q: Any, R: Any) -> tuple[FloatArray, FloatArray]:
 
     Parameters
     ----------
-    A : array_like, shape (nx, nx)
-        State matrix.
-    B : array_like, shape (nx, nu)
-        Input matrix.
-    Q : array_like, shape (nx, nx)
-        State weight, symmetric positive semidefinite (a vector means a diagonal).
-    R : array_like, shape (nu, nu)
-        Input weight, symmetric positive definite (a vector means a diagonal).
+    A, B, Q, R : array_like
+        As in :func:`dare`.
 
     Returns
     -------
@@ -135,10 +129,7 @@ def dlqr(A: Any, B: Any, Q: Any, R: Any) -> tuple[FloatArray, FloatArray]:
 
     Raises
     ------
-    DimensionError
-        A matrix has the wrong shape.
-    InvalidParameterError
-        A matrix is not finite, Q is not PSD, R is not PD, (A, B) is not stabilisable, or the
-        DARE has no stabilising solution (closed-loop spectral radius >= 1).
+    DimensionError, InvalidParameterError
+        As :func:`dare`.
     """
     return _solve(*_check(A, B, Q, R, "dlqr"), "dlqr")

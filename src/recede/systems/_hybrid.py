@@ -490,14 +490,9 @@ class MLDSystem(Frozen):
 
         Parameters
         ----------
-        x : array_like, shape (nx,)
-            State.
-        u : array_like, shape (nu,)
-            Input.
-        w : array_like, shape (nx,), optional
-            Additive disturbance.
-        v : None
-            No measured disturbances (must be None).
+        x, u, w, v : see PWASystem.step
+            State, input, additive disturbance (optional) and no measured disturbance, as in
+            :meth:`PWASystem.step`.
 
         Returns
         -------
@@ -514,18 +509,12 @@ class MLDSystem(Frozen):
 
     @checked_keywords
     def output(self, x: Any, u: Any = None, v: Any = None) -> FloatArray:
-        """The output ``C x``.
+        """The output ``C x`` (as :meth:`PWASystem.output`).
 
         Parameters
         ----------
-        x : array_like, shape (nx,)
-            State.
-        u, v : ignored
-            Accepted for LinearSystem's signature.
-
-        Returns
-        -------
-        ndarray, shape (ny,)
+        x, u, v : see PWASystem.output
+            The state (nx,); u and v are accepted for LinearSystem's signature and ignored.
         """
         y: FloatArray = self.C @ _vec(x, "x", "MLDSystem.output", self.nx, "nx")
         return y
