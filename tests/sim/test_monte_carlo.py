@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 import recede as rc
 from recede.errors import DimensionError, InvalidParameterError
 from recede.sim import MonteCarloResult, monte_carlo, simulate
-from recede.sim._mc_runner import FAILED, FALLBACK, NOT_RUN, OK, Portable, dumps
+from recede.sim._mc_runner import FAILED, FALLBACK, NOT_RUN, OK, dumps
 from recede.sim._metrics import closed_loop_cost
 from recede.sim._sampling import SetSampler
 
@@ -336,7 +336,7 @@ def test_summary_dict_plot_and_summary_mode():
 def test_controllers_ship_as_their_constructor_arguments():
     mpc = nominal_mpc()
     mpc(np.array([1.0, 0.0]))
-    rebuilt = pickle.loads(dumps(Portable(mpc)))
+    rebuilt = pickle.loads(dumps(mpc))
     assert type(rebuilt) is rc.LinearMPC and rebuilt._memory.plan is None
     assert_array_equal(rebuilt(np.array([1.0, 0.2])), mpc.replace()(np.array([1.0, 0.2])))
     assert mpc.__reduce__()[1][0] is rc.LinearMPC

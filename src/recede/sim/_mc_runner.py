@@ -10,7 +10,6 @@ solver's warm start left by the previous run of the same chunk; chunk boundaries
 
 from __future__ import annotations
 
-import io
 import pickle
 import time
 from collections.abc import Mapping
@@ -21,12 +20,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InfeasibleError, InvalidParameterError, SolverError
-from .._controller import rebuild as rebuild_controller
 from ..qp import Status
 from ._constraint_rows import ConstraintRows
 from ._sampling import SetSampler
 
-__all__ = ["Task", "Checks", "stacked_samples", "run_chunk", "run_payload", "dumps", "Portable", "resets_in_place",
+__all__ = ["Task", "Checks", "stacked_samples", "run_chunk", "run_payload", "dumps", "resets_in_place",
            "OK", "FALLBACK", "FAILED", "NOT_RUN", "STATUS_NAMES"]
 
 FloatArray = NDArray[np.float64]
@@ -41,65 +39,9 @@ def resets_in_place(controller: Any) -> bool:
     return callable(getattr(controller, "reset", None))
 
 
-class Portable:
-    """Wraps a controller for shipping: pickled as ``(type, _args)`` when it follows that convention.
-
-    Unpickling gives the rebuilt controller itself (not a ``Portable``), freshly constructed.
-    """
-
-    __slots__ = ("controller",)
-
-    def __init__(self, controller: Any) -> None:
-        self.controller = controller
-
-    def __reduce__(self) -> tuple[Any, ...]:
-        ctrl = self.controller
-        args = getattr(ctrl, "_args", None)
-        if isinstance(args, dict) and callable(getattr(ctrl, "replace", None)):
-            return rebuild_controller, (type(ctrl), dict(args))
-        return _identity, (ctrl,)
-
-
-def _identity(value: Any) -> Any:
-    return value
-
-
-def _restore_slots(cls: type, state: dict[str, Any]) -> Any:
-    """Rebuild an immutable recede object from its attribute values (bypassing its __setattr__)."""
-    obj: Any = object.__new__(cls)
-    for name, value in state.items():
-        object.__setattr__(obj, name, value)
-    return obj
-
-
-def _immutable_without_reduce(cls: type) -> bool:
-    """A recede class whose default pickling would fail: it blocks __setattr__ and has no reducer."""
-    return (cls.__module__.startswith("recede.") and cls.__setattr__ is not object.__setattr__
-            and cls.__reduce__ is object.__reduce__ and cls.__reduce_ex__ is object.__reduce_ex__
-            and cls.__getstate__ is object.__getstate__ and not hasattr(cls, "__setstate__"))
-
-
-class _Pickler(pickle.Pickler):
-    """pickle, plus immutable recede objects (Weights, Constraints, ...) shipped as their attributes."""
-
-    def reducer_override(self, obj: Any) -> Any:
-        cls = type(obj)
-        if cls is type or not _immutable_without_reduce(cls):
-            return NotImplemented
-        state = {}
-        if hasattr(obj, "__dict__"):
-            state.update(vars(obj))
-        for name in _slot_names(obj):
-            if hasattr(obj, name):
-                state[name] = getattr(obj, name)
-        return _restore_slots, (cls, state)
-
-
 def dumps(task: Task) -> bytes:
     """The task as bytes for another process (its controller as constructor arguments)."""
-    buffer = io.BytesIO()
-    _Pickler(buffer, protocol=pickle.HIGHEST_PROTOCOL).dump(task)
-    return buffer.getvalue()
+    return pickle.dumps(task, protocol=pickle.HIGHEST_PROTOCOL)
 
 
 _LOADED: dict[str, Task] = {}
@@ -114,12 +56,6 @@ def run_payload(token: str, payload: bytes, start: int, stop: int) -> dict[str, 
     return run_chunk(task, start, stop)
 
 
-def _slot_names(obj: Any) -> list[str]:
-    names: list[str] = []
-    for cls in type(obj).__mro__:
-        slots = cls.__dict__.get("__slots__", ())
-        names.extend([slots] if isinstance(slots, str) else slots)
-    return [n for n in names if n not in ("__dict__", "__weakref__")]
 
 
 @dataclass(eq=False)
@@ -221,7 +157,7 @@ class Checks:
 
 
 def _unwrap(controller: Any) -> Any:
-    return controller.controller if isinstance(controller, Portable) else controller
+    return controller
 
 
 def run_chunk(task: Task, start: int, stop: int) -> dict[str, Any]:

@@ -19,7 +19,7 @@ from .._validate import as_choice, as_int, as_matrix, as_vector, checked_keyword
 from ..errors import DimensionError, InvalidParameterError
 from ..systems import LinearSystem
 from ._constraint_rows import constraint_rows
-from ._mc_runner import Checks, Portable, Task, dumps, resets_in_place, run_chunk, run_payload
+from ._mc_runner import Checks, Task, dumps, resets_in_place, run_chunk, run_payload
 from ._monte_carlo_result import MonteCarloResult
 from ._sampling import MODES, SetSampler
 from ._simulate import _dimension, _signal_table, controller_cost
@@ -356,7 +356,7 @@ def monte_carlo(
     cost_kind, weights = controller_cost(controller, nu)
     root = _seed(seed)
     task = Task(
-        controller=Portable(controller), A=np.array(plant.A) if linear else np.zeros((nx, nx)),
+        controller=controller, A=np.array(plant.A) if linear else np.zeros((nx, nx)),
         B=np.array(plant.B) if linear else np.zeros((nx, nu)), C=np.array(plant.C) if linear else np.zeros((ny, nx)),
         x0s=x0_table, steps=steps, runs=runs, modes=modes, w_sampler=w_sampler, v_sampler=v_sampler,
         r_table=r_table, has_r=r is not None, u0=u_start, entropy=root.entropy, spawn_key=tuple(root.spawn_key),
