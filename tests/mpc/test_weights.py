@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import recede as rc
-from recede.errors import InvalidParameterError, UnknownParameterError
+from recede.errors import DimensionError, InvalidParameterError, UnknownParameterError
 
 
 def test_forms_are_kept_and_resolved_by_the_controller():
@@ -57,3 +57,32 @@ def test_weights_pickle_as_their_fields():
     np.testing.assert_array_equal(back.du, w.du)
     with pytest.raises(AttributeError):
         back.y = None  # still frozen
+
+
+def test_resolve_gives_the_matrices_at_the_model_sizes():
+    from recede.mpc._weights import StageWeights
+
+    got = rc.Weights(y=2.0, x=[1.0, 3.0], du=np.array([[2.0, 1.0], [1.0, 2.0]]), terminal="lqr").resolve(2, 2, 1)
+    assert isinstance(got, StageWeights)
+    np.testing.assert_array_equal(got.Qy, [[2.0]])
+    np.testing.assert_array_equal(got.Qx, np.diag([1.0, 3.0]))
+    np.testing.assert_array_equal(got.Ru, np.zeros((2, 2)))  # absent: zeros
+    np.testing.assert_array_equal(got.Rdu, [[2.0, 1.0], [1.0, 2.0]])
+    assert got.P == "lqr"
+    np.testing.assert_array_equal(rc.Weights(terminal=4.0).resolve(3, 1, 1).P, 4.0 * np.eye(3))
+    with pytest.raises(DimensionError, match=r"Weights\.x must be nx=2x2"):
+        rc.Weights(x=np.eye(3)).resolve(2, 1, 1)
+
+
+def test_lqr_terminal_weight_is_the_cost_to_go_beyond_the_stage_weight():
+    # P + Qt is the fixed point of the Riccati recursion, found here by iterating it (an independent route)
+    from recede.mpc._weights import lqr_terminal_weight
+
+    A, B = np.array([[1.0, 1.0], [0.0, 1.0]]), np.array([[0.5], [1.0]])
+    Qt, Ru = np.diag([1.0, 0.5]), np.array([[0.3]])
+    S = Qt.copy()
+    for _ in range(2000):
+        S = Qt + A.T @ S @ A - A.T @ S @ B @ np.linalg.solve(Ru + B.T @ S @ B, B.T @ S @ A)
+    np.testing.assert_allclose(lqr_terminal_weight(A, B, Qt, Ru) + Qt, S, rtol=1e-9)
+    with pytest.raises(InvalidParameterError, match=r"needs Weights\.u \(Ru\) symmetric positive definite"):
+        lqr_terminal_weight(A, B, Qt, np.zeros((1, 1)))

@@ -27,7 +27,7 @@ from ._formulation import Expression, ParameterLayout, Problem, transcribe
 from ._parameters import ParameterBuilder
 from ._prediction import Prediction
 from ._terminal import mpi_terminal_set
-from ._weights import Weights, lqr_terminal_weight, resolve_weights
+from ._weights import Weights, lqr_terminal_weight
 
 FloatArray = NDArray[np.float64]
 
@@ -79,7 +79,7 @@ def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, w
     delay = as_int(input_delay, "input_delay", owner=owner, minimum=0)
     nx, nu, ny = model.nx, model.nu, model.ny
 
-    Qy, Qx, Ru, Rdu, P_given = resolve_weights(weights, nx, nu, ny)
+    Qy, Qx, Ru, Rdu, P_given = weights.resolve(nx, nu, ny)
     Qt = Qx + model.C.T @ Qy @ model.C
     if isinstance(P_given, str):  # "lqr"
         if not lqr_terminal:

@@ -30,7 +30,7 @@ from ..systems import LinearSystem
 from ._constraints import ResolvedConstraints
 from ._design import checked_design
 from ._formulation import Expression, ParameterLayout, QPBuilder
-from ._weights import Weights, resolve_weights
+from ._weights import Weights
 
 FloatArray = NDArray[np.float64]
 
@@ -183,7 +183,7 @@ def resolve_robust(owner: str, model: Any, disturbance: Any, horizon: Any, weigh
     resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, owner)
     X, U = _constraint_sets(resolved, model.C, owner)
 
-    Qy, Qx, R, _, P_given = resolve_weights(weights, nx, nu, ny)
+    Qy, Qx, R, _, P_given = weights.resolve(nx, nu, ny)
     Qt = Qx + model.C.T @ Qy @ model.C
     r_min = float(np.linalg.eigvalsh(R).min())
     if r_min <= 1e-12 * max(1.0, float(np.abs(R).max())):

@@ -14,7 +14,7 @@ from ..errors import InvalidParameterError
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Weights", "StageWeights", "resolve_weights", "lqr_terminal_weight"]
+__all__ = ["Weights", "StageWeights", "lqr_terminal_weight"]
 
 _FIELDS = ("y", "x", "u", "du")
 
@@ -126,6 +126,20 @@ class Weights(Frozen):
         """Terminal weight as given: a matrix, "lqr" or None."""
         return self._terminal
 
+    def resolve(self, nx: int, nu: int, ny: int) -> StageWeights:
+        """The weights at a model's sizes ``nx``, ``nu``, ``ny`` (a scalar is a multiple of I, a vector a
+        diagonal; zeros where absent): the one place a design turns Weights into matrices."""
+
+        def weight(value: Any, name: str, size: int, label: str) -> FloatArray:
+            if value is None:
+                return np.zeros((size, size))
+            return as_weight(value, f"Weights.{name}", size=size, label=label)
+
+        terminal = self.terminal
+        return StageWeights(weight(self.y, "y", ny, "ny"), weight(self.x, "x", nx, "nx"),
+                            weight(self.u, "u", nu, "nu"), weight(self.du, "du", nu, "nu"),
+                            "lqr" if isinstance(terminal, str) else weight(terminal, "terminal", nx, "nx"))
+
     def __repr__(self) -> str:
         given = [f"{name}={getattr(self, name)!r}" if name == "terminal" and isinstance(self.terminal, str)
                  else f"{name}=<{np.shape(getattr(self, name))}>"
@@ -142,20 +156,6 @@ class StageWeights(NamedTuple):
     Ru: FloatArray
     Rdu: FloatArray
     P: FloatArray | str
-
-
-def resolve_weights(weights: Weights, nx: int, nu: int, ny: int) -> StageWeights:
-    """``weights`` at the sizes ``nx``, ``nu``, ``ny`` (scalars become multiples of I, vectors diagonals)."""
-
-    def weight(value: Any, name: str, size: int, label: str) -> FloatArray:
-        if value is None:
-            return np.zeros((size, size))
-        return as_weight(value, f"Weights.{name}", size=size, label=label)
-
-    terminal = weights.terminal
-    return StageWeights(weight(weights.y, "y", ny, "ny"), weight(weights.x, "x", nx, "nx"),
-                        weight(weights.u, "u", nu, "nu"), weight(weights.du, "du", nu, "nu"),
-                        "lqr" if isinstance(terminal, str) else weight(terminal, "terminal", nx, "nx"))
 
 
 def lqr_terminal_weight(A: Any, B: Any, Qt: FloatArray, Ru: FloatArray) -> FloatArray:

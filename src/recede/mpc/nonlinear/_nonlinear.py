@@ -20,7 +20,7 @@ from ...systems import NonlinearSystem
 from ...systems import casadi_function
 from .._constraints import Constraints
 from .._design import checked_design
-from .._weights import Weights, lqr_terminal_weight, resolve_weights
+from .._weights import Weights, lqr_terminal_weight
 from ._constraint_specs import resolved_specs
 from ._sqp import Iterate, Transcription, check_solver_options, sqp, transcribe_nlp
 
@@ -66,10 +66,6 @@ class _Memory(Memory):
     def reset(self) -> None:
         self.iterate: Iterate | None = None
         super().reset()
-
-
-def _resolve_weights(weights: Any, system: NonlinearSystem) -> dict[str, FloatArray | str]:
-    return dict(resolve_weights(weights, system.nx, system.nu, system.ny)._asdict())
 
 
 class NonlinearMPC(Controller):
@@ -207,7 +203,7 @@ class NonlinearMPC(Controller):
         nx, nu, ny = system.nx, system.nu, system.ny
         u_ref_ = np.zeros(nu) if u_ref is None else as_vector(u_ref, "u_ref", owner=_OWNER, size=nu, label="nu")
         x_ref_ = np.zeros(nx) if x_ref is None else as_vector(x_ref, "x_ref", owner=_OWNER, size=nx, label="nx")
-        W = _resolve_weights(weights, system)
+        W: dict[str, Any] = weights.resolve(nx, nu, ny)._asdict()
         if isinstance(W["P"], str):
             W["P"] = _lqr_terminal(system, W, x_ref_, u_ref_)
         resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, _OWNER)
