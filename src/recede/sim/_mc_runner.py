@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from ..errors import InfeasibleError, InvalidParameterError, SolverError
 from ..qp import Status
 from ._constraint_rows import ConstraintRows
+from ._loop import closed_loop
 from ._sampling import SetSampler
 
 __all__ = ["Task", "Checks", "stacked_samples", "run_chunk", "run_payload", "dumps", "resets_in_place",
@@ -156,14 +157,10 @@ class Checks:
         self.offset = offset
 
 
-def _unwrap(controller: Any) -> Any:
-    return controller
-
-
 def run_chunk(task: Task, start: int, stop: int) -> dict[str, Any]:
     """Runs ``start..stop-1`` of the batch; returns their records as arrays (first axis: run)."""
     cpu_start = time.process_time()
-    template = _unwrap(task.controller)
+    template = task.controller
     ctrl = template.replace()
     in_place = task.reset == "auto" and resets_in_place(ctrl)
     n, steps = stop - start, task.steps
@@ -208,18 +205,19 @@ def _run_one(task: Task, ctrl: Any, run: int, X: FloatArray, U: FloatArray, W: F
     measures, use_solve = task.measures, task.use_solve
     refs = task.r_table if task.has_r else None
     call = ctrl.solve if use_solve else ctrl
-    u = task.u0
-    x = np.array(task.x0s[run % task.x0s.shape[0]])
-    xs, us = [x], []
     codes: list[int] = []
     failure = None
-    for t in range(steps):
+
+    def observe(t: int, x: FloatArray) -> FloatArray:
         if measures:
             seen = C.dot(x) if plant is None else plant.output(x)
             if V is not None:
                 seen += V[t]
-        else:
-            seen = x if V is None else x + V[t]
+            return seen
+        return x if V is None else x + V[t]
+
+    def decide(t: int, x: FloatArray, seen: FloatArray, u: FloatArray) -> FloatArray | None:
+        nonlocal failure
         try:
             if use_solve:
                 solution = call(seen, r=None if refs is None else refs[t], u_prev=u)
@@ -230,28 +228,28 @@ def _run_one(task: Task, ctrl: Any, run: int, X: FloatArray, U: FloatArray, W: F
                     codes.append(FALLBACK)
                 else:
                     raise _failure_of(solution)
-                u = solution.u
-            elif refs is None:
-                u = call(seen, u_prev=u)
-            else:
-                u = call(seen, r=refs[t], u_prev=u)
+                return solution.u
+            if refs is None:
+                return call(seen, u_prev=u)
+            return call(seen, r=refs[t], u_prev=u)
         except (InfeasibleError, SolverError) as exc:
             failure = f"step {t}: {type(exc).__name__}: {exc}"
-            break
         except InvalidParameterError:
             if np.isfinite(x).all():
                 raise
             failure = f"step {t}: the plant state is not finite (the closed loop diverged)"
-            break
+        return None
+
+    def advance(t: int, x: FloatArray, u: FloatArray) -> FloatArray:
         if plant is None:
             x = A.dot(x)
             x += B.dot(u)
             x += W[t]
-        else:
-            with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported below
-                x = np.asarray(plant.step(x, u, w=W[t]), dtype=np.float64)
-        xs.append(x)
-        us.append(u)
+            return x
+        with np.errstate(over="ignore", invalid="ignore"):  # divergence is reported below
+            return np.asarray(plant.step(x, u, w=W[t]), dtype=np.float64)
+
+    xs, us = closed_loop(steps, np.array(task.x0s[run % task.x0s.shape[0]]), task.u0, observe, decide, advance)
     k = len(us)
     X[: k + 1] = xs
     if k:

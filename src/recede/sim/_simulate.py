@@ -12,6 +12,7 @@ from .._validate import as_bounds, as_int, as_matrix, as_vector, checked_keyword
 from ..errors import DimensionError, InvalidParameterError, RecedeError, SolverError
 from ..qp import Status
 from ._constraint_rows import JUDGED
+from ._loop import closed_loop
 from ._result import SimulationResult
 
 __all__ = ["simulate", "controller_cost", "controller_bounds"]
@@ -306,32 +307,40 @@ def simulate(
     statuses: list[Status] = []
     x[0] = as_vector(x0, "x0", owner=_OWNER, size=nx, label="nx")
     uses_v = v is not None and bool(controller_nv)
-    for t in range(steps):
-        y[t] = plant.output(x[t], v=v_table[t] if nv else None)
-        ref = None if r is None else (r_table[t + 1 : t + 1 + horizon] if preview else r_table[t])
-        meas = (v_table[t : t + horizon + 1] if preview else v_table[t]) if uses_v else None
-        seen = y[t] if measures_outputs else x[t]
+
+    def observe(t: int, x_t: FloatArray) -> FloatArray:
+        y[t] = plant.output(x_t, v=v_table[t] if nv else None)
+        seen = y[t] if measures_outputs else x_t
         if measurement_noise is not None:
             seen = seen + measurement_noise(t, seen)
+        return seen
+
+    def decide(t: int, x_t: FloatArray, seen: FloatArray, u_prev: FloatArray) -> FloatArray:
+        ref = None if r is None else (r_table[t + 1 : t + 1 + horizon] if preview else r_table[t])
+        meas = (v_table[t : t + horizon + 1] if preview else v_table[t]) if uses_v else None
         solution = controller.solve(seen, r=ref, u_prev=u_prev, v=meas)
         _check_solution(solution, t, dt)
         move = np.asarray(solution.u, dtype=np.float64).reshape(nu)
         u_commanded[t] = move
-        u_applied[t] = move if limits is None else np.clip(move, limits[0], limits[1])
-        with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported just below
-            x[t + 1] = plant.step(x[t], u_applied[t], w=disturbance(t, x[t]),
-                                  v=v_table[t] if nv else None)
-        if not np.all(np.isfinite(x[t + 1])):
-            raise SolverError(
-                f"simulate: the plant state became non-finite at step {t + 1} "
-                f"(t = {(t + 1) * dt:g} s); the closed loop diverged."
-            )
         statuses.append(solution.status)
         solve_time[t] = float(getattr(solution, "solve_time", 0.0))
         iterations[t] = int(getattr(solution, "iterations", 0))
         cost[t] = float(getattr(solution, "cost", np.nan))
         slack[t] = float(getattr(solution, "slack", 0.0))
-        u_prev = move
+        return move
+
+    def advance(t: int, x_t: FloatArray, move: FloatArray) -> FloatArray:
+        u_applied[t] = move if limits is None else np.clip(move, limits[0], limits[1])
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported just below
+            x[t + 1] = plant.step(x_t, u_applied[t], w=disturbance(t, x_t), v=v_table[t] if nv else None)
+        if not np.all(np.isfinite(x[t + 1])):
+            raise SolverError(
+                f"simulate: the plant state became non-finite at step {t + 1} "
+                f"(t = {(t + 1) * dt:g} s); the closed loop diverged."
+            )
+        return x[t + 1]
+
+    closed_loop(steps, x[0], u_prev, observe, decide, advance)
     y[steps] = plant.output(x[steps], v=v_table[steps] if nv else None)
 
     names = {key: tuple(value) for key, value in getattr(plant, "names", {}).items()}
