@@ -634,3 +634,24 @@ def test_pickle_and_copy_drop_the_solver_cache():
     B = pickle.loads(pickle.dumps(rc.Box([0, -1], [1, 1])))
     assert isinstance(B, rc.Box) and B.hi.tolist() == [1, 1]
     assert copy.deepcopy(P) is P and copy.copy(P) is P
+
+
+def test_pontryagin_difference_through_a_map_equals_subtracting_the_image():
+    # U - K E without forming K E: against the difference with the image, which a zonotope forms exactly
+    from recede.sets import Zonotope
+
+    E = Zonotope([0.1, -0.05], np.array([[0.1, 0.05, 0.0], [0.0, 0.2, 0.03]]))
+    K = np.array([[0.3, -0.4], [1.0, 0.2]])
+    U = rc.Polytope(np.vstack([np.eye(2), -np.eye(2), [[1.0, 1.0]]]), np.array([1.0, 2.0, 1.5, 1.0, 2.5]))
+    direct = U.pontryagin_difference(E, through=K)
+    image = U.pontryagin_difference(E.affine_map(K))
+    np.testing.assert_allclose(direct.A, image.A)
+    np.testing.assert_allclose(direct.b, image.b, rtol=1e-12, atol=1e-12)
+    box = rc.Box([-1.0, -1.0], [1.0, 1.0])  # the Box's closed form is for Box - Box; a map takes the general route
+    np.testing.assert_allclose(box.pontryagin_difference(E, through=K).b,
+                               box.pontryagin_difference(E.affine_map(K)).b, rtol=1e-12, atol=1e-12)
+    with pytest.raises(DimensionError, match=r"through of Polytope\.pontryagin_difference must have dim=2 rows"):
+        U.pontryagin_difference(E, through=np.ones((3, 2)))
+    with pytest.raises(DimensionError, match=r"other of Polytope\.pontryagin_difference has dimension 2 but "
+                                             r"through has 3 columns"):
+        U.pontryagin_difference(E, through=np.ones((2, 3)))

@@ -198,11 +198,8 @@ def resolve_robust(owner: str, model: Any, disturbance: Any, horizon: Any, weigh
 
 
 def tighten(S: Polytope, E: Any, M: FloatArray | None = None) -> Polytope:
-    """The Pontryagin difference ``S - M E`` by support functions: rows ``a' x <= b - h_E(M' a)``."""
-    if S.n_constraints == 0:
-        return S
-    D = S.A if M is None else S.A @ M
-    return Polytope(S.A, S.b - np.atleast_1d(E.support(D)))
+    """The Pontryagin difference ``S - M E`` (``Polytope.pontryagin_difference``: rows ``a' x <= b - h_E(M' a)``)."""
+    return S.pontryagin_difference(E, through=M)
 
 
 def nonempty(S: Polytope, what: str, owner: str) -> Polytope:

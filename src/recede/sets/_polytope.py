@@ -430,24 +430,32 @@ class Polytope(Frozen):
             return NotImplemented
         return self.pontryagin_difference(other)
 
-    def pontryagin_difference(self, other: Any) -> Polytope:
-        """``P - Q = {x : x + Q subset of P}``: each row tightened by ``h_Q(a_i)``.
+    def pontryagin_difference(self, other: Any, through: Any = None) -> Polytope:
+        """``P - M Q = {x : x + M q in P for every q in Q}``: each row tightened by ``h_Q(M' a_i)``.
 
         Parameters
         ----------
         other : Polytope or any set with ``support(D)`` for a (k, dim) array (Zonotope, ...)
-            The subtracted set. Exact for any H-representation of ``P``. An empty result is the
+            The subtracted set Q. Exact for any H-representation of ``P``. An empty result is the
             canonical empty polytope; an empty ``Q`` gives the whole space.
+        through : array_like, shape (dim, other.dim), optional
+            The map M from Q's space into P's (the identity when omitted): ``U - K E`` is
+            ``U.pontryagin_difference(E, through=K)``, without forming the image ``K E``.
         """
-        if getattr(other, "dim", self.dim) != self.dim:
+        owner = "Polytope.pontryagin_difference"
+        M = None if through is None else as_matrix(through, "through", owner=owner)
+        expected = self.dim if M is None else M.shape[1]
+        if M is not None and M.shape[0] != self.dim:
+            raise DimensionError(f"through of {owner} must have dim={self.dim} rows; got shape {M.shape}.")
+        if getattr(other, "dim", expected) != expected:
             raise DimensionError(
-                f"other of Polytope.pontryagin_difference has dimension {other.dim} but the polytope "
-                f"has dim={self.dim}.")
+                f"other of {owner} has dimension {other.dim} but "
+                + (f"the polytope has dim={self.dim}." if M is None else f"through has {expected} columns."))
         keep = np.isfinite(self._b)
         A, b = self._A[keep], self._b[keep]
         if A.shape[0] == 0:
             return Polytope(self._A, self._b)
-        new_b = ops.tightened_offsets(A, b, other)
+        new_b = ops.tightened_offsets(A, b, other, M)
         if np.any(new_b == np.inf):  # Q empty (a support value -inf): every x qualifies
             return Polytope(np.zeros((0, self.dim)), np.zeros(0))
         if np.any(new_b == -np.inf):

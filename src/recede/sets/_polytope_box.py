@@ -91,8 +91,10 @@ class Box(Polytope):
             return self
         return super().minimal(tol)
 
-    def pontryagin_difference(self, other: Any) -> Polytope:
-        """Closed form for a Box ``other`` (``[lo - lo_Q, hi - hi_Q]``); see Polytope."""
+    def pontryagin_difference(self, other: Any, through: Any = None) -> Polytope:
+        """Closed form for a Box ``other`` without ``through`` (``[lo - lo_Q, hi - hi_Q]``); see Polytope."""
+        if through is not None:
+            return super().pontryagin_difference(other, through)
         if isinstance(other, Box) and other.dim == self.dim:
             lo, hi = self._lo - other._lo, self._hi - other._hi
             with np.errstate(invalid="ignore"):
