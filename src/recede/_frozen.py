@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import inspect
+import operator
 import warnings
 from collections.abc import Callable, Mapping
 from typing import Any, ClassVar, Self
@@ -30,7 +31,7 @@ import numpy as np
 from ._validate import reject_missing, reject_unknown_keywords
 from .errors import InvalidParameterError, RecedeWarning
 
-__all__ = ["Frozen", "rebuild", "restore", "slot_values"]
+__all__ = ["Frozen", "rebuild", "restore", "slot_values", "view"]
 
 
 def rebuild(cls: type, params: Mapping[str, Any]) -> Any:
@@ -53,6 +54,12 @@ def slot_values(obj: Any) -> dict[str, Any]:
     """The values of every set slot of ``obj`` (its whole class hierarchy, the recorded arguments too)."""
     names = [n for cls in type(obj).__mro__ for n in cls.__dict__.get("__slots__", ())]
     return {n: getattr(obj, n) for n in names if hasattr(obj, n)}
+
+
+def view(attr: str, doc: str) -> Any:
+    """A read-only attribute returning ``self.<attr>``, declared with its type in the class body:
+    ``A: FloatArray = view("_A", "Halfspace normals, shape (m, dim).")`` (a property whose getter is C code)."""
+    return property(operator.attrgetter(attr), doc=doc)
 
 
 def _recording(cls: type, init: Callable[..., None]) -> Callable[..., None]:

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from .._frozen import Frozen
+from .._frozen import Frozen, view
 from .._validate import as_choice, as_float, as_matrix, as_vector, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError
 
@@ -456,10 +456,7 @@ class L1AdaptiveController(Frozen):
         return AdaptiveResponse(t, Z[:, :n], Z[:, n:2 * n], U, Z[:, 2 * n:3 * n], R, V)
 
     # The controller as an ODE driven by the measured plant state (see MRAC): z = (x_hat, theta_hat, u).
-    @property
-    def nx(self) -> int:
-        """Plant state dimension (what the controller measures)."""
-        return self.n
+    nx: int = view("n", "Plant state dimension (what the controller measures).")
 
     def initial_state(self, x0: Any, theta0: Any = None) -> FloatArray:
         """Controller state at t = 0: the predictor at ``x0``, ``theta0`` (zeros), the filter at 0."""

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._frozen import Frozen, slot_values
+from .._frozen import Frozen, slot_values, view
 from .._validate import as_matrix, check_measured, checked_keywords, describe, format_mode
 from ..errors import DimensionError, InvalidParameterError
 from ..systems import LinearSystem
@@ -155,10 +155,9 @@ class DisturbanceModel(Frozen):
         """Number of measurement-noise states ``x_m``."""
         return int(self.Atilde.shape[0])
 
-    @property
-    def channels(self) -> tuple[str, ...]:
-        """What each disturbance state models, as used in error messages (e.g. "output integrator on y2")."""
-        return self._channels
+    channels: tuple[str, ...] = view(
+        "_channels", 'What each disturbance state models, as used in error messages (e.g. "output integrator on '
+        'y2").')
 
     def __repr__(self) -> str:
         noise = f", nxm={self.nxm}" if self.nxm else ""

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._frozen import Frozen
+from .._frozen import Frozen, view
 from .._validate import as_matrix, as_vector, check_measured, checked_keywords, describe, format_mode
 from ..errors import DimensionError, InvalidParameterError
 from ..systems import LinearSystem
@@ -148,10 +148,7 @@ class _LinearObserver(Frozen):
         """Number of inputs of the model."""
         return self.system.nu
 
-    @property
-    def C_m(self) -> FloatArray:
-        """Rows of C for the measured outputs, shape (len(measured), nx)."""
-        return self._Cm
+    C_m: FloatArray = view("_Cm", "Rows of C for the measured outputs, shape (len(measured), nx).")
 
     def initial_state(self) -> EstimatorState:
         """The prior ``x(0|-1) = x0`` (and ``P(0|-1)`` where the observer has a covariance).

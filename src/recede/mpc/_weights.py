@@ -7,7 +7,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from .._frozen import Frozen
+from .._frozen import Frozen, view
 from .._validate import as_matrix, as_weight, check_psd, checked_keywords
 from ..control import dare
 from ..errors import InvalidParameterError
@@ -101,30 +101,11 @@ class Weights(Frozen):
             term = _normalise(terminal, "terminal")
         object.__setattr__(self, "_terminal", term)
 
-    @property
-    def y(self) -> FloatArray | None:
-        """Output tracking weight as given (None if omitted)."""
-        return self._y
-
-    @property
-    def x(self) -> FloatArray | None:
-        """State weight as given (None if omitted)."""
-        return self._x
-
-    @property
-    def u(self) -> FloatArray | None:
-        """Input weight as given (None if omitted)."""
-        return self._u
-
-    @property
-    def du(self) -> FloatArray | None:
-        """Input-increment weight as given (None if omitted)."""
-        return self._du
-
-    @property
-    def terminal(self) -> FloatArray | str | None:
-        """Terminal weight as given: a matrix, "lqr" or None."""
-        return self._terminal
+    y: FloatArray | None = view("_y", "Output tracking weight as given (None if omitted).")
+    x: FloatArray | None = view("_x", "State weight as given (None if omitted).")
+    u: FloatArray | None = view("_u", "Input weight as given (None if omitted).")
+    du: FloatArray | None = view("_du", "Input-increment weight as given (None if omitted).")
+    terminal: FloatArray | str | None = view("_terminal", "Terminal weight as given: a matrix, \"lqr\" or None.")
 
     def resolve(self, nx: int, nu: int, ny: int) -> StageWeights:
         """The weights at a model's sizes ``nx``, ``nu``, ``ny`` (a scalar is a multiple of I, a vector a

@@ -29,6 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from .._frozen import view
 from .._validate import as_bounds, as_float, as_matrix, as_vector
 from ..errors import DimensionError, InvalidParameterError
 from ._highs import highs_outcome
@@ -220,20 +221,14 @@ class LinearProgram:
         self._rows = np.arange(A.shape[0], dtype=np.int32)
         self._lower = np.full(A.shape[0], -np.inf)
 
-    @property
-    def n(self) -> int:
-        """Number of variables."""
-        return self._n
+    n: int = view("_n", "Number of variables.")
 
     @property
     def b_ub(self) -> FloatArray:
         """The current inequality right-hand side (a copy)."""
         return self._b_ub.copy()
 
-    @property
-    def n_inequalities(self) -> int:
-        """Number of inequality rows (those added by ``add_rows`` included)."""
-        return self._m
+    n_inequalities: int = view("_m", "Number of inequality rows (those added by ``add_rows`` included).")
 
     def add_rows(self, A_ub: Any, b_ub: Any) -> None:
         """Append inequality rows ``A_ub x <= b_ub``; the basis is kept (the next solve warm-starts).

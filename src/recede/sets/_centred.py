@@ -13,7 +13,7 @@ from typing import Any, Self
 import numpy as np
 from numpy.typing import NDArray
 
-from .._frozen import Frozen
+from .._frozen import Frozen, view
 from .._validate import as_float, as_matrix, as_vector, reject_unknown_keywords
 
 FloatArray = NDArray[np.float64]
@@ -55,10 +55,7 @@ class CentredSet(Frozen):
     __slots__ = ()
     _center: FloatArray
 
-    @property
-    def center(self) -> FloatArray:
-        """The centre c, shape (dim,)."""
-        return self._center
+    center: FloatArray = view("_center", "The centre c, shape (dim,).")
 
     @property
     def dim(self) -> int:

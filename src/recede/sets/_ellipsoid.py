@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import view
 from .._validate import as_float, as_matrix, as_vector, as_weight, check_psd, checked_keywords
 from ..errors import DimensionError, InvalidParameterError
 from ._centred import CentredSet, fill_polygon
@@ -117,15 +118,8 @@ class Ellipsoid(CentredSet):
         return cls(c, lvl * np.linalg.inv(mat))
 
     # ----------------------------------------------------------------- attributes
-    @property
-    def shape(self) -> FloatArray:
-        """The shape matrix S, shape (dim, dim)."""
-        return self._shape
-
-    @property
-    def rank(self) -> int:
-        """Rank of the shape matrix (dim unless the ellipsoid is degenerate)."""
-        return self._rank
+    shape: FloatArray = view("_shape", "The shape matrix S, shape (dim, dim).")
+    rank: int = view("_rank", "Rank of the shape matrix (dim unless the ellipsoid is degenerate).")
 
     @property
     def is_degenerate(self) -> bool:

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._frozen import Frozen
+from .._frozen import Frozen, view
 from .._validate import as_float, as_matrix, as_vector
 from ..errors import DimensionError, InfeasibleError, InvalidParameterError
 from . import _polytope_ops as ops
@@ -144,15 +144,8 @@ class Polytope(Frozen):
         return P
 
     # ------------------------------------------------------------------ attributes
-    @property
-    def A(self) -> FloatArray:
-        """Halfspace normals, shape (m, dim)."""
-        return self._A
-
-    @property
-    def b(self) -> FloatArray:
-        """Halfspace offsets, shape (m,)."""
-        return self._b
+    A: FloatArray = view("_A", "Halfspace normals, shape (m, dim).")
+    b: FloatArray = view("_b", "Halfspace offsets, shape (m,).")
 
     @property
     def dim(self) -> int:

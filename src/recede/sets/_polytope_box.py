@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from .._frozen import view
 from .._validate import as_bounds, as_float, as_vector
 from ..errors import DimensionError, InvalidParameterError
 from ._polytope import FloatArray, Polytope, _frozen
@@ -35,15 +36,8 @@ class Box(Polytope):
         object.__setattr__(self, "_lo", _frozen(lo_))
         object.__setattr__(self, "_hi", _frozen(hi_))
 
-    @property
-    def lo(self) -> FloatArray:
-        """Lower bounds, shape (dim,)."""
-        return self._lo
-
-    @property
-    def hi(self) -> FloatArray:
-        """Upper bounds, shape (dim,)."""
-        return self._hi
+    lo: FloatArray = view("_lo", "Lower bounds, shape (dim,).")
+    hi: FloatArray = view("_hi", "Upper bounds, shape (dim,).")
 
     def _support(self, D: FloatArray) -> FloatArray:
         with np.errstate(invalid="ignore"):

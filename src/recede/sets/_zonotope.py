@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import HalfspaceIntersection
 
+from .._frozen import view
 from .._validate import as_float, as_matrix, as_vector, checked_keywords
 from ..errors import DimensionError, InvalidParameterError, SolverError
 from ..qp import LinearProgram, Status
@@ -195,10 +196,7 @@ class Zonotope(CentredSet):
         return cls(0.5 * (box.lo + box.hi), G)
 
     # ----------------------------------------------------------------- attributes
-    @property
-    def generators(self) -> FloatArray:
-        """The generator matrix G, shape (dim, ng), one generator per column."""
-        return self._generators
+    generators: FloatArray = view("_generators", "The generator matrix G, shape (dim, ng), one generator per column.")
 
     @property
     def n_generators(self) -> int:

@@ -11,7 +11,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from .._frozen import Frozen
+from .._frozen import Frozen, view
 from .._validate import as_choice, as_float, as_int, as_matrix, as_vector, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError, RecedeWarning
 from ._linear import LinearSystem, _check_names
@@ -524,15 +524,8 @@ class NonlinearSystem(Frozen):
         return systems[0] if traj is None else systems
 
     # -- views --------------------------------------------------------------------------------------
-    @property
-    def dynamics(self) -> Any:
-        """The sampled map as a casadi.Function ``(x, u) -> x+``."""
-        return self._F
-
-    @property
-    def output_map(self) -> Any:
-        """The output map as a casadi.Function ``(x, u) -> y``."""
-        return self._h
+    dynamics: Any = view("_F", "The sampled map as a casadi.Function ``(x, u) -> x+``.")
+    output_map: Any = view("_h", "The output map as a casadi.Function ``(x, u) -> y``.")
 
     @property
     def names(self) -> dict[str, tuple[str, ...]]:

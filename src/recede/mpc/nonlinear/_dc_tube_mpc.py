@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._frozen import view
 from ..._controller import ConstraintSpec, Controller, Memory, Solution, Step
 from ..._validate import (as_choice, as_float, as_int, as_matrix, as_vector, as_weight, describe,
                           reject_unknown_keywords)
@@ -356,10 +357,7 @@ class DCTubeMPC(Controller):
         """Box bounds as given, ``{"x", "u"} -> (lo, hi)``."""
         return {k: (lo.copy(), hi.copy()) for k, (lo, hi) in self._bounds.items()}
 
-    @property
-    def terminal_set(self) -> Polytope | None:
-        """X_T, or None."""
-        return self._terminal
+    terminal_set: Polytope | None = view("_terminal", "X_T, or None.")
 
     def cost_terms(self) -> None:
         """None: the tube cost (the worst stage cost over each cross-section's vertices, plus linear terms) is

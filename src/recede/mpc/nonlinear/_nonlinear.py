@@ -12,6 +12,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._frozen import view
 from ..._controller import ConstraintSpec, Controller, CostTerms, Memory, Solution, Step
 from ..._validate import as_choice, as_float, as_int, as_vector, describe
 from ...errors import DimensionError, InvalidParameterError, RecedeWarning
@@ -236,10 +237,7 @@ class NonlinearMPC(Controller):
                   **weights_)
 
     # -- views -------------------------------------------------------------------------------------
-    @property
-    def model(self) -> NonlinearSystem:
-        """The prediction model (the ``system`` argument)."""
-        return self.system
+    model: NonlinearSystem = view("system", "The prediction model (the ``system`` argument).")
 
     @property
     def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:

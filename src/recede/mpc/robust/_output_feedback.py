@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._frozen import view
 from ..._controller import Controller, Export, Memory, Solution, Step
 from ..._validate import as_float, as_matrix, as_vector
 from ...control import dlqr
@@ -178,10 +179,7 @@ class OutputFeedbackTubeMPC(Controller):
     def _new_memory(self) -> ObserverMemory:
         return ObserverMemory()
 
-    @property
-    def noise(self) -> Any:
-        """The measurement noise set V."""
-        return self._noise
+    noise: Any = view("_noise", "The measurement noise set V.")
 
     @property
     def estimate(self) -> FloatArray | None:

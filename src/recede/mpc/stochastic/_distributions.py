@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._frozen import Frozen
+from ..._frozen import Frozen, view
 from ..._validate import as_int, as_matrix, as_vector, check_psd, describe
 from ...errors import DimensionError, InvalidParameterError
 
@@ -49,15 +49,9 @@ class _Law(Frozen):
         """Dimension of w."""
         return int(self._mean.size)
 
-    @property
-    def mean(self) -> FloatArray:
-        """Mean of w (of the law), shape (dim,)."""
-        return self._mean
-
-    @property
-    def covariance(self) -> FloatArray:
-        """Covariance of w (of the law; an Empirical's divides by M), shape (dim, dim)."""
-        return self._covariance
+    mean: FloatArray = view("_mean", "Mean of w (of the law), shape (dim,).")
+    covariance: FloatArray = view(
+        "_covariance", "Covariance of w (of the law; an Empirical's divides by M), shape (dim, dim).")
 
     def sample(self, rng: np.random.Generator, n: int) -> FloatArray:
         """``n`` independent draws, shape (n, dim) (how: ``_draw``)."""
@@ -157,10 +151,7 @@ class Empirical(_Law):
                             ("_covariance", _frozen(D.T @ D / X.shape[0]))):
             object.__setattr__(self, name, value)
 
-    @property
-    def samples(self) -> FloatArray:
-        """The sample array, shape (M, dim)."""
-        return self._samples
+    samples: FloatArray = view("_samples", "The sample array, shape (M, dim).")
 
     def _draw(self, gen: np.random.Generator, n: int) -> FloatArray:
         """Rows of ``samples`` picked uniformly with replacement."""
