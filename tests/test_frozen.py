@@ -377,3 +377,29 @@ def test_every_read_back_field_is_a_constructor_argument():
         assert all(isinstance(getattr(cls, name, None), property) or name in cls.__slots__ for name in cls._fields), cls
         checked += 1
     assert checked >= 15
+
+
+def test_a_view_reads_its_attribute_is_read_only_and_keeps_its_doc():
+    from recede._frozen import Frozen, view
+
+    class Inner(Frozen):
+        __slots__ = ("_n",)
+        _fields = ("n",)
+        n: int = view("_n", "The count.")
+
+        def __init__(self, n: int) -> None:
+            object.__setattr__(self, "_n", n)
+
+    class Outer(Frozen):
+        __slots__ = ("inner",)
+        _fields = ("inner",)
+        count: int = view("inner.n", "The inner count.")
+
+        def __init__(self, inner: Inner) -> None:
+            object.__setattr__(self, "inner", inner)
+
+    outer = Outer(Inner(3))
+    assert outer.count == 3 and outer.inner.n == 3
+    assert Outer.count.__doc__ == "The inner count." and Inner.n.__doc__ == "The count."
+    with pytest.raises(AttributeError):
+        outer.count = 4

@@ -23,7 +23,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from ._frozen import Frozen, rebuild
+from ._frozen import Frozen, rebuild, view
 from ._validate import as_choice, reject_unknown_keywords
 from .errors import InfeasibleError, InvalidParameterError, SolverError
 from .qp import Status
@@ -355,10 +355,7 @@ class Controller(Frozen):
         """Sample time in seconds."""
         return float(getattr(self, "model").dt)
 
-    @property
-    def on_failure(self) -> str:
-        """The failure policy: ``"raise"`` or ``"fallback"``."""
-        return self._policy.mode
+    on_failure: str = view("_policy.mode", "The failure policy: ``\"raise\"`` or ``\"fallback\"``.")
 
     # -- the per-step path ------------------------------------------------------------------------
     def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, **unknown: Any) -> Solution:

@@ -521,20 +521,9 @@ class StateFeedbackMRAC(Frozen):
                                       theta_bound=theta_bound, c=c, epsilon=epsilon)
         object.__setattr__(self, "_design", design)
 
-    @property
-    def adaptation_rate(self) -> float:
-        """``Gamma``."""
-        return self._design.adaptation_rate
-
-    @property
-    def P(self) -> FloatArray:
-        """Solution of ``A_m' P + P A_m = -I``."""
-        return self._design.P
-
-    @property
-    def k_g(self) -> float:
-        """Feedforward gain ``-1 / (c' A_m^-1 b)``."""
-        return self._design.k_g
+    adaptation_rate: float = view("_design.adaptation_rate", "``Gamma``.")
+    P: FloatArray = view("_design.P", "Solution of ``A_m' P + P A_m = -I``.")
+    k_g: float = view("_design.k_g", "Feedforward gain ``-1 / (c' A_m^-1 b)``.")
 
     @checked_keywords
     def simulate(self, theta: Any, command: Any, t_final: float, *, dt: float = 1e-3, x0: Any = None,
@@ -565,10 +554,7 @@ class StateFeedbackMRAC(Frozen):
         return AdaptiveResponse(t, Z[:, :n], Z[:, n:2 * n], U, Z[:, 2 * n:], R, V)
 
     # The controller as an ODE driven by the measured plant state (see MRAC): z = (x_m, theta_hat).
-    @property
-    def nx(self) -> int:
-        """Plant state dimension (what the controller measures)."""
-        return self._design.n
+    nx: int = view("_design.n", "Plant state dimension (what the controller measures).")
 
     def initial_state(self, x0: Any, theta0: Any = None) -> FloatArray:
         """Controller state at t = 0: the reference model at 0 and ``theta0`` (zeros)."""

@@ -138,16 +138,8 @@ class _LinearObserver(Frozen):
         raise NotImplementedError
 
     # ----------------------------------------------------------------------------- public API
-    @property
-    def nx(self) -> int:
-        """Number of states of the model."""
-        return self.system.nx
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs of the model."""
-        return self.system.nu
-
+    nx: int = view("system.nx", "Number of states of the model.")
+    nu: int = view("system.nu", "Number of inputs of the model.")
     C_m: FloatArray = view("_Cm", "Rows of C for the measured outputs, shape (len(measured), nx).")
 
     def initial_state(self) -> EstimatorState:

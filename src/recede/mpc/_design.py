@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._frozen import view
 from .._controller import ConstraintSpec, Controller, CostTerms, Step
 from .._validate import as_int, as_vector, describe
 from ..errors import InvalidParameterError, RecedeWarning
@@ -204,10 +205,8 @@ class DesignedController(Controller):
         """Length of the state ``solve`` expects (model.nx + input_delay * nu)."""
         return int(self.design.parameters.n_x)
 
-    @property
-    def terminal_set(self) -> Polytope | None:
-        """The terminal set in force (computed for ``terminal_set="mpi"``), or None."""
-        return self.design.resolved.terminal_set
+    terminal_set: Polytope | None = view(
+        "design.resolved.terminal_set", "The terminal set in force (computed for ``terminal_set=\"mpi\"``), or None.")
 
     @property
     def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:

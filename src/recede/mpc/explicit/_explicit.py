@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Signals, Step
-from ..._frozen import Frozen
+from ..._frozen import Frozen, view
 from ..._validate import as_choice, describe
 from ...errors import DimensionError, InfeasibleError, InvalidParameterError
 from ...qp import Status
@@ -219,60 +219,17 @@ class ExplicitMPC(Controller):
         return point
 
     # -- views used by simulate and friends ---------------------------------------------------------
-    @property
-    def nx(self) -> int:
-        """Length of the state ``solve`` expects."""
-        return self.mpc.nx
-
-    @property
-    def nu(self) -> int:
-        """Number of inputs."""
-        return self.mpc.nu
-
-    @property
-    def ny(self) -> int:
-        """Number of outputs."""
-        return self.mpc.ny
-
-    @property
-    def nv(self) -> int:
-        """Number of measured disturbances."""
-        return self.mpc.nv
-
-    @property
-    def horizon(self) -> int:
-        """Prediction horizon N."""
-        return self.mpc.horizon
-
-    @property
-    def dt(self) -> float:
-        """Sample time in seconds."""
-        return self.mpc.dt
-
-    @property
-    def layout(self) -> Any:
-        """Where each block sits in theta (``mpc.layout``)."""
-        return self.mpc.layout
-
-    @property
-    def signals(self) -> Signals:
-        """The signal names and time unit of ``mpc``."""
-        return self.mpc.signals
-
-    @property
-    def bounds(self) -> dict[str, tuple[FloatArray, FloatArray]]:
-        """The MPC's resolved bounds."""
-        return self.mpc.bounds
-
-    @property
-    def u_ref(self) -> FloatArray:
-        """Target of the input weight."""
-        return self.mpc.u_ref
-
-    @property
-    def tree_depth(self) -> int:
-        """Depth of the point-location tree."""
-        return self._tree.depth
+    nx: int = view("mpc.nx", "Length of the state ``solve`` expects.")
+    nu: int = view("mpc.nu", "Number of inputs.")
+    ny: int = view("mpc.ny", "Number of outputs.")
+    nv: int = view("mpc.nv", "Number of measured disturbances.")
+    horizon: int = view("mpc.horizon", "Prediction horizon N.")
+    dt: float = view("mpc.dt", "Sample time in seconds.")
+    layout: Any = view("mpc.layout", "Where each block sits in theta (``mpc.layout``).")
+    signals: Signals = view("mpc.signals", "The signal names and time unit of ``mpc``.")
+    bounds: dict[str, tuple[FloatArray, FloatArray]] = view("mpc.bounds", "The MPC's resolved bounds.")
+    u_ref: FloatArray = view("mpc.u_ref", "Target of the input weight.")
+    tree_depth: int = view("_tree.depth", "Depth of the point-location tree.")
 
     # -- point location ------------------------------------------------------------------------------
     def _locate(self, theta: FloatArray, method: str) -> int:

@@ -11,6 +11,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._frozen import view
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, FailurePolicy, Memory, Signals, Step
 from ..._validate import as_int, describe
 from ...errors import InvalidParameterError
@@ -108,10 +109,7 @@ class PartialEnumerationMPC(Controller):
     # read by sim.simulate (getattr) until it reads constraint_specs()
     bounds = property(lambda self: self.mpc.bounds, doc="The MPC's resolved bounds.")
 
-    @property
-    def signals(self) -> Signals:
-        """The signal names and time unit of ``mpc``."""
-        return self.mpc.signals
+    signals: Signals = view("mpc.signals", "The signal names and time unit of ``mpc``.")
 
     @property
     def statistics(self) -> dict[str, int]:

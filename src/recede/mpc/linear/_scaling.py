@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import NDArray
 
+from ..._frozen import view
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, FailurePolicy, Step
 from ..._validate import as_choice, as_factors, checked_keywords, describe
 from ...errors import InvalidParameterError
@@ -172,10 +173,7 @@ class ScaledMPC(Controller):
     u_ref = property(lambda self: self.source.u_ref, doc="Input target in physical units.")
     qp = property(lambda self: self.controller.qp, doc="The scaled controller's QP (what the solver sees).")
 
-    @property
-    def nx(self) -> int:
-        """Length of the state ``solve`` expects (``mpc.nx``)."""
-        return self.source.nx
+    nx: int = view("source.nx", "Length of the state ``solve`` expects (``mpc.nx``).")
 
     def _replace_kept(self) -> dict[str, Any]:
         """The scale factors in force, kept when ``replace`` changes ``mpc``'s design."""

@@ -18,6 +18,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 from scipy.stats import binom, norm
 
+from ..._frozen import view
 from ..._controller import ConstraintSpec, Controller, Export, Memory, Step
 from ..._docstrings import shared_doc
 from ..._validate import as_choice, as_float, as_int
@@ -344,10 +345,8 @@ class StochasticMPC(Controller):
     def _new_memory(self) -> TrackMemory:
         return TrackMemory()
 
-    @property
-    def _track(self) -> _Track:
-        """The nominal state, error age and last optimal plan of this loop (in the per-loop memory)."""
-        return self._memory.track
+    _track: _Track = view(
+        "_memory.track", "The nominal state, error age and last optimal plan of this loop (in the per-loop memory).")
 
     # -- views ------------------------------------------------------------------------------------------
     @property
