@@ -47,6 +47,12 @@ Raises
 InvalidParameterError
     If the variant chosen is not one of those above.""",
 }
+# what the robust controllers that plan for every w in W take alike (RobustMPC, ConstraintTighteningMPC,
+# DisturbanceFeedbackMPC)
+SHARED["robust_common"] = "\n".join([
+    SHARED["robust_model"], "disturbance : Polytope, Box or Zonotope", "    W: bounded, containing the origin.",
+    SHARED["robust_design"], 'on_failure : {"raise", "fallback"}',
+    "    With \"fallback\", a failed solve applies the last optimal plan's policy at the current state."])
 
 
 def shared_doc(obj: T) -> T:

@@ -51,12 +51,7 @@ class DisturbanceFeedbackMPC(Controller):
 
     Parameters
     ----------
-    .. shared:: robust_model
-    disturbance : Polytope, Box or Zonotope
-        W: bounded, containing the origin.
-    .. shared:: robust_design
-    on_failure : {"raise", "fallback"}
-        With "fallback", a failed solve applies the last optimal plan's policy at the current state.
+    .. shared:: robust_common
     solver : {"osqp", "daqp"}
         QP backend.
     solver_options : mapping, optional

@@ -90,12 +90,7 @@ class RobustMPC(Controller):
 
     Parameters
     ----------
-    .. shared:: robust_model
-    disturbance : Polytope, Box or Zonotope
-        W: bounded, containing the origin.
-    .. shared:: robust_design
-    on_failure : {"raise", "fallback"}
-        With "fallback", a failed solve applies the last optimal plan's policy at the current state.
+    .. shared:: robust_common
     terminal_law : {"auto", "control_invariant", "feedback"}
         How the terminal set T is built (see above): any admissible move (exact projections: bounded X,
         at most 4 states, practical in 2-D), or the move ``K x``; "auto" takes the first in 2-D with a
@@ -193,12 +188,7 @@ class ConstraintTighteningMPC(Controller):
 
     Parameters
     ----------
-    .. shared:: robust_model
-    disturbance : Polytope, Box or Zonotope
-        W: bounded, containing the origin.
-    .. shared:: robust_design
-    on_failure : {"raise", "fallback"}
-        With "fallback", a failed solve applies the last optimal plan's policy at the current state.
+    .. shared:: robust_common
     solver_options : mapping, optional
         DAQP settings.
     """
