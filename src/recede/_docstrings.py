@@ -40,6 +40,20 @@ constraints : Constraints, optional
     ``x``, ``y`` and ``u`` bounds or polytopes (hard; no ``du``, no ``soft``) and ``terminal_set``.
 K : array_like, shape (nu, nx), optional
     Stabilising gain (``u = K x``); default the LQR gain of ``(A, B, Qt, R)``.""",
+    # the build options of the compiled controllers (CompiledMPC, CompiledExplicitMPC, compile)
+    "c_build": """\
+prefix : str, default "mpc"
+    Symbol and file prefix of the generated code.
+float_type : {"double", "float"}, default "double"
+    The C number type.
+max_iter : int, optional
+    Iteration cap of the C QP solver (as in :func:`generate_c`; unused by an explicit law).""",
+    # the plant and horizon of the offset-free controllers (OffsetFreeMPC, IntegralMPC)
+    "plant_horizon": """\
+model : LinearSystem
+    Plant model (``D`` must be zero).
+horizon : int
+    Prediction horizon N >= 1.""",
     # the example builders' choice of variant
     "example_raises": """\
 Raises

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._controller import ConstraintSpec, Controller, CostTerms, Export, FailurePolicy, Memory, Step
+from .._docstrings import shared_doc
 from .._validate import as_choice, as_vector, checked_keywords, describe
 from ..errors import BackendNotInstalledError, DimensionError, InvalidParameterError, SolverError
 from ..qp import Status
@@ -180,6 +181,7 @@ class CMemory(Memory):
         self.c_reset()
 
 
+@shared_doc
 class CompiledMPC(Controller):
     """A LinearMPC (or an OffsetFreeMPC) whose per-step work runs in generated, compiled C (see :func:`compile`).
 
@@ -194,12 +196,7 @@ class CompiledMPC(Controller):
     ----------
     controller : LinearMPC or OffsetFreeMPC
         The controller to run in C.
-    prefix : str, default "mpc"
-        Symbol and file prefix of the generated code.
-    float_type : {"double", "float"}, default "double"
-        The C number type.
-    max_iter : int, optional
-        Iteration cap of the C QP solver (as in :func:`generate_c`).
+    .. shared:: c_build
 
     Notes
     -----
@@ -445,6 +442,7 @@ class CompiledMPC(Controller):
 
 
 # DESIGN.md's name: it shadows the builtin only inside recede's namespace
+@shared_doc
 @checked_keywords
 def compile(controller: Any, *, prefix: str = "mpc", float_type: str = "double", max_iter: int | None = None,
             out_dir: Any = None, compiler: str | None = None) -> Any:
@@ -454,12 +452,7 @@ def compile(controller: Any, *, prefix: str = "mpc", float_type: str = "double",
     ----------
     controller : LinearMPC, OffsetFreeMPC or ExplicitMPC
         As :func:`generate_c` takes.
-    prefix : str, default "mpc"
-        Symbol and file prefix of the generated code.
-    float_type : {"double", "float"}, default "double"
-        The C number type.
-    max_iter : int, optional
-        Iteration cap of the C QP solver (as in :func:`generate_c`).
+    .. shared:: c_build
     out_dir : str or os.PathLike, optional
         Where the sources and the shared object go; a temporary directory (removed with the
         returned object) if omitted.

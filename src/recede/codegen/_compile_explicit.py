@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
+from .._docstrings import shared_doc
 from ..qp import QPBackend, Status, make_backend
 from ._compile import STATUS_MAP, CMemory, source_views, take_build, write_rows
 from ._generate_explicit import ExplicitData
@@ -83,6 +84,7 @@ def plan_laws(export: Export, backend: QPBackend) -> list[tuple[FloatArray, Floa
     return laws
 
 
+@shared_doc
 class CompiledExplicitMPC(Controller):
     """An ExplicitMPC run by its generated C (see :func:`recede.compile`); a drop-in for ``simulate``.
 
@@ -94,12 +96,7 @@ class CompiledExplicitMPC(Controller):
     ----------
     controller : ExplicitMPC
         The explicit law to run in C.
-    prefix : str, default "mpc"
-        Symbol and file prefix of the generated code.
-    float_type : {"double", "float"}, default "double"
-        The C number type.
-    max_iter : int, optional
-        As :func:`recede.compile` takes it.
+    .. shared:: c_build
 
     Notes
     -----

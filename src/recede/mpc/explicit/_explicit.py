@@ -145,7 +145,6 @@ class ExplicitMPC(Controller):
 
     __slots__ = ("mpc", "regions", "bound", "build_time", "location", "_critical", "_members", "_stack",
                  "_tree", "_tol", "_point", "_x_only")
-    # read by sim._mc_runner (the per-loop state it restores between runs) until monte_carlo calls reset()
     _replace_through: ClassVar[str] = "mpc"
     mpc: LinearMPC
     regions: tuple[Region, ...]

@@ -84,7 +84,6 @@ class PartialEnumerationMPC(Controller):
 
     _parts: ClassVar[tuple[str, ...]] = ("mpc",)
     _replace_through: ClassVar[str] = "mpc"
-    # read by sim._mc_runner (the per-loop state it restores between runs) until monte_carlo calls reset()
 
     def __init__(self, mpc: LinearMPC, region: Polytope | None = None, *, parameter_region: Polytope | None = None,
                  max_regions: int = 100) -> None:

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
+from ..._docstrings import shared_doc
 from ..._validate import as_vector, as_weight, check_measured, describe
 from ...errors import DimensionError, InvalidParameterError
 from ...estimation import EstimatorState, KalmanFilter, LuenbergerObserver, SteadyStateKalmanFilter
@@ -48,6 +49,7 @@ class _Memory(Memory):
         self.filtered = self.u_last = self.v_last = None
 
 
+@shared_doc
 class IntegralMPC(Controller):
     """Offset-free MPC by error feedback: integrals of the measured outputs as extra states.
 
@@ -74,10 +76,7 @@ class IntegralMPC(Controller):
 
     Parameters
     ----------
-    model : LinearSystem
-        Plant model (``D`` must be zero).
-    horizon : int
-        Prediction horizon N >= 1.
+    .. shared:: plant_horizon
     integral_weight : array_like, optional
         ``Qi``, (nm, nm) symmetric PSD weight of the integral states (a vector is a diagonal, a
         scalar ``s I``); nm = len(measured). Default ``Qy_m / N``, the output weight of the measured
@@ -157,21 +156,10 @@ class IntegralMPC(Controller):
 
     _parts: ClassVar[tuple[str, ...]] = ("mpc",)
 
-    def __init__(
-        self,
-        model: LinearSystem,
-        horizon: int,
-        *,
-        integral_weight: Any = None,
-        measured: Any = None,
-        observer: Any = "kalman",
-        noise: Any = None,
-        control_horizon: int | None = None,
-        weights: Weights | None = None,
-        constraints: Constraints | None = None,
-        on_failure: str = "raise",
-        u_ref: Any = None,
-    ) -> None:
+    def __init__(self, model: LinearSystem, horizon: int, *, integral_weight: Any = None, measured: Any = None,
+                 observer: Any = "kalman", noise: Any = None, control_horizon: int | None = None,
+                 weights: Weights | None = None, constraints: Constraints | None = None, on_failure: str = "raise",
+                 u_ref: Any = None) -> None:
         reject_invariant_terminal(constraints, _OWNER, "the integral states are unbounded")
         lqr = isinstance(weights, Weights) and isinstance(weights.terminal, str)
         # every design argument checked at the plant's sizes ("lqr" is resolved later, on the extended model)

@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Memory, Step
+from ..._docstrings import shared_doc
 from ..._validate import as_vector, describe
 from ...errors import InvalidParameterError
 from ...estimation import (DisturbanceModel, EstimatorState, SteadyStateKalmanFilter, augment,
@@ -73,6 +74,7 @@ class _Estimate(Memory):
         self.filtered = self.u_last = self.v_last = None
 
 
+@shared_doc
 class OffsetFreeMPC(Controller):
     """Offset-free output-feedback MPC: output integrators, a steady-state Kalman filter and LinearMPC.
 
@@ -86,10 +88,7 @@ class OffsetFreeMPC(Controller):
 
     Parameters
     ----------
-    model : LinearSystem
-        Plant model (``D`` must be zero).
-    horizon : int
-        Prediction horizon N >= 1.
+    .. shared:: plant_horizon
     disturbance : DisturbanceModel, optional
         The disturbance model; ``output_disturbance_model(model, measured)`` when omitted (one
         integrator per measured output, input integrators where an output one is undetectable).
@@ -162,22 +161,11 @@ class OffsetFreeMPC(Controller):
 
     measures_outputs: ClassVar[bool] = True
     _parts: ClassVar[tuple[str, ...]] = ("mpc",)
-    # read by sim._mc_runner (the per-loop state it restores between runs) until monte_carlo calls reset()
 
-    def __init__(
-        self,
-        model: LinearSystem,
-        horizon: int,
-        *,
-        disturbance: DisturbanceModel | None = None,
-        noise: Any = None,
-        measured: Any = None,
-        control_horizon: int | None = None,
-        weights: Weights | None = None,
-        constraints: Constraints | None = None,
-        on_failure: str = "raise",
-        u_ref: Any = None,
-    ) -> None:
+    def __init__(self, model: LinearSystem, horizon: int, *, disturbance: DisturbanceModel | None = None,
+                 noise: Any = None, measured: Any = None, control_horizon: int | None = None,
+                 weights: Weights | None = None, constraints: Constraints | None = None, on_failure: str = "raise",
+                 u_ref: Any = None) -> None:
         reject_invariant_terminal(constraints, _OWNER, "the plant's invariant set ignores the disturbance states")
         # check every design argument at the plant's sizes (and get Qx, P and the resolved sets)
         plant = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, 0,
