@@ -123,21 +123,17 @@ def ceiling(seconds: float = 1.0) -> float:
 
 
 def reset_costs(example: Any, repeat: int = 200) -> dict[str, float]:
-    """Seconds of a fresh controller by replace() against restoring its per-loop state in place."""
-    from recede.sim._mc_runner import StateReset, state_paths
-
+    """Seconds of a fresh controller by replace() against its own reset() (what Monte Carlo calls between runs)."""
     ctrl = example.controller.replace()
-    paths = state_paths(ctrl)
-    reset = StateReset(ctrl, paths if paths is not None else ())
     ctrl(np.array(example.x0))
     t0 = time.perf_counter()
     for _ in range(repeat):
         example.controller.replace()
     t1 = time.perf_counter()
     for _ in range(repeat):
-        reset.restore()
+        ctrl.reset()
     t2 = time.perf_counter()
-    return {"replace_seconds": (t1 - t0) / repeat, "restore_seconds": (t2 - t1) / repeat}
+    return {"replace_seconds": (t1 - t0) / repeat, "reset_seconds": (t2 - t1) / repeat}
 
 
 def _same(a: rc.sim.MonteCarloResult, b: rc.sim.MonteCarloResult) -> bool:
@@ -256,8 +252,8 @@ def main() -> None:
     print(f"serial overhead over the bare loop (wall): {overhead:.1f} us/step "
           f"({report['serial_overhead_ratio']:.2f}x); "
           f"bit-for-bit equal to serial: {agree}; Dask cluster start-up {startup:.1f} s (not timed)")
-    print(f"fresh controller state: replace() {1e3 * costs['replace_seconds']:.2f} ms, in-place restore "
-          f"{1e6 * costs['restore_seconds']:.1f} us")
+    print(f"fresh controller state: replace() {1e3 * costs['replace_seconds']:.2f} ms, reset() "
+          f"{1e6 * costs['reset_seconds']:.1f} us")
     os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
     with open(args.json, "w", encoding="utf-8") as handle:
         json.dump(report, handle, indent=2)
