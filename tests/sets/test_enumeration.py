@@ -222,3 +222,24 @@ def test_the_invariant_set_iteration_gives_the_exact_set_at_six_states(both6, bo
     scale = float(np.abs(both6_reference).max())
     for d in unit_directions(6, 10, seed=8):
         assert np.max(both6_reference @ d) == pytest.approx(lp_support(A, b, d), abs=1e-8 * scale)
+
+
+@pytest.mark.parametrize("incidence", ["dense", "sparse", "omitted"])
+@pytest.mark.parametrize("scale", [1.0, 1e4])
+def test_facet_mask_keeps_one_row_per_facet_and_drops_lower_faces(incidence, scale):
+    # the unit cube's 6 facet rows, then a copy of a facet row (a second row of the same facet), a row tight
+    # at one vertex, a row tight along an edge (2 vertices: a face of dimension 1 in 3-D) and a facet row
+    # scaled by 2 (the same facet again): expected by construction, for the dense and the sparse incidence
+    from scipy.sparse import csr_matrix
+
+    # (scaled by 1e4 the omitted incidence must follow the set's size: its tolerance is relative)
+    V = scale * np.array(list(itertools.product([-1.0, 1.0], repeat=3)))
+    A = np.vstack([np.eye(3), -np.eye(3), [[1.0, 0.0, 0.0]], np.ones((1, 3)) / np.sqrt(3),
+                   np.array([[1.0, 1.0, 0.0]]) / np.sqrt(2), [[0.0, 2.0, 0.0]]])
+    b = scale * np.concatenate([np.ones(6), [1.0, np.sqrt(3), np.sqrt(2), 2.0]])
+    T, least = en.tight_matrix(A, b, V, 1e-9 * scale)
+    assert np.all(least >= -1e-12 * scale)  # every vertex inside every row
+    if incidence == "sparse":
+        T = csr_matrix(np.asarray(T))
+    keep = en.facet_mask(A, b, V, None if incidence == "omitted" else T)
+    assert keep.tolist() == [True] * 6 + [False] * 4
