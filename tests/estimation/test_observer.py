@@ -185,7 +185,8 @@ def test_bad_signals_name_the_observer_the_method_and_the_size():
 def test_a_scalar_input_is_taken_only_by_a_single_input_model():
     kf = KalmanFilter(plant(), Q, R)
     state = kf.initial_state()
-    assert_allclose(kf.predict(state, 0.5).x, kf.predict(state, [0.5]).x, rtol=0, atol=0)
+    # the same arithmetic once the input is a vector: 1e-12 leaves room for another kernel, not for another answer
+    assert_allclose(kf.predict(state, 0.5).x, kf.predict(state, [0.5]).x, rtol=1e-12, atol=1e-12)
     two = rc.LinearSystem(A, np.hstack([B, B]), C, dt=0.1)
     kf2 = KalmanFilter(two, Q, R)
     with pytest.raises(DimensionError, match=r"^u of KalmanFilter\.predict must be a vector"):

@@ -242,7 +242,7 @@ def test_error_bound_is_the_farthest_point_of_the_confidence_ellipsoid():
     # the defaults are probability 0.95
     assert est.error_bound(state) == est.error_bound(state, 0.95)
     assert_allclose(est.confidence_ellipsoid(state).shape, est.confidence_ellipsoid(state, 0.95).shape,
-                    rtol=0, atol=0)
+                    rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("p", [0.0, -0.1, 1.0, 1.5, float("nan"), "0.9"])
@@ -272,7 +272,7 @@ def test_measurement_vectors_of_any_orientation_and_their_size_message(est):
     flat = est.update(state, Phi, [1.0, 2.0])
     for y in ([[1.0], [2.0]], [[1.0, 2.0]]):  # a column or a row reads as the vector
         again = est.update(state, Phi, y)
-        assert_allclose(again.x, flat.x, rtol=0, atol=0)
+        assert_allclose(again.x, flat.x, rtol=1e-12, atol=1e-12)  # the same update once y is a vector
     with pytest.raises(DimensionError, match=rf"^y of {name}\.update must have rows of phi=2 entries; got 3"):
         est.update(state, Phi, [1.0, 2.0, 3.0])
 

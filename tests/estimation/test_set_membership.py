@@ -149,7 +149,8 @@ def test_summaries_and_column_measurements_of_a_two_output_estimator():
     Phi = np.array([[1.0, 0.5], [0.0, 1.0]])
     flat = est.update(state, Phi, [0.7, 0.4])
     column = est.update(state, Phi, [[0.7], [0.4]])  # a column reads as the vector
-    assert_allclose(column.h, flat.h, rtol=0, atol=0)
+    # the same LPs on the same numbers: equal to well within their tolerance (1e-10), whatever the CPU
+    assert_allclose(column.h, flat.h, rtol=0, atol=1e-10)
     assert repr(flat) == (f"SetMembershipState(steps=1, estimate={np.array2string(flat.estimate, precision=4)}, "
                           f"radius={flat.radius:.4g})")
     text = repr(SetMembershipEstimator(Box([0.0], [1.0 / 3.0]), Box([-1.0], [1.0])).initial_state())
