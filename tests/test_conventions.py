@@ -12,7 +12,8 @@ from recede.errors import UnknownParameterError
 PUBLIC_CALLABLES = [
     rc.LinearSystem, rc.LinearSystem.from_continuous, rc.LinearSystem.from_transfer_function,
     rc.LinearSystem.from_control, rc.LinearSystem.with_input_delay, rc.LinearSystem.step,
-    rc.LinearSystem.output, rc.LinearMPC, rc.LinearMPC.solve, rc.LinearMPC.__call__, rc.Weights,
+    rc.LinearSystem.output, rc.LinearSystem.to_control, rc.systems.as_linear_system, rc.systems.is_control_model,
+    rc.LinearMPC, rc.LinearMPC.solve, rc.LinearMPC.__call__, rc.Weights,
     rc.Constraints, rc.Polytope, rc.Box, rc.dlqr, rc.dare, rc.simulate, rc.SimulationResult.plot,
     rc.SimulationResult.to_csv, rc.examples.double_integrator, rc.examples.tracking, rc.examples.afti16,
     rc.examples.dc_servo, rc.LPMPC, rc.LPMPC.solve, rc.LPMPC.__call__, rc.OffsetFreeMPC, rc.OffsetFreeMPC.solve,
@@ -78,6 +79,8 @@ def double_integrator():
 UNKNOWN_KEYWORD_CALLS = {
     "LinearSystem": lambda: rc.LinearSystem(np.eye(2), np.ones((2, 1)), dt=1.0, sample_time=1.0),
     "LinearSystem.from_continuous": lambda: rc.LinearSystem.from_continuous(np.eye(2), np.ones((2, 1)), dt=1.0, Ts=1),
+    "LinearSystem.from_control": lambda: rc.LinearSystem.from_control(double_integrator(), Ts=1),
+    "as_linear_system": lambda: rc.systems.as_linear_system(double_integrator(), "model", "X", strict=True),
     "LinearMPC": lambda: rc.LinearMPC(double_integrator(), 3, Hp=3),
     "LinearMPC.solve": lambda: rc.LinearMPC(double_integrator(), 3, weights=rc.Weights(y=1, u=1)).solve([0, 0], ref=1),
     "Weights": lambda: rc.Weights(Q=1),

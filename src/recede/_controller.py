@@ -297,6 +297,12 @@ class Controller(Frozen):
 
     # -- construction (Frozen records the arguments in ``_params``) -------------------------------
     def _begin(self, params: dict[str, Any]) -> None:
+        model = params.get("model")
+        if model is not None and not hasattr(model, "step") and hasattr(model, "dt"):
+            from .systems import as_linear_system, is_control_model
+
+            if is_control_model(model):  # recorded as the LinearSystem it is read as (pickling, replace)
+                params["model"] = as_linear_system(model, "model", type(self).__name__)
         if "on_failure" in params:  # validated before the body runs
             object.__setattr__(self, "_policy", FailurePolicy(params["on_failure"], type(self).__name__))
 

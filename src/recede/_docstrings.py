@@ -28,7 +28,8 @@ figsize : (float, float), optional
     # the robust controllers' nominal model
     "robust_model": """\
 model : LinearSystem
-    Nominal model (``D = 0``, no measured disturbance); ``C`` maps output constraints into X.""",
+    Nominal model (``D = 0``, no measured disturbance); ``C`` maps output constraints into X. A discrete-time
+    python-control model is read as one.""",
     # ... and their design arguments after the disturbance set
     "robust_design": """\
 horizon : int
@@ -51,7 +52,7 @@ max_iter : int, optional
     # the plant and horizon of the offset-free controllers (OffsetFreeMPC, IntegralMPC)
     "plant_horizon": """\
 model : LinearSystem
-    Plant model (``D`` must be zero).
+    Plant model (``D`` must be zero); a discrete-time python-control model is read as one.
 horizon : int
     Prediction horizon N >= 1.""",
     # the example builders' choice of variant

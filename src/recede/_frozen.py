@@ -142,6 +142,13 @@ class Frozen:
                 value.flags.writeable = False
             object.__setattr__(self, name, value)
 
+    def _record(self, **arguments: Any) -> None:
+        """During construction, replace recorded constructor arguments by the values they were read as (a
+        python-control model by its LinearSystem), so that pickling, ``replace`` and ``params`` use those."""
+        params = getattr(self, "_params", None)
+        if params is not None:
+            params.update({name: value for name, value in arguments.items() if name in params})
+
     def _begin(self, params: dict[str, Any]) -> None:
         """Run on the recorded arguments before the ``__init__`` body (Controller sets its failure policy)."""
 

@@ -229,7 +229,8 @@ def test_from_control_state_space() -> None:
         LinearSystem.from_control(control.ss(reference.A, reference.B, C, 0, True))
     with pytest.raises(InvalidParameterError, match="'dt' parameter.*differs"):
         LinearSystem.from_control(control.ss(reference.A, reference.B, C, 0, 0.05), dt=0.1)
-    with pytest.raises(InvalidParameterError, match="sys of LinearSystem.from_control must be a python-control"):
+    # a transfer function is now read too (tests/systems/test_control_interop.py); continuous needs dt
+    with pytest.raises(InvalidParameterError, match="continuous-time.*pass dt"):
         LinearSystem.from_control(control.tf([1.0], [1.0, 1.0]))
 
 

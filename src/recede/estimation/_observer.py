@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from .._frozen import Frozen, view
 from .._validate import as_matrix, as_vector, check_measured, checked_keywords, describe, format_mode
 from ..errors import DimensionError, InvalidParameterError
-from ..systems import LinearSystem
+from ..systems import LinearSystem, as_linear_system
 
 __all__ = ["EstimatorState", "LuenbergerObserver"]
 
@@ -89,11 +89,7 @@ def undetectable_mode(A: FloatArray, C: FloatArray) -> complex | None:
 
 
 def check_system(system: Any, owner: str) -> LinearSystem:
-    if not isinstance(system, LinearSystem):
-        raise InvalidParameterError(
-            f"The 'system' parameter of {owner} must be a LinearSystem. Got {type(system).__name__} instead."
-        )
-    return system
+    return as_linear_system(system, "system", owner)
 
 
 class _LinearObserver(Frozen):
@@ -114,6 +110,7 @@ class _LinearObserver(Frozen):
 
     def _setup(self, system: Any, x0: Any, measured: Any, owner: str) -> None:
         system = check_system(system, owner)
+        self._record(system=system)
         indices = check_measured(measured, system.ny, owner)
         put = object.__setattr__
         put(self, "_owner", owner)

@@ -22,7 +22,7 @@ from .._validate import as_int, as_vector, describe
 from ..errors import InvalidParameterError, RecedeWarning
 from ..qp import ParametricQP
 from ..sets import Polytope
-from ..systems import LinearSystem
+from ..systems import LinearSystem, as_linear_system
 from ._constraints import Constraints
 from ._formulation import Expression, ParameterLayout, Problem, transcribe
 from ._parameters import ParameterBuilder
@@ -65,9 +65,7 @@ class Design:
 def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, weights: Any, constraints: Any,
                    input_delay: Any, u_ref: Any, x_ref: Any, *, lqr_terminal: bool = True) -> Design:
     """Check every design argument and resolve weights, constraints and terminal ingredients."""
-    if not isinstance(model, LinearSystem):
-        raise InvalidParameterError(
-            f"The 'model' parameter of {owner} must be a LinearSystem; got {describe(model)}.")
+    model = as_linear_system(model, "model", owner)
     if np.any(model.D != 0):
         raise InvalidParameterError(
             f"The 'model' of {owner} must have no direct feedthrough (D = 0); got max |D| = "

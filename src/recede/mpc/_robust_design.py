@@ -26,7 +26,7 @@ from ..control import dare, dlqr
 from ..errors import DimensionError, InvalidParameterError, RecedeWarning
 from ..qp import ParametricQP, Status, solve_lp
 from ..sets import Box, Polytope, Zonotope, is_invariant, maximal_invariant_set
-from ..systems import LinearSystem
+from ..systems import LinearSystem, as_linear_system
 from ._constraints import ResolvedConstraints
 from ._design import checked_design
 from ._formulation import Expression, ParameterLayout, QPBuilder
@@ -153,8 +153,7 @@ def resolve_robust(owner: str, model: Any, disturbance: Any, horizon: Any, weigh
     """Check a robust design's arguments and resolve them (see the module docstring for the cost).
 
     ``check(disturbance, nx, owner)`` replaces the bounded-set check (stochastic MPC passes a distribution)."""
-    if not isinstance(model, LinearSystem):
-        raise InvalidParameterError(f"The 'model' parameter of {owner} must be a LinearSystem; got {describe(model)}.")
+    model = as_linear_system(model, "model", owner)
     if np.any(model.D != 0) or model.nv:
         raise InvalidParameterError(
             f"The 'model' of {owner} must have no direct feedthrough and no measured disturbance (D = 0, nv = 0); "

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from .._validate import as_choice, as_int, as_matrix, as_vector, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError
-from ..systems import LinearSystem
+from ..systems import LinearSystem, as_linear_system, is_control_model
 from ._constraint_rows import constraint_rows
 from ._mc_runner import Checks, Task, dumps, resets_in_place, run_chunk, run_payload
 from ._monte_carlo_result import MonteCarloResult
@@ -232,7 +232,8 @@ def monte_carlo(
     Parameters
     ----------
     plant : LinearSystem, NonlinearSystem or PWASystem
-        The simulated plant: a LinearSystem (no measured disturbance, D = 0) runs as matrix products;
+        The simulated plant: a LinearSystem (no measured disturbance, D = 0; or a discrete-time
+        python-control model, read as one) runs as matrix products;
         any other plant with ``step(x, u, w=)``, ``output(x)``, ``nx``, ``nu``, ``ny``, ``dt`` through
         its own ``step`` and ``output``.
     controller : controller
@@ -299,6 +300,8 @@ def monte_carlo(
     DimensionError
         If ``x0s``, a set or ``r`` does not fit the plant, or the controller's sizes differ from it.
     """
+    if is_control_model(plant):
+        plant = as_linear_system(plant, "plant", _OWNER)
     for attribute in ("step", "output", "nx", "nu", "ny", "dt"):
         if not hasattr(plant, attribute):
             raise InvalidParameterError(

@@ -11,6 +11,7 @@ from numpy.typing import NDArray
 from .._validate import as_bounds, as_int, as_matrix, as_vector, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError, RecedeError, SolverError
 from ..qp import Status
+from ..systems import as_linear_system, is_control_model
 from ._constraint_rows import JUDGED
 from ._loop import closed_loop
 from ._result import SimulationResult
@@ -203,7 +204,8 @@ def simulate(
     Parameters
     ----------
     plant : LinearSystem or NonlinearSystem
-        The simulated plant (anything with ``step(x, u, w=, v=)``, ``output(x, v=)``, ``nx``, ``nu``,
+        The simulated plant (a discrete-time python-control model is read as a LinearSystem; otherwise
+        anything with ``step(x, u, w=, v=)``, ``output(x, v=)``, ``nx``, ``nu``,
         ``ny``, ``dt``); it may differ from the controller's model but must have the same
         number of states, inputs and outputs.
     controller : controller
@@ -252,6 +254,8 @@ def simulate(
     InvalidParameterError
         If ``steps`` is not an int >= 1 or another argument is malformed.
     """
+    if is_control_model(plant):
+        plant = as_linear_system(plant, "plant", _OWNER)
     for attribute in ("step", "output", "nx", "nu", "ny", "dt"):
         if not hasattr(plant, attribute):
             raise InvalidParameterError(

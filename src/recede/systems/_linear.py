@@ -195,6 +195,7 @@ class LinearSystem(Frozen):
     def from_continuous(
         cls, A: Any, B: Any, C: Any = None, D: Any = None, *,
         dt: float, Bv: Any = None, Dv: Any = None, names: Mapping[str, Any] | None = None,
+        input_delay: Any = None, output_delay: Any = None,
     ) -> LinearSystem:
         """Discretise ``dx/dt = A x + B u + Bv v``, ``y = C x + D u + Dv v`` with a zero-order hold.
 
@@ -205,21 +206,49 @@ class LinearSystem(Frozen):
         dt : float
             Sample time in seconds, > 0; ``u`` and ``v`` are held constant over each sample.
         names : mapping, optional
-            As in :class:`LinearSystem`.
+            As in :class:`LinearSystem`, for the plant's own signals (the delay states are appended).
+        input_delay : float or array_like, shape (nu,), optional
+            Dead time of the inputs in seconds, >= 0, any length (not only whole samples): the plant sees
+            ``u(t - input_delay)``. ``v`` is not delayed.
+        output_delay : float or array_like, shape (ny,), optional
+            Dead time of the outputs in seconds, >= 0: ``y(t) = (C x + D u + Dv v)(t - output_delay)``.
 
         Returns
         -------
         LinearSystem
-            ``Ad = expm(A dt)``, ``[Bd, Bvd] = (int_0^dt expm(A s) ds) [B, Bv]``; C, D, Dv as given.
+            ``Ad = expm(A dt)``, ``[Bd, Bvd] = (int_0^dt expm(A s) ds) [B, Bv]``; C, D, Dv as given. With
+            delays, the exact sampled model (no approximation: its samples equal the delayed continuous
+            plant's at every ``k dt``): the state is ``x``, then the queued inputs ``u1(t-3)``, ... (oldest
+            first, as :meth:`with_input_delay`; an input delay of ``d dt + f`` with ``0 < f < dt`` splits the
+            sample into ``u(t-d-1)`` acting for ``f`` and ``u(t-d)`` for ``dt - f``), then the queued outputs
+            ``y1(t-1.6)`` (the undelayed output 1.6 samples ago; the oldest entry is the measured ``y1``). Whole-sample input
+            delays give exactly ``from_continuous(...).with_input_delay(d)``.
 
         Raises
         ------
         DimensionError, InvalidParameterError
-            As the constructor, or if the discretisation overflows.
+            As the constructor, if a delay is negative or has the wrong length, or if the discretisation
+            overflows.
         """
         owner = "LinearSystem.from_continuous"
         dt = as_float(dt, "dt", owner=owner, minimum=0.0, strict=True)
-        return cls._trusted(_discretised(A, B, C, D, Bv, Dv, dt, owner), dt, names, owner)
+        if input_delay is None and output_delay is None:
+            return cls._trusted(_discretised(A, B, C, D, Bv, Dv, dt, owner), dt, names, owner)
+        return cls._delayed(_check_matrices(A, B, C, D, Bv, Dv, owner), dt, names, input_delay, output_delay, owner)
+
+    @classmethod
+    def _delayed(cls, matrices: Matrices, dt: float, names: Any, input_delay: Any, output_delay: Any,
+                 owner: str) -> LinearSystem:
+        """The exact ZOH model of continuous ``matrices`` with delays in seconds (see ``_delays``)."""
+        from ._delays import delayed_zoh, split_delays
+
+        A, B, C, D, Bv, Dv = matrices
+        nx, nu, ny = A.shape[0], B.shape[1], C.shape[0]
+        labels = _check_names(names, {"x": nx, "u": nu, "y": ny, "v": Bv.shape[1]}, owner)
+        delays_u = split_delays(0.0 if input_delay is None else input_delay, "input_delay", nu, "nu", dt, owner)
+        delays_y = split_delays(0.0 if output_delay is None else output_delay, "output_delay", ny, "ny", dt, owner)
+        sampled, labels = delayed_zoh(A, B, C, D, Bv, Dv, dt, delays_u, delays_y, labels, owner)
+        return cls._trusted(sampled, dt, labels, owner)  # type: ignore[arg-type]
 
     @classmethod
     @checked_keywords
@@ -280,66 +309,64 @@ class LinearSystem(Frozen):
     @classmethod
     @checked_keywords
     def from_control(
-        cls, sys: Any, *, dt: float | None = None, names: Mapping[str, Any] | None = None
+        cls, sys: Any, *, dt: float | None = None, names: Mapping[str, Any] | None = None,
+        input_delay: Any = None, output_delay: Any = None,
     ) -> LinearSystem:
-        """A system from a python-control ``StateSpace`` (read through ``.A .B .C .D .dt``).
+        """A system from a python-control ``StateSpace`` or ``TransferFunction`` (SISO or MIMO).
+
+        Read by duck typing (``.A .B .C .D .dt``, or ``.num .den .dt``, and the labels), so python-control
+        is not imported. A transfer function is realised entry by entry (:func:`scipy.signal.tf2ss`) and
+        reduced to a minimal realisation (orthogonal staircase, SVD ranks at 1e-9 relative): its order is
+        the McMillan degree. A state-space model is kept as given.
 
         Parameters
         ----------
-        sys : control.StateSpace
+        sys : control.StateSpace or control.TransferFunction
             Continuous (``sys.dt == 0``) or discrete (``sys.dt > 0``, or ``True`` if unspecified).
         dt : float, optional
             Sample time in seconds. Required if ``sys`` is continuous (then ZOH-discretised) or
             ``sys.dt is True``; otherwise omit it or pass ``sys.dt``.
         names : mapping, optional
-            As in :class:`LinearSystem`.
+            As in :class:`LinearSystem`; overrides, per key, the names read from ``sys.input_labels``,
+            ``output_labels`` and ``state_labels``. python-control's generated names ``u[0]``, ``y[1]``,
+            ``x[3]`` become recede's ``u1``, ``y2``, ``x4``; other names are kept.
+        input_delay, output_delay : float or array_like, optional
+            Dead times in seconds of a continuous ``sys``, sampled exactly as in :meth:`from_continuous`.
 
         Returns
         -------
         LinearSystem
+            With ``nv = 0`` (every input of ``sys`` is an input ``u``).
 
         Raises
         ------
         InvalidParameterError
-            ``sys`` is not a state-space system, its timebase is unspecified (``None``), or
-            ``dt`` is missing or conflicts with ``sys.dt``.
+            ``sys`` is neither a state-space system nor a transfer function, its timebase is unspecified
+            (``None``), ``dt`` is missing or conflicts with ``sys.dt``, a transfer function is improper or
+            static, or a delay is given for a discrete ``sys``.
         """
-        owner = "LinearSystem.from_control"
-        if not all(hasattr(sys, attr) for attr in ("A", "B", "C", "D", "dt")):
-            raise InvalidParameterError(
-                f"sys of {owner} must be a python-control StateSpace (with .A, .B, .C, .D and .dt); "
-                f"got {type(sys).__name__}. Convert a transfer function with control.ss(sys) first."
-            )
-        A, B, C, D = (np.asarray(getattr(sys, attr)) for attr in ("A", "B", "C", "D"))
-        if dt is not None:
-            dt = as_float(dt, "dt", owner=owner, minimum=0.0, strict=True)
-        sys_dt = sys.dt
-        is_flag = isinstance(sys_dt, (bool, np.bool_))
-        if sys_dt is None or (is_flag and not sys_dt):
-            raise InvalidParameterError(
-                f"sys of {owner} has an unspecified timebase (sys.dt is {sys_dt}), so it may be continuous or "
-                "discrete; set it first, e.g. control.ss(sys, dt=0) or control.ss(sys, dt=0.1)."
-            )
-        if is_flag:
-            if dt is None:
-                raise InvalidParameterError(
-                    f"sys of {owner} is discrete with an unspecified sample time (sys.dt is True); pass dt=."
-                )
-            return cls._trusted(_check_matrices(A, B, C, D, None, None, owner), dt, names, owner)
-        sys_dt = as_float(sys_dt, "sys.dt", owner=owner, minimum=0.0)
-        if sys_dt == 0.0:
-            if dt is None:
-                raise InvalidParameterError(
-                    f"sys of {owner} is continuous-time (sys.dt == 0); pass dt= to discretise it with a "
-                    "zero-order hold."
-                )
-            return cls._trusted(_discretised(A, B, C, D, None, None, dt, owner), dt, names, owner)
-        if dt is not None and not np.isclose(dt, sys_dt, rtol=1e-12, atol=0.0):
-            raise InvalidParameterError(
-                f"The 'dt' parameter of {owner} ({dt:g}) differs from the sample time of sys ({sys_dt:g}); "
-                "resampling a discrete system is not supported. Omit dt."
-            )
-        return cls._trusted(_check_matrices(A, B, C, D, None, None, owner), sys_dt, names, owner)
+        from ._control_interop import read_control
+
+        return read_control(cls, sys, dt, names, input_delay, output_delay)
+
+    def to_control(self) -> Any:
+        """This system as a python-control ``StateSpace`` (python-control is imported here).
+
+        Returns
+        -------
+        control.StateSpace
+            ``x+ = A x + [B, Bv] [u; v]``, ``y = C x + [D, Dv] [u; v]`` with sample time ``dt``: the inputs are
+            the ``u`` names, then the ``v`` names (python-control has no measured-disturbance input); the
+            outputs and states keep their names. ``LinearSystem.from_control`` reads it back (with nv = 0).
+
+        Raises
+        ------
+        BackendNotInstalledError
+            python-control is not installed.
+        """
+        from ._control_interop import to_control
+
+        return to_control(self)
 
     @checked_keywords
     def with_input_delay(self, steps: int) -> LinearSystem:
@@ -360,9 +387,16 @@ class LinearSystem(Frozen):
         Raises
         ------
         InvalidParameterError
-            ``steps`` is not an int >= 0.
+            ``steps`` is not an int >= 0 (a delay in seconds goes to :meth:`from_continuous`'s
+            ``input_delay``, exact for any length).
         """
         owner = "LinearSystem.with_input_delay"
+        if isinstance(steps, (float, np.floating)) and np.isfinite(steps) and steps >= 0:
+            raise InvalidParameterError(
+                f"The 'steps' parameter of {owner} must be an int >= 0 (a delay in whole samples); got {steps!r}. "
+                "For a dead time in seconds that need not be a whole number of samples, sample the continuous "
+                "plant exactly with LinearSystem.from_continuous(..., dt=dt, input_delay=seconds) (or "
+                "LinearSystem.from_control(sys, dt=dt, input_delay=seconds)).")
         steps = as_int(steps, "steps", owner=owner, minimum=0)
         names = dict(self._names)
         if steps == 0:

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .._validate import as_factors, checked_keywords, describe
-from ..errors import InvalidParameterError
+from .._validate import as_factors, checked_keywords
+from ._control_interop import as_linear_system
 from ._linear import LinearSystem
 
 __all__ = ["Scaling", "scale"]
@@ -61,7 +61,7 @@ def scale(system: LinearSystem, *, x: Any = None, u: Any = None, y: Any = None, 
     Parameters
     ----------
     system : LinearSystem
-        The system in physical units.
+        The system in physical units (a discrete-time python-control model is read as one).
     x : array_like, shape (nx,), optional
         State factors (positive; a scalar broadcasts; ones when omitted), e.g. each state's range.
     u : array_like, shape (nu,), optional
@@ -84,9 +84,7 @@ def scale(system: LinearSystem, *, x: Any = None, u: Any = None, y: Any = None, 
     DimensionError
         A factor vector has the wrong length.
     """
-    if not isinstance(system, LinearSystem):
-        raise InvalidParameterError(f"The 'system' parameter of {_OWNER} must be a LinearSystem; "
-                                    f"got {describe(system)}.")
+    system = as_linear_system(system, "system", _OWNER)
     sx = as_factors(x, "x", system.nx, "nx", _OWNER)
     su = as_factors(u, "u", system.nu, "nu", _OWNER)
     sy = as_factors(y, "y", system.ny, "ny", _OWNER)

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from ..._controller import Export
 from ..._validate import as_choice, as_int, as_vector, describe
 from ...errors import InvalidParameterError
-from ...systems import LinearSystem
+from ...systems import LinearSystem, as_linear_system
 
 FloatArray = NDArray[np.float64]
 
@@ -262,8 +262,7 @@ def linear_controller(ctrl: Any) -> LinearSystem:
 def _check_plant(ctrl: Any, plant: LinearSystem | None, owner: str) -> LinearSystem:
     model = ctrl.model
     plant = model if plant is None else plant
-    if not isinstance(plant, LinearSystem):
-        raise InvalidParameterError(f"plant of {owner} must be a LinearSystem; got {type(plant).__name__}.")
+    plant = as_linear_system(plant, "plant", owner)
     if (plant.nx, plant.nu, plant.ny) != (model.nx, ctrl.nu, ctrl.ny):
         raise InvalidParameterError(
             f"plant of {owner} must have the model's sizes (nx={model.nx}, nu={ctrl.nu}, ny={ctrl.ny}); "
@@ -421,8 +420,7 @@ def frequency_response(system: LinearSystem, omega: Any = None, *, points: int =
         ``(omega, response)`` with ``response`` of shape (len(omega), ny, nu).
     """
     owner = "frequency_response"
-    if not isinstance(system, LinearSystem):
-        raise InvalidParameterError(f"system of {owner} must be a LinearSystem; got {type(system).__name__}.")
+    system = as_linear_system(system, "system", owner)
     grid = _grid(omega, system.dt, as_int(points, "points", owner=owner, minimum=2), owner)
     return FrequencyResponse(grid, _evaluate(system, grid))
 

@@ -166,6 +166,7 @@ class IntegralMPC(Controller):
         checked = weights.replace(terminal=None) if isinstance(weights, Weights) and lqr else weights
         plant = resolve_design(_OWNER, model, horizon, control_horizon, checked, constraints, 0,
                                u_ref, None)
+        model = plant.model  # a python-control model read as a LinearSystem
         Ru = plant.problem.Ru
         if lqr and np.linalg.eigvalsh(Ru).min() <= 1e-12 * max(1.0, float(np.abs(Ru).max())):
             raise InvalidParameterError("Weights.terminal='lqr' needs Weights.u (Ru) symmetric positive definite; "

@@ -34,7 +34,8 @@ class LinearMPC(DesignedController):
     Parameters
     ----------
     model : LinearSystem
-        Prediction model (``D`` must be zero).
+        Prediction model (``D`` must be zero); a discrete-time python-control ``StateSpace`` or
+        ``TransferFunction`` is read as one (``recede.systems.as_linear_system``).
     horizon : int
         Prediction horizon N >= 1.
     control_horizon : int, optional

@@ -170,6 +170,7 @@ class OffsetFreeMPC(Controller):
         # check every design argument at the plant's sizes (and get Qx, P and the resolved sets)
         plant = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, 0,
                                u_ref, None)
+        model = plant.model  # a python-control model read as a LinearSystem
         if disturbance is None:
             disturbance = output_disturbance_model(model, measured)
         elif not isinstance(disturbance, DisturbanceModel):

@@ -13,7 +13,7 @@ from ..._controller import Controller, Step
 from ..._validate import as_choice, as_int, as_matrix, describe
 from ...errors import InvalidParameterError
 from ...sets import Box, Polytope, Zonotope
-from ...systems import LinearSystem
+from ...systems import LinearSystem, as_linear_system
 from ._adaptive_tightening import (Hooks, Learner, LearningMemory, adaptive_qp, adaptive_views, check_estimator,
                                    check_features, learner_certificate, learner_constraint_specs, learner_feasible_set)
 from .._constraints import Constraints
@@ -128,9 +128,7 @@ class AdaptiveRobustMPC(Controller):
                  weights: Weights | None = None, constraints: Constraints | None = None, K: Any = None,
                  cost_model: str = "learned", refinements: int = 1, on_failure: str = "raise",
                  solver_options: Mapping[str, Any] | None = None) -> None:
-        if not isinstance(model, LinearSystem):
-            raise InvalidParameterError(f"The 'model' parameter of {_OWNER} must be a LinearSystem; "
-                                        f"got {describe(model)}.")
+        model = as_linear_system(model, "model", _OWNER)
         nx, nu = model.nx, model.nu
         B = np.asarray(model.B, dtype=np.float64)
         rank = int(np.linalg.matrix_rank(B))
