@@ -101,3 +101,76 @@ def test_zonotope_and_ellipsoid_membership(scale):
     assert E.contains(edge * (1 + 3e-9)) and not E.contains(edge * (1 + 1e-4))
     flat = Ellipsoid(np.zeros(2), scale ** 2 * np.diag([1.0, 0.0]))   # a segment: off-range distance counts
     assert flat.contains(scale * np.array([0.5, 3e-9])) and not flat.contains(scale * np.array([0.5, 1e-4]))
+
+
+# ----------------------------------------------------------------------------- edges of the policy
+UNIT_SQUARE = ([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]], [1.0, 1.0, 0.0, 0.0])
+
+
+def test_tol_zero_keeps_the_boundary():
+    """The sets are closed: with ``tol=0`` (exact comparison) a point on a facet, and a set whose support
+    values equal its offsets, still pass (margin exactly 0, not below ``-0 * scale``)."""
+    P = Polytope(*UNIT_SQUARE)
+    on_facets = np.array([[1.0, 0.5], [0.5, 0.0], [1.0, 1.0]])
+    assert P.contains(on_facets, tol=0.0).tolist() == [True, True, True]
+    assert all(P.contains(x, tol=0.0) for x in on_facets)
+    assert P.is_subset(P, tol=0.0)
+    assert not P.contains(np.array([[1.0 + 1e-15, 0.5]]), tol=0.0)[0]
+
+
+@pytest.mark.parametrize("weight", [1e-3, 1e3])
+def test_row_scaling_changes_no_answer(weight):
+    """Rows written ``w a' x <= w b`` with w = 1e-3 and 1e3: a point 3e-9 of the data's size outside
+    passes and one 1e-4 outside fails, for one point and for a batch (margins in distance units)."""
+    A, b = np.array(UNIT_SQUARE[0]), np.array(UNIT_SQUARE[1])
+    P = Polytope(A * weight, b * weight)
+    just_out, far_out = np.array([1.0 + 3e-9, 0.5]), np.array([1.0 + 1e-4, 0.5])
+    assert P.contains(just_out) and not P.contains(far_out)
+    assert P.contains(np.vstack([just_out, far_out])).tolist() == [True, False]
+    assert P.is_subset(Polytope(A * weight, (b - 3e-9) * weight))
+    assert not P.is_subset(Polytope(A * weight, (b - 1e-4) * weight))
+
+
+def test_checks_answer_python_bools():
+    """``P <= Q``, ``P >= Q``, ``is_subset`` and one-point ``contains`` give ``True``/``False`` themselves
+    (not NumPy booleans, so ``is True`` and JSON work)."""
+    P = Polytope(*UNIT_SQUARE)
+    big = rc.Box(-np.ones(2), 2 * np.ones(2))
+    for answer, expected in ((P <= big, True), (big <= P, False), (big >= P, True), (P >= big, False),
+                             (P.is_subset(big), True), (P.contains([0.5, 0.5]), True),
+                             (P.contains([3.0, 0.5]), False)):
+        assert answer is expected
+
+
+def test_unbounded_sets_are_not_inside_bounded_ones():
+    """An unbounded set has support +inf along some rows of the candidate superset: never inside it,
+    whether every checked support value is infinite (a half-line in a segment) or only some are (a
+    half-strip in a square); no error from the scale of the remaining (finite or no) values."""
+    segment = Polytope([[1.0], [-1.0]], [1.0, 1.0])
+    half_line = Polytope([[-1.0]], [0.0])                     # x >= 0: h = +inf along +x
+    assert not half_line.is_subset(segment) and not (half_line <= segment) and not (segment >= half_line)
+    below_one = Polytope([[1.0]], [1.0])                      # its only row has h = +inf over the half-line
+    assert not half_line.is_subset(below_one) and not (below_one >= half_line)
+    strip = Polytope([[-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]], [0.0, 1.0, 1.0])
+    square = rc.Box(-np.ones(2), np.ones(2))
+    assert not strip.is_subset(square) and not (Polytope(square.A, square.b) >= strip)
+    assert strip.is_subset(Polytope([[0.0, 1.0]], [1.0]))     # along the bounded direction it is inside
+
+
+def test_zero_dimensional_sets():
+    """A 0-dimensional polytope ``{x in R^0 : 0 <= b}`` holds the empty point iff b >= 0 (no coordinates:
+    the point's scale is 0, the offsets' scale alone counts)."""
+    full, empty = Polytope(np.zeros((1, 0)), [1.0]), Polytope(np.zeros((1, 0)), [-1.0])
+    assert full.contains(np.zeros(0)) and np.zeros(0) in full
+    assert full.contains(np.zeros((3, 0))).tolist() == [True, True, True]
+    assert not empty.contains(np.zeros(0)) and not empty.contains(np.zeros((2, 0))).any()
+
+
+def test_bad_tol_names_the_parameter_and_the_owner():
+    P = Polytope(*UNIT_SQUARE)
+    with pytest.raises(InvalidParameterError, match=r"'tol' parameter of Polytope\.contains"):
+        P.contains([0.5, 0.5], tol=float("nan"))
+    with pytest.raises(InvalidParameterError, match=r"'tol' parameter of Polytope\.is_subset .*>= 0"):
+        P.is_subset(P, tol=-1e-3)
+    with pytest.raises(InvalidParameterError, match=r"'tol' parameter of is_invariant"):
+        is_invariant(P, 0.5 * np.eye(2), tol="1e-7")
