@@ -474,3 +474,243 @@ def test_zonotope_disturbance_matches_box(di_mrpi):
     Oz = maximal_invariant_set(A_cl, X, Zonotope.from_box(W))
     D = np.random.default_rng(9).normal(size=(50, 2))
     assert np.allclose([lp_support(O, d) for d in D], [lp_support(Oz, d) for d in D], atol=1e-9)
+
+
+# ----------------------------------------------------------------------- tolerances, routes, edge cases
+E1, E2 = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+
+
+@pytest.fixture(params=["vertices", "lps"])
+def mpi_route(request, monkeypatch):
+    """maximal_invariant_set by its vertex route (2-D to 8-D, bounded X) or by its LP route (forced)."""
+    from recede.sets import _invariance
+
+    if request.param == "lps":
+        monkeypatch.setattr(_invariance, "vertex_set", lambda H, h: None)
+    return request.param
+
+
+@pytest.mark.parametrize("a, off, excess, cut", [(0.5, 1.0, 0.025, True), (0.05, 10.0, 0.05, False)])
+def test_mpi_redundancy_tolerance(mpi_route, a, off, excess, cut):
+    """x+ = [[0, a], [0, 0]] x + w, X = [-1, 1] x [-c, c], |w1| <= 1 - a off, w2 = 0: the step-1 row, as a
+    unit row, is ``x2 <= off`` and X exceeds it by ``excess = c - off``; from step 2 on every row is zero.
+    With tol = 0.01 the row cuts X when the excess is above ``tol (1 + off)`` (0.02 and 0.11 here): 0.025
+    over an offset of 1 cuts; 0.05 over an offset of 10 is within the tolerance and X is returned."""
+    c = off + excess
+    X = rc.Box([-1.0, -c], [1.0, c])
+    W = rc.Box([-(1 - a * off), 0.0], [1 - a * off, 0.0])
+    S = maximal_invariant_set(np.array([[0.0, a], [0.0, 0.0]]), X, W, tol=0.01)
+    h = S.support(np.vstack([E2, -E2, E1, -E1]))
+    expected = off if cut else c
+    np.testing.assert_allclose(h, [expected, expected, 1.0, 1.0], rtol=1e-9)
+
+
+@pytest.mark.parametrize("w, empty", [(0.5, False), (0.5525, False), (0.575, True)])
+def test_mpi_zero_row_tolerance(mpi_route, w, empty):
+    """Nilpotent x+ = [[0, 1], [0, 0]] x + w, X = [-1, 1]^2, |w| <= w: from step 2 the rows are zero with
+    offset ``1 - 2 w`` (row x1), i.e. ``0 <= 1 - 2 w``; with tol = 0.1 it fails (empty set, warning) only
+    below ``-tol (1 + |1 - 2 w|)``: offsets 0 and -0.105 pass, -0.15 fails. Otherwise the set is
+    ``|x2| <= 1 - w`` in X."""
+    X = rc.Box(-np.ones(2), np.ones(2))
+    W = rc.Box(-w * np.ones(2), w * np.ones(2))
+    A_cl = np.array([[0.0, 1.0], [0.0, 0.0]])
+    if empty:
+        with pytest.warns(RecedeWarning, match="empty"):
+            S = maximal_invariant_set(A_cl, X, W, tol=0.1)
+        assert S.is_empty()
+        return
+    S = maximal_invariant_set(A_cl, X, W, tol=0.1)
+    np.testing.assert_allclose(S.support(np.vstack([E2, -E2, E1, -E1])), [1 - w, 1 - w, 1.0, 1.0], rtol=1e-9)
+
+
+def test_mpi_lp_route_one_state():
+    """1-D goes by LPs: x+ = 0.5 x + w, |w| <= 0.2, X = [-1, 1] is invariant (0.5 + 0.2 <= 1), so it is
+    the MPI, found at the first step; |w| <= 0.6 leaves [-0.8, 0.8] (x <= (1 - 0.6) / 0.5)."""
+    X = rc.Box([-1.0], [1.0])
+    S = maximal_invariant_set(np.array([[0.5]]), X, rc.Box([-0.2], [0.2]))
+    np.testing.assert_allclose(S.support(np.array([[1.0], [-1.0]])), [1.0, 1.0], rtol=1e-12)
+    S = maximal_invariant_set(np.array([[0.5]]), X, rc.Box([-0.4], [0.4]), max_iterations=3)
+    np.testing.assert_allclose(S.support(np.array([[1.0], [-1.0]])), [1.0, 1.0], rtol=1e-12)
+    T = maximal_invariant_set(np.array([[0.5]]), rc.Box([-2.0], [2.0]), rc.Box([-1.0], [1.0]))
+    np.testing.assert_allclose(T.support(np.array([[1.0], [-1.0]])), [2.0, 2.0], rtol=1e-12)
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_mpi_bounded_sets_need_no_lp(monkeypatch, n):
+    """For bounded X in 2-D to 8-D the iteration runs on vertices (the docstring's route): with the LP route
+    made to fail, a rotating, contracting loop (cuts over several steps) still gives an invariant set, whose
+    vertices come with it (no second enumeration for ``vertices()``), and from 3-D their incidence with the
+    rows too (none recomputed for ``volume()``; the 2-D polygon keeps no incidence)."""
+    from recede.sets import _invariance, _polytope_ops
+
+    def no_lps(*args, **kwargs):
+        raise AssertionError("the LP route was used")
+
+    A_cl = np.array([[0.9, 0.3, 0.0], [-0.3, 0.9, 0.2], [0.0, 0.0, 0.5]])[:n, :n]
+    X = rc.Box(-np.ones(n), np.ones(n))
+    monkeypatch.setattr(_invariance, "_mpi_by_lps", no_lps)
+    S = maximal_invariant_set(A_cl, X)
+    assert S.n_constraints > 2 * n                            # the loop cut X
+    monkeypatch.setattr(_polytope_ops, "enumerate_set", no_lps)
+    if n >= 3:
+        monkeypatch.setattr(_polytope_ops, "incidence", no_lps)
+    V = S.vertices()
+    reference = verts(S)                                      # scipy's halfspace intersection
+    assert V.shape == (len(np.unique(np.round(reference, 9), axis=0)), n)
+    assert max(np.min(np.linalg.norm(reference - v, axis=1)) for v in V) < 1e-9
+    assert S.volume() > 0
+    monkeypatch.undo()
+    cert = is_invariant(S, A_cl)
+    assert cert.ok and S <= X
+
+
+def test_mpi_2d_stops_at_the_determinedness_index(monkeypatch):
+    """In 2-D each step's rows are tested against the current polygon, so the iteration stops at the
+    finite-determinedness index t* of the definition: the first t at which every row ``H A^t x <= h`` is
+    redundant over ``{H A^j x <= h, j < t}`` (found here by scipy's linprog, every row clear of the
+    decision by more than 1e-6). With ``max_iterations = t*`` and the LP route made to fail, it returns
+    that set (t* = 3 here; taking the largest support over all rows of a step as each row's value
+    would need 5 steps)."""
+    from recede.sets import _invariance
+
+    A_cl = np.array([[0.8, 0.5], [-0.4, 0.9]])               # non-normal: the rows' offsets differ
+    H = np.vstack([np.eye(2), -np.eye(2)])
+    h = np.ones(4)
+    rows, offs, t_star = [H], [h], None
+    for t in range(1, 60):
+        R = H @ np.linalg.matrix_power(A_cl, t)
+        cur = rc.Polytope(np.vstack(rows), np.concatenate(offs))
+        excess = np.array([lp_support(cur, r) for r in R]) - h
+        scale = np.linalg.norm(R, axis=1)
+        assert np.all(np.abs(excess) / scale > 1e-6)          # no row near the decision
+        if np.all(excess < 0):
+            t_star = t
+            break
+        rows.append(R[excess > 0])
+        offs.append(h[excess > 0])
+    assert t_star is not None and t_star >= 3
+
+    def no_lps(*args, **kwargs):
+        raise AssertionError("the LP route was used")
+
+    monkeypatch.setattr(_invariance, "_mpi_by_lps", no_lps)
+    S = maximal_invariant_set(A_cl, rc.Box(-np.ones(2), np.ones(2)), max_iterations=t_star)
+    D = np.array([[np.cos(t), np.sin(t)] for t in np.linspace(0, 2 * np.pi, 24, endpoint=False)])
+    expected = np.array([lp_support(rc.Polytope(np.vstack(rows), np.concatenate(offs)), d) for d in D])
+    np.testing.assert_allclose(S.support(D), expected, rtol=1e-9)
+
+
+def test_control_invariant_stopping_tolerance():
+    """x+ = 2 x + u, |u| <= 1, X = [-1.05, 1.05]: C_k = [-c_k, c_k] with c_{k+1} = (c_k + 1) / 2
+    (1.05, 1.025, 1.0125, ...; the limit is 1). With tol = 0.01 the iteration returns C_{k+1} at the first
+    k with ``c_k <= c_{k+1} + tol (1 + c_{k+1})``: k = 1 (0.0125 <= 0.020125, while 0.025 > 0.02025 at
+    k = 0), so the result is [-1.0125, 1.0125]."""
+    plant = rc.LinearSystem(np.array([[2.0]]), np.array([[1.0]]), dt=1.0)
+    C = control_invariant_set(plant, rc.Box([-1.05], [1.05]), rc.Box([-1.0], [1.0]), tol=0.01)
+    np.testing.assert_allclose(C.support(np.array([[1.0], [-1.0]])), [1.0125, 1.0125], rtol=1e-9)
+
+
+def test_empty_results_are_the_canonical_empty_polytope():
+    """An empty pre-set or controllable set is ``{x : 0 x <= -1}``, the one Polytope.minimal gives."""
+    X = rc.Box(-np.ones(2), np.ones(2))
+    U = rc.Box([-1.0], [1.0])
+    big = rc.Box(-2 * np.ones(2), 2 * np.ones(2))            # X - W is empty
+    canonical = rc.Polytope(np.vstack([E1, -E1]), [-1.0, -1.0]).minimal()
+    assert canonical.is_empty()
+    plant = rc.LinearSystem(np.eye(2), np.ones((2, 1)), dt=1.0)
+    for P in (pre_set(np.eye(2), X, B=np.ones((2, 1)), U=U, W=big),
+              controllable_set(plant, X, U, X, 1, W=big)):
+        assert P.is_empty()
+        np.testing.assert_array_equal(P.A, canonical.A)
+        np.testing.assert_array_equal(P.b, canonical.b)
+
+
+def test_four_states_are_within_the_projection_limit():
+    """Exact projection is implemented up to 4 states: pre_set with an input, control_invariant_set and
+    controllable_set accept a 4-state plant (decoupled: x+ = 0.5 x + B u in the box, so every set is the
+    box itself)."""
+    n = 4
+    A = 0.5 * np.eye(n)
+    B = np.eye(n)[:, :1]
+    X, U = rc.Box(-np.ones(n), np.ones(n)), rc.Box([-1.0], [1.0])
+    plant = rc.LinearSystem(A, B, dt=1.0)
+    box = np.vstack([np.eye(n), -np.eye(n)])
+    for P in (control_invariant_set(plant, X, U), controllable_set(plant, X, U, X, 1)):
+        np.testing.assert_allclose(P.support(box), np.ones(2 * n), rtol=1e-9)
+    np.testing.assert_allclose(pre_set(A, X, B=B, U=U).support(box), np.r_[4.0, 2, 2, 2, 4, 2, 2, 2],
+                               rtol=1e-9)
+
+
+class _Plant:
+    def __init__(self, A, B):
+        self.A, self.B = A, B
+
+
+def test_plants_without_inputs():
+    """A B with no columns (nu = 0): the pre-set is the autonomous one (also when it is unbounded, A
+    singular), and the controllable / control invariant sets are those of x+ = A x in X."""
+    X = rc.Box(-np.ones(2), np.ones(2))
+    none = np.zeros((2, 0))
+    for A in (np.array([[0.5, 1.0], [0.0, 0.8]]), np.array([[1.0, 0.0], [0.0, 0.0]])):
+        P = pre_set(A, X, B=none)
+        Q = pre_set(A, X)
+        D = np.vstack([np.eye(2), -np.eye(2), [[1.0, 1.0], [1.0, -1.0]]])
+        np.testing.assert_allclose(P.support(D), Q.support(D), rtol=1e-9)
+    A = np.array([[0.5, 1.0], [0.0, 0.8]])
+    plant = _Plant(A, none)                                  # LinearSystem asks nu >= 1; duck typing does not
+    U0 = rc.Polytope(np.zeros((1, 0)), [1.0])                 # the input set of nu = 0
+    D = np.vstack([np.eye(2), -np.eye(2), [[1.0, 1.0], [1.0, -1.0]]])
+    K2 = controllable_set(plant, X, U0, X, 2)
+    expected = X & pre_set(A, X & pre_set(A, X))               # K_2 = X & pre(X & pre(X))
+    np.testing.assert_allclose(K2.support(D), expected.support(D), rtol=1e-9)
+    C = control_invariant_set(plant, X, U0)
+    np.testing.assert_allclose(C.support(D), maximal_invariant_set(A, X).support(D), rtol=1e-7)
+
+
+def test_plant_and_set_errors_name_the_argument():
+    """Messages name plant.A / plant.B / X / U, the function, and the expected shape or dimension."""
+    X, U = rc.Box(-np.ones(2), np.ones(2)), rc.Box([-1.0], [1.0])
+    for f in (control_invariant_set, lambda p, X, U: controllable_set(p, X, U, X, 1)):
+        name = "control_invariant_set" if f is control_invariant_set else "controllable_set"
+        with pytest.raises(InvalidParameterError, match=rf"plant\.A of {name} must be numeric"):
+            f(_Plant("A", B_DI), X, U)
+        with pytest.raises(DimensionError, match=rf"plant\.B of {name} must have shape \(nx, nu\) = \(2, any\)"):
+            f(_Plant(A_DI, np.ones((3, 1))), X, U)
+        with pytest.raises(InvalidParameterError, match=rf"plant\.B of {name} must be numeric"):
+            f(_Plant(A_DI, "B"), X, U)
+        with pytest.raises(DimensionError, match=rf"^X has dimension 3 but {name} needs dimension 2"):
+            f(_Plant(A_DI, B_DI), rc.Box(-np.ones(3), np.ones(3)), U)
+        with pytest.raises(InvalidParameterError, match=rf"^X of {name} must be a Polytope"):
+            f(_Plant(A_DI, B_DI), "X", U)
+        with pytest.raises(DimensionError, match=rf"^U has dimension 2 but {name} needs dimension 1"):
+            f(_Plant(A_DI, B_DI), X, X)
+        with pytest.raises(InvalidParameterError, match=rf"^U of {name} must be a Polytope"):
+            f(_Plant(A_DI, B_DI), X, 1.0)
+
+
+def test_defect_plant_A_must_be_square():
+    """A non-square plant.A is reported by name (it used to fail inside NumPy's hstack with a ValueError)."""
+    X, U = rc.Box(-np.ones(2), np.ones(2)), rc.Box([-1.0], [1.0])
+    bad = _Plant(np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0]]), B_DI)
+    with pytest.raises(DimensionError, match=r"plant\.A of control_invariant_set must have shape \(nx, nx\) = \(2, 2\)"):
+        control_invariant_set(bad, X, U)
+    with pytest.raises(DimensionError, match=r"plant\.A of controllable_set must have shape"):
+        controllable_set(bad, X, U, X, 1)
+
+
+def test_defect_sets_without_inputs_are_minimal():
+    """With nu = 0 the results keep the documented form too: redundant rows removed (they used to be the
+    raw stacked rows: 12 for this K_2, whose minimal form has fewer), and the canonical empty Polytope when
+    nothing reaches the target (it used to be the infeasible rows themselves)."""
+    X = rc.Box(-np.ones(2), np.ones(2))
+    A = np.array([[0.5, 1.0], [0.0, 0.8]])
+    plant, U0 = _Plant(A, np.zeros((2, 0))), rc.Polytope(np.zeros((1, 0)), [1.0])
+    K2 = controllable_set(plant, X, U0, X, 2)
+    assert K2.n_constraints == K2.minimal().n_constraints < 12
+    P = pre_set(np.array([[0.5, 1.0], [0.5, 1.0]]), X, B=np.zeros((2, 0)))   # a repeated row pair
+    assert P.n_constraints == P.minimal().n_constraints
+    far = rc.Box(np.array([3.0, 3.0]), np.array([4.0, 4.0]))  # x+ = 0.5 I x cannot leave X for it in one step
+    E = controllable_set(_Plant(0.5 * np.eye(2), np.zeros((2, 0))), X, U0, far, 1)
+    assert E.is_empty()
+    np.testing.assert_array_equal(E.A, np.zeros((1, 2)))
+    np.testing.assert_array_equal(E.b, [-1.0])

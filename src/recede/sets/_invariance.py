@@ -77,6 +77,7 @@ def _plant_AB(plant: Any, owner: str) -> tuple[FloatArray, FloatArray]:
                                     f"{type(plant).__name__}.") from exc
     A = as_matrix(A, "plant.A", owner=owner)
     n = A.shape[0]
+    A = as_matrix(A, "plant.A", owner=owner, shape=(n, n), labels=("nx", "nx"))
     B = as_matrix(B, "plant.B", owner=owner, shape=(n, None), labels=("nx", "nu"))
     return A, B
 
@@ -84,14 +85,17 @@ def _plant_AB(plant: Any, owner: str) -> tuple[FloatArray, FloatArray]:
 def _pre_rows(A: FloatArray, B: FloatArray | None, C: FloatArray, d: FloatArray, Gu: FloatArray | None,
               hu: FloatArray | None, Hx: FloatArray | None = None,
               hx: FloatArray | None = None) -> tuple[FloatArray, FloatArray]:
-    """Rows of ``{x : exists u in U: A x + B u in {C y <= d}}`` (intersected with ``Hx x <= hx``) by projection."""
+    """Rows of ``{x : exists u in U: A x + B u in {C y <= d}}`` (intersected with ``Hx x <= hx``) by projection.
+
+    Redundant rows are removed (without inputs too); raises EmptySetError when the set is empty.
+    """
     n = A.shape[0]
     if B is None or B.shape[1] == 0:
         rows, offs = [C @ A], [d]
         if Hx is not None and hx is not None:
             rows.append(Hx)
             offs.append(hx)
-        return np.vstack(rows), np.concatenate(offs)
+        return minimal_rows(np.vstack(rows), np.concatenate(offs))
     m = B.shape[1]
     rows, offs = [np.hstack([C @ A, C @ B])], [d]
     if Gu is not None and hu is not None:
