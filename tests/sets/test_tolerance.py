@@ -174,3 +174,20 @@ def test_bad_tol_names_the_parameter_and_the_owner():
         P.is_subset(P, tol=-1e-3)
     with pytest.raises(InvalidParameterError, match=r"'tol' parameter of is_invariant"):
         is_invariant(P, 0.5 * np.eye(2), tol="1e-7")
+
+
+def test_zero_rows_and_infinite_offsets():
+    """A zero row ``0 x <= b0`` has margin b0 itself (its norm counts as 1): with the other rows at unit
+    size, b0 = -0.5e-7 passes and b0 = -1.5e-7 fails (tol 1e-7). A row with ``b = +inf`` constrains
+    nothing and adds nothing to the scale: a point 1e-4 outside a finite row still fails, and a set with
+    only infinite offsets (or none) holds every point."""
+    square_A, square_b = np.array(UNIT_SQUARE[0]), np.array(UNIT_SQUARE[1])
+    x = np.array([0.5, 0.5])
+    for b0, inside in ((-0.5e-7, True), (-1.5e-7, False)):
+        P = Polytope(np.vstack([square_A, np.zeros((1, 2))]), np.r_[square_b, b0])
+        assert P.contains(x) is inside and P.contains(x[None, :]).tolist() == [inside]
+    with_inf = Polytope(np.vstack([square_A, [[1.0, 1.0]]]), np.r_[square_b, np.inf])
+    assert with_inf.contains([0.5, 0.5]) and not with_inf.contains([1.0 + 1e-4, 0.5])
+    assert with_inf.contains(np.array([[1.0 + 1e-4, 0.5], [0.5, 0.5]])).tolist() == [False, True]
+    no_bound = Polytope([[1.0, 0.0], [0.0, -1.0]], [np.inf, np.inf])
+    assert no_bound.contains([1e3, -5.0]) and no_bound.contains(np.array([[1e3, -5.0]])).tolist() == [True]
