@@ -692,7 +692,8 @@ def test_defect_plant_A_must_be_square():
     """A non-square plant.A is reported by name (it used to fail inside NumPy's hstack with a ValueError)."""
     X, U = rc.Box(-np.ones(2), np.ones(2)), rc.Box([-1.0], [1.0])
     bad = _Plant(np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.0]]), B_DI)
-    with pytest.raises(DimensionError, match=r"plant\.A of control_invariant_set must have shape \(nx, nx\) = \(2, 2\)"):
+    square = r"plant\.A of control_invariant_set must have shape \(nx, nx\) = \(2, 2\)"
+    with pytest.raises(DimensionError, match=square):
         control_invariant_set(bad, X, U)
     with pytest.raises(DimensionError, match=r"plant\.A of controllable_set must have shape"):
         controllable_set(bad, X, U, X, 1)
