@@ -238,6 +238,29 @@ def test_duplicate_and_nearly_parallel_rows_keep_the_tightest_of_each(monkeypatc
     assert np.array_equal(dense(found.tight), expected)
 
 
+@pytest.mark.parametrize("n", [3, 4, 5])
+@pytest.mark.parametrize("eps", [1e-11, 1e-12, 1e-13])
+def test_nearly_parallel_copies_of_every_row_change_nothing(n, eps):
+    """The cube with three copies of each row, tilted and moved by about ``eps``: left in, they make Qhull
+    propose duplicated vertices (3-D, 4-D), fail over to the exhaustive route or fail every route (5-D);
+    the set is the cube to ``eps``, so the answer is its 2^n corners from the first route, each marked on
+    exactly n rows (one of each group of copies)."""
+    rng = np.random.default_rng(n)
+    A0, b0 = cube(n)
+    copies = [A0 + eps * rng.normal(size=A0.shape) for _ in range(3)]
+    A = np.vstack([A0] + [C / np.linalg.norm(C, axis=1, keepdims=True) for C in copies])
+    b = np.concatenate([b0] + [b0 + eps * rng.random(2 * n) for _ in range(3)])
+    found = en.vertex_enumeration(A, b, np.zeros(n))
+    assert found.route == ("qhull" if n < 5 else "qhull-joggled")
+    corners = np.array(list(itertools.product([-1.0, 1.0], repeat=n)))
+    assert found.vertices.shape == corners.shape and hausdorff(found.vertices, corners) <= 1e-9
+    T = dense(found.tight)
+    assert T.shape == (2 ** n, 8 * n) and T.sum(axis=1).tolist() == [n] * 2 ** n
+    assert np.all(brute_incidence(A, b, found.vertices, 1.0)[T])
+    groups = np.arange(8 * n) % (2 * n)                    # row i is a copy of cube row i mod 2n
+    assert all(len(set(groups[T[k]])) == n for k in range(2 ** n))
+
+
 # ------------------------------------------------------------------------------- sizes far from one
 @pytest.mark.parametrize("scale", [1e-11, 1e-6, 1e6])
 @pytest.mark.parametrize("name", ["cube", "pyramid", "random3"])
@@ -302,11 +325,11 @@ def perturbed(V: np.ndarray, size: float, amount: float, seed: int = 0) -> np.nd
     return V + amount * size * D / np.abs(D).max(axis=1, keepdims=True)
 
 
-def check_polished(A, s, out, V, facets, moved_expected):
+def check_polished(A, s, out, V, facets, moved_expected, tol=1e-12):
     Vp, T, moved = out
     size = float(np.abs(V).max())
     assert Vp.shape == V.shape
-    assert np.max(np.abs(Vp - V)) <= 1e-12 * size            # each candidate solved again from its rows
+    assert np.max(np.abs(Vp - V)) <= tol * size              # each candidate solved again from its rows
     T_expected = np.zeros((V.shape[0], A.shape[0]), dtype=bool)
     for k, rows in enumerate(facets):
         T_expected[k, rows] = True
@@ -351,40 +374,45 @@ def test_polish_merges_the_candidates_of_one_vertex(scale):
     check_polished(A, s, out, V[order], [facets[k] for k in order], [False] * (V.shape[0] - 1) + [True])
 
 
-def sliced_cube(scale: float) -> tuple[np.ndarray, np.ndarray]:
-    """The cube with a row tight along its edge x = y = 1 to 1e-13, rotated.
+def sliced_cube(scale: float, e: float) -> tuple[np.ndarray, np.ndarray]:
+    """The cube with two rows tight along its edge x = y = 1 to ``e``, rotated.
 
-    The row is ``(x + y + e z) / |(1, 1, e)| <= (2 + e / 2) / |(1, 1, e)|`` with e = 1e-13: with x <= 1 and
-    y <= 1 it meets the edge at z = 1/2 at an angle of 1e-13 (a point no vertex: its rows are dependent to
-    1e-13, and the exhaustive reference, which needs condition numbers below 1e10, does not list it)."""
-    e = 1e-13
+    Rows 6 and 7 are ``(x + k y + e z) / |(1, k, e)| <= (1 + k + e / 2) / |(1, k, e)|`` (k = 1, 2): with
+    x <= 1 and y <= 1 they meet the edge at z = 1/2 at an angle of about e. The smallest singular value of
+    rows 0, 1, 6 is e / 2 (the others sqrt 2 and 1), that of rows 0, 1, 6, 7 is 0.51 e (1.72 and 1.03):
+    for e below 2.8e-12 (2.9e-12) both are dependent to ``_RANK`` = 1e-12 of the largest, and that point is
+    no vertex (the exhaustive reference, which needs condition numbers below 1e10, does not list it)."""
     A, b = cube(3)
-    norm = float(np.linalg.norm([1.0, 1.0, e]))
-    A = np.vstack([A, np.array([[1.0, 1.0, e]]) / norm])
-    return rotated(A, scale * np.r_[b, (2.0 + 0.5 * e) / norm])
+    rows = np.array([[1.0, 1.0, e], [1.0, 2.0, e]])
+    norms = np.linalg.norm(rows, axis=1)
+    A = np.vstack([A, rows / norms[:, None]])
+    return rotated(A, scale * np.r_[b, (np.array([2.0, 3.0]) + 0.5 * e) / norms])
 
 
 @pytest.mark.parametrize("scale", [1e-4, 1.0, 1e4])
 @pytest.mark.parametrize("amount", [1e-11, 1e-5])
+@pytest.mark.parametrize("sliver", [[0, 1, 6], [0, 1, 6, 7]])
 @pytest.mark.parametrize("facet_kind", ["merged", "simplicial"])
-def test_polish_drops_slivers_and_keeps_a_sound_candidate_of_each_vertex(facet_kind, scale, amount):
-    """Candidates on rows of numerical rank 2 (the sliced cube's x <= 1, y <= 1 and the slice, which meet
-    along an edge) are no vertices, wherever the exact solve of those rows would put them: alone (mid-edge)
-    they go; one within the tolerance of a vertex joins it (its rows too), and the vertex is represented by
-    its sound candidate. The ends of the edge are proposed with their 4 rows (a merged dual facet) or, as
-    from a joggled hull, with 3 (then every candidate is simplicial, and the sliver at the end is placed
-    just across a cell of the tolerance grid from it: the ill-conditioned candidates must be clustered)."""
-    A, s = sliced_cube(scale)
+@pytest.mark.parametrize("e", [1e-13, 2.4e-12])
+def test_polish_drops_slivers_and_keeps_a_sound_candidate_of_each_vertex(e, facet_kind, sliver, scale, amount):
+    """Candidates on rows of numerical rank 2 (the sliced cube's x <= 1, y <= 1 and one or both slices,
+    which meet along an edge) are no vertices, wherever the exact solve of those rows would put them: alone
+    (mid-edge) they go; one within the tolerance of a vertex joins it (its rows too), and the vertex is
+    represented by its sound candidate. The ends of the edge are proposed with their 5 rows (a merged dual
+    facet) or, as from a joggled hull, with 3 (then, with the 3-row sliver, every candidate is simplicial).
+    The sliver at the end is placed just across a cell of the tolerance grid from it: ill-conditioned
+    candidates must be clustered. With e = 2.4e-12 the smallest singular value is 0.85e-12 (0.71e-12) of
+    the largest and 1.2e-12 of the second."""
+    A, s = sliced_cube(scale, e)
     V, facets = exact_candidates(A, s)
     size = float(np.abs(V).max())
-    assert sorted(len(f) for f in facets) == [3] * 6 + [4] * 2
-    edge = [0, 1, 6]
+    assert sorted(len(f) for f in facets) == [3] * 6 + [5] * 2
     if facet_kind == "simplicial":
-        facets = [[i for i in f if i != 6] for f in facets]
+        facets = [[i for i in f if i < 6] for f in facets]
     ends = [k for k, f in enumerate(facets) if {0, 1} < set(f)]
     top = ends[0]
     mid = 0.5 * (V[ends[0]] + V[ends[1]])
-    along = np.cross(A[0], A[1])                             # the edge's direction: rows 0, 1, 6 cannot fix it
+    along = np.cross(A[0], A[1])                             # the edge's direction: the sliver's rows cannot fix it
     cell = en.GEOMETRY_TOL * max(float(np.max(s)), size)     # polish's grid and cluster radius
     j = int(np.argmax(np.abs(along)))
     c = V[top, j] / cell
@@ -393,11 +421,11 @@ def test_polish_drops_slivers_and_keeps_a_sound_candidate_of_each_vertex(facet_k
     assert 0 < np.max(np.abs(near_top - V[top])) < 0.6 * cell
     X = perturbed(V, size, amount)
     Xs = [mid + 0.3 * size * amount * along] + list(X) + [near_top]
-    Fs = [edge] + facets + [edge]
+    Fs = [sliver] + facets + [sliver]
     out = en.polish(A, s, np.array(Xs), Fs)
-    union = [sorted(set(f) | set(edge)) if k == top else f for k, f in enumerate(facets)]
+    union = [sorted(set(f) | set(sliver)) if k == top else f for k, f in enumerate(facets)]
     moved = [amount > 1e-9] * V.shape[0]
-    check_polished(A, s, out, V, union, moved)
+    check_polished(A, s, out, V, union, moved, tol=1e-12 + 2 * e)    # the edge's ends are defined to e
 
 
 @pytest.mark.parametrize("scale", [1e-4, 1.0, 1e4])
