@@ -14,14 +14,16 @@ from __future__ import annotations
 
 import itertools
 import math
-import warnings
 
 import numpy as np
 import pytest
 from scipy.spatial import HalfspaceIntersection, QhullError
 
+import recede as rc
 from recede.errors import SolverError
+from recede.sets import maximal_invariant_set
 from recede.sets import _enumeration as en
+from recede.sets._vertex_sets import Degenerate, QhullSet
 from sets.chain_cases import exhaustive_vertices, hausdorff
 
 pytestmark = pytest.mark.numerics
@@ -189,16 +191,36 @@ def test_the_exhaustive_route_has_a_subset_limit_and_the_error_names_each_route(
     assert "x" * 114 not in message and "second line" not in message
 
 
-def test_an_unbounded_set_fails_every_route():
-    """The cube without its row x <= 1: every route ends at an unbounded edge (the exhaustive one too).
-
-    (Qhull divides by zero on the dual facet through the origin: that RuntimeWarning is not the point.)"""
-    A, b = cube(3)
+@pytest.mark.parametrize("n", [3, 5])
+def test_an_unbounded_set_fails_every_route_without_a_warning(n):
+    """The cube without its row x_0 <= 1: Qhull's default proposes points at infinity (a dual facet through
+    the origin; this used to leak numpy's divide-by-zero RuntimeWarning), the joggled proposal fails its
+    checks and the exhaustive route ends at an unbounded edge. The invariant sets' vertex route (QhullSet)
+    takes the SolverError for "not this route"."""
+    A, b = cube(n)
     A, b = A[1:], b[1:]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        with pytest.raises(SolverError, match="exhaustive: an edge of a simple vertex is unbounded"):
-            en.vertex_enumeration(A, b, np.zeros(3))
+    with pytest.raises(SolverError) as info:
+        en.vertex_enumeration(A, b, np.zeros(n))
+    message = str(info.value)
+    assert "qhull: a candidate vertex at infinity" in message and "qhull-joggled: " in message
+    assert "exhaustive: an edge of a simple vertex is unbounded" in message
+    with pytest.raises(Degenerate):
+        QhullSet(A, b)
+
+
+def test_an_unbounded_constraint_set_in_three_dimensions_gives_the_invariant_set_without_a_warning():
+    """maximal_invariant_set of a contracting rotation in the unbounded {x_1, x_2 in [-1, 1], x_0 >= -1}:
+    its vertex route meets the unbounded set first (it used to warn, divide by zero, from Qhull); the answer
+    is the one with a large box added (support values to 1e-9)."""
+    Q, _ = np.linalg.qr(np.random.default_rng(0).normal(size=(3, 3)))
+    A_cl = 0.7 * Q
+    H, h = cube(3)
+    X = rc.Polytope(H[1:], h[1:])
+    O = maximal_invariant_set(A_cl, X)
+    boxed = maximal_invariant_set(A_cl, X & rc.Box(-100.0 * np.ones(3), 100.0 * np.ones(3)))
+    assert O.is_bounded()
+    D = np.random.default_rng(1).normal(size=(12, 3))
+    np.testing.assert_allclose(O.support(D), boxed.support(D), atol=1e-9)
 
 
 @pytest.mark.parametrize("centre", [[1.0, 0.0, 0.0], [0.5, -1.0, 0.2], [2.0, 0.0, 0.0]])

@@ -192,7 +192,10 @@ def _enumerate(A: FloatArray, s: FloatArray, joggle_first: bool,
     failures = []
     for name, options in routes:
         try:
-            hs = HalfspaceIntersection(np.column_stack([A, -s]), np.zeros(n), qhull_options=options)
+            with np.errstate(divide="ignore", invalid="ignore"):  # unbounded: a dual facet through the origin
+                hs = HalfspaceIntersection(np.column_stack([A, -s]), np.zeros(n), qhull_options=options)
+            if not np.all(np.isfinite(hs.intersections)):
+                raise EnumerationError("a candidate vertex at infinity (the set is unbounded)")
             V, T, moved = polish(A, s, hs.intersections, hs.dual_facets)
             verify(A, s, V, T, moved)
         except (QhullError, EnumerationError, np.linalg.LinAlgError, ValueError) as exc:
