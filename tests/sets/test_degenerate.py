@@ -189,3 +189,28 @@ def test_minimal_invariant_set_of_a_biased_disturbance():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert is_invariant(E, A2, W).ok
+
+
+# ------------------------------------------------------------------------------- incidence
+@pytest.mark.parametrize("n", [3, 5])
+def test_incidence_marks_weakly_redundant_and_repeated_rows(n):
+    """``Enumeration.tight`` is the slack test: a row touching the set in a lower face (``x1 + x2 <= 2`` on
+    the cube) and a repeated row are tight at every vertex they pass through, not only where they happen to
+    define Qhull's candidate (before, 3 of the 8 vertices on the face in 5-D, and none for the repeat)."""
+    from recede.sets._enumeration import vertex_enumeration
+
+    A = np.vstack([np.eye(n), -np.eye(n), np.r_[1.0, 1.0, np.zeros(n - 2)], np.eye(n)[:1]])
+    b = np.r_[np.ones(2 * n), 2.0, 1.0]
+    norms = np.linalg.norm(A, axis=1)
+    A, b = A / norms[:, None], b / norms
+    centre = np.full(n, 0.1)
+    found = vertex_enumeration(A, b, centre)
+    T = found.tight.toarray() if hasattr(found.tight, "toarray") else np.asarray(found.tight)
+    slack = b - found.vertices @ A.T
+    assert found.vertices.shape == (2 ** n, n)
+    np.testing.assert_array_equal(T, slack <= 1e-9)        # exact data: tight rows have slack ~1e-16
+    assert T[:, 2 * n].sum() == 2 ** (n - 2)                # the face x1 = x2 = 1
+    np.testing.assert_array_equal(T[:, -1], T[:, 0])        # the repeat of x1 <= 1
+    P = rc.Polytope(A, b)
+    assert P.minimal().n_constraints == 2 * n
+    assert P.volume() == pytest.approx(2.0 ** n, rel=1e-9)

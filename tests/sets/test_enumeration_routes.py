@@ -240,7 +240,8 @@ def test_no_rows_is_an_error():
 def test_duplicate_and_nearly_parallel_rows_keep_the_tightest_of_each(monkeypatch, incidence):
     """The cube with an exact copy of x <= 1, a looser y <= 1.5, a copy of z <= 1 + 1e-11 tilted by 1e-13 and a
     tighter -x <= 0.8: the set is the box [-0.8, 1] x [-1, 1]^2; of each group of (numerically) parallel
-    rows only the tightest (the first when tied) is marked tight, every other row as the slack test says."""
+    rows only the tightest (the first when tied) defines the vertices, and the incidence is the slack test:
+    the exact and the tilted copy are tight (to 1e-11), the looser -x <= 1 and y <= 1.5 are not."""
     if incidence == "sparse":
         monkeypatch.setattr(en, "_DENSE", 10)
     A0, b0 = cube(3)
@@ -255,8 +256,9 @@ def test_duplicate_and_nearly_parallel_rows_keep_the_tightest_of_each(monkeypatc
     assert hausdorff(found.vertices, reference) <= 1e-12
     assert found.tight.shape == (8, 10) and (incidence == "sparse") == hasattr(found.tight, "toarray")
     expected = brute_incidence(A, b, found.vertices, 1.0)
-    expected[:, [3, 6, 8]] = False                    # the looser -x, the copy of x, the tilted copy of z
-    assert expected[:, [0, 2, 9]].any(axis=0).all()   # (the rows kept instead are tight somewhere)
+    assert not expected[:, [3, 7]].any() and expected[:, [0, 2, 6, 8, 9]].sum(axis=0).tolist() == [4] * 5
+    np.testing.assert_array_equal(expected[:, 6], expected[:, 0])       # the copy of x <= 1
+    np.testing.assert_array_equal(expected[:, 8], expected[:, 2])       # the tilted copy of z <= 1
     assert np.array_equal(dense(found.tight), expected)
 
 
@@ -266,7 +268,7 @@ def test_nearly_parallel_copies_of_every_row_change_nothing(n, eps):
     """The cube with three copies of each row, tilted and moved by about ``eps``: left in, they make Qhull
     propose duplicated vertices (3-D, 4-D), fail over to the exhaustive route or fail every route (5-D);
     the set is the cube to ``eps``, so the answer is its 2^n corners from the first route, each marked on
-    exactly n rows (one of each group of copies)."""
+    n groups of copies (each copy within 1e-9 of the vertex marked, as the slack test says)."""
     rng = np.random.default_rng(n)
     A0, b0 = cube(n)
     copies = [A0 + eps * rng.normal(size=A0.shape) for _ in range(3)]
@@ -277,8 +279,7 @@ def test_nearly_parallel_copies_of_every_row_change_nothing(n, eps):
     corners = np.array(list(itertools.product([-1.0, 1.0], repeat=n)))
     assert found.vertices.shape == corners.shape and hausdorff(found.vertices, corners) <= 1e-9
     T = dense(found.tight)
-    assert T.shape == (2 ** n, 8 * n) and T.sum(axis=1).tolist() == [n] * 2 ** n
-    assert np.all(brute_incidence(A, b, found.vertices, 1.0)[T])
+    assert T.shape == (2 ** n, 8 * n) and np.array_equal(T, brute_incidence(A, b, found.vertices, 1.0))
     groups = np.arange(8 * n) % (2 * n)                    # row i is a copy of cube row i mod 2n
     assert all(len(set(groups[T[k]])) == n for k in range(2 ** n))
 

@@ -70,7 +70,12 @@ Incidence = Any
 
 @dataclass(frozen=True, slots=True)
 class Enumeration:
-    """Vertices of ``{x : A x <= b}`` and the incidence ``tight[k, i]``: row i is tight at vertex k."""
+    """Vertices of ``{x : A x <= b}`` and the incidence ``tight[k, i]``: row i is tight at vertex k.
+
+    From :func:`vertex_enumeration`, a row is tight when it defines the vertex or its slack there is at
+    most ``GEOMETRY_TOL`` of the set's size (the slack test is skipped beyond ``_FULL_CHECK`` vertex-row
+    pairs, where only the defining rows are marked).
+    """
 
     vertices: FloatArray
     tight: Incidence
@@ -137,10 +142,13 @@ def vertex_enumeration(A: FloatArray, b: FloatArray, centre: FloatArray, *,
     keep = _distinct_rows(A_all, s_all)
     first = A_all.shape[1] >= 5 if joggle_first is None else joggle_first
     V, T, route = _enumerate(A_all[keep], s_all[keep], first, joggle)
-    if keep.size < A_all.shape[0]:
-        r, c = (T.tocoo().row, T.tocoo().col) if issparse(T) else np.nonzero(T)
-        T = incidence_from_pairs(V.shape[0], A_all.shape[0], r, keep[c])
-    return Enumeration(V + centre, T, route)
+    r, c = (T.tocoo().row, T.tocoo().col) if issparse(T) else np.nonzero(T)
+    c = keep[c]
+    if V.shape[0] * A_all.shape[0] <= _FULL_CHECK:  # rows tight at a vertex without defining it (weakly
+        slack_T, _ = tight_matrix(A_all, s_all, V, GEOMETRY_TOL * _size(s_all, V))  # redundant, dropped)
+        sr, sc = (slack_T.tocoo().row, slack_T.tocoo().col) if issparse(slack_T) else np.nonzero(slack_T)
+        r, c = np.concatenate([r, sr]), np.concatenate([c, sc])
+    return Enumeration(V + centre, incidence_from_pairs(V.shape[0], A_all.shape[0], r, c), route)
 
 
 def _distinct_rows(A: FloatArray, s: FloatArray) -> NDArray[np.intp]:
