@@ -243,3 +243,470 @@ def test_facet_mask_keeps_one_row_per_facet_and_drops_lower_faces(incidence, sca
         T = csr_matrix(np.asarray(T))
     keep = en.facet_mask(A, b, V, None if incidence == "omitted" else T)
     assert keep.tolist() == [True] * 6 + [False] * 4
+
+
+# ====================================================================================================
+# The helpers one by one (issue 25, item 7: sets_core mutation survivors of facet_mask, tight_matrix,
+# facet_enumeration, exhaustive, the incidence helpers, verify and its edge walk). Small sets with a
+# known answer (a pyramid whose apex is tight on 4 rows in 3-D, a tesseract, random polytopes checked
+# against the brute-force enumeration), the block and incidence constants shrunk to reach every branch.
+# ====================================================================================================
+from scipy.sparse import csr_matrix, issparse  # noqa: E402
+from scipy.spatial import ConvexHull  # noqa: E402
+
+from recede.errors import SolverError  # noqa: E402
+from sets.chain_cases import exhaustive_vertices  # noqa: E402
+
+
+def _rotation(n: int, seed: int) -> np.ndarray:
+    Q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(n, n)))
+    return Q
+
+
+def _pyramid(scale: float = 1.0, seed: int | None = 3):
+    """``(A, b, V, centre)``: a square pyramid (base |x|, |y| <= 1 at z = 0, apex (0, 0, 1)), rotated and
+    shifted unless ``seed`` is None. Rows: the four sides (each tight at two base corners and the apex,
+    so the apex is tight on 4 rows), then the base (tight at the 4 corners). Vertices: 4 corners, apex."""
+    r = 1.0 / np.sqrt(2.0)
+    A = np.array([[r, 0, r], [0, r, r], [-r, 0, r], [0, -r, r], [0, 0, -1.0]])
+    b = np.array([r, r, r, r, 0.0])
+    V = np.array([[1, 1, 0], [-1, 1, 0], [-1, -1, 0], [1, -1, 0], [0, 0, 1.0]])
+    c = np.array([0.0, 0.0, 0.3])
+    if seed is not None:
+        Q, t = _rotation(3, seed), np.array([0.7, -1.3, 2.1])
+        A, V, c = A @ Q.T, V @ Q.T + t, c @ Q.T + t
+        b = b + A @ t
+    return A, scale * b, scale * V, scale * c
+
+
+def _random_polytope(n: int, m: int, seed: int, shift: float = 0.0):
+    """``(A, b, centre)``: m random unit rows at distances 0.5 to 1.5 from a centre shifted by ``shift``."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(m, n))
+    A /= np.linalg.norm(A, axis=1, keepdims=True)
+    c = shift * rng.normal(size=n)
+    return A, 0.5 + rng.random(m) + A @ c, c
+
+
+def _brute_tight(A, b, V, tol):
+    return b[None, :] - V @ A.T <= tol
+
+
+def _tesseract():
+    """The 4-cube's 8 facet rows and 16 vertices, then two rows tight at 2-faces (4 vertices each: as many
+    as a facet of a simplex needs, but spanning only 2 dimensions)."""
+    V = np.array(list(itertools.product([-1.0, 1.0], repeat=4)))
+    r = 1.0 / np.sqrt(2.0)
+    A = np.vstack([np.eye(4), -np.eye(4), [[r, r, 0, 0], [0, 0, -r, r]]])
+    b = np.concatenate([np.ones(8), [2 * r, 2 * r]])
+    return A, b, V
+
+
+# ---------------------------------------------------------------- incidence representation and access
+@pytest.mark.parametrize("dense_limit", [12, 14])
+def test_incidence_from_pairs_is_dense_up_to_the_limit_then_sparse_and_exact(monkeypatch, dense_limit):
+    # a 3 x 4 incidence (12 entries) is dense at the limit 12 and 14; 3 x 5 is sparse at 12, dense at 14;
+    # the pairs repeat one entry and leave the last vertex and the last row empty (the shape must stay)
+    monkeypatch.setattr(en, "_DENSE", dense_limit)
+    r = np.array([0, 1, 1, 0, 1], dtype=np.intp)
+    c = np.array([2, 0, 3, 2, 1], dtype=np.intp)
+    for m in (4, 5):
+        T = en.incidence_from_pairs(3, m, r, c)
+        assert issparse(T) == (3 * m > dense_limit)
+        expected = np.zeros((3, m), dtype=bool)
+        expected[r, c] = True
+        got = T.toarray() if issparse(T) else T
+        assert got.shape == (3, m) and np.array_equal(got, expected)
+        assert en.counts_of(T).tolist() == [1, 3, 0]
+
+
+@pytest.mark.parametrize("sparse", [False, True])
+def test_counts_rows_and_dense_rows_read_either_incidence(sparse):
+    rng = np.random.default_rng(4)
+    D = rng.random((9, 7)) < 0.4
+    D[[2, 5, 7]] = False
+    D[2, [0, 3, 6]] = D[5, [1, 2, 4]] = D[7, [0, 1, 5]] = True     # vertices 2, 5 and 7 have 3 rows each
+    T = csr_matrix(D) if sparse else D
+    counts = en.counts_of(T)
+    assert counts.shape == (9,) and counts.tolist() == D.sum(axis=1).tolist()
+    vs = np.array([7, 2, 5])
+    assert en.rows_of(T, vs, 3).tolist() == [[0, 1, 5], [0, 3, 6], [1, 2, 4]]
+    rows = en.dense_rows(T, np.array([5, 0, 8]))
+    assert rows.dtype == bool and np.array_equal(rows, D[[5, 0, 8]])
+
+
+# -------------------------------------------------------------------------------------- tight_matrix
+@pytest.mark.parametrize("chunk", [None, 7, 25])
+def test_tight_matrix_against_the_brute_force_slack_in_blocks(monkeypatch, chunk):
+    # a shifted pyramid (not symmetric about the origin) and its vertices moved off their rows by up to
+    # 1e-3: the incidence at tol 1e-3 and each vertex's least slack, in one block or many (chunk / m rows)
+    if chunk is not None:
+        monkeypatch.setattr(en, "_CHUNK", chunk)
+    A, b, V, _ = _pyramid()
+    W = np.vstack([V, V + 2e-3 * np.random.default_rng(5).uniform(-1, 1, size=V.shape), V.mean(axis=0)])
+    T, least = en.tight_matrix(A, b, W, 1e-3)
+    slack = b[None, :] - W @ A.T
+    assert not issparse(T) and np.array_equal(T, slack <= 1e-3)
+    assert np.allclose(least, slack.min(axis=1), rtol=0, atol=1e-14)
+    assert T[:5].sum(axis=1).tolist() == [3, 3, 3, 3, 4] and not T[-1].any()
+    Tk, least_k = en.tight_matrix(A, b, W, 0.0)                  # no tolerance: only exactly tight rows
+    assert np.array_equal(Tk, slack <= 0.0) and np.array_equal(least_k, least)
+
+
+def test_tight_matrix_without_rows_or_without_vertices():
+    A, b, V, _ = _pyramid()
+    T, least = en.tight_matrix(A[:0], b[:0], V, 1e-9)          # no row: nothing tight, no slack bound
+    assert T.shape == (5, 0) and least.shape == (5,) and np.all(least == np.inf)
+    T, least = en.tight_matrix(A, b, V[:0], 1e-9)              # no vertex
+    assert T.shape == (0, 5) and least.shape == (0,)
+
+
+def test_least_slack_against_the_brute_force_in_blocks(monkeypatch):
+    A, b, V, _ = _pyramid()
+    W = np.vstack([V, V.mean(axis=0), V + 0.1])
+    ref = (b[None, :] - W @ A.T).min(axis=1)
+    for chunk in (None, 7, 11):
+        if chunk is not None:
+            monkeypatch.setattr(en, "_CHUNK", chunk)
+        assert np.allclose(en.least_slack(A, b, W), ref, rtol=0, atol=1e-14)
+
+
+# ---------------------------------------------------------------------------------------- facet_mask
+def _mask(A, b, V, incidence, tol):
+    T = None if incidence == "omitted" else en.tight_matrix(A, b, V, tol)[0]
+    keep = en.facet_mask(A, b, V, csr_matrix(T) if incidence == "sparse" else T)
+    assert keep.dtype == bool and keep.shape == (A.shape[0],)  # a mask: minimal() indexes rows with it
+    return keep.tolist()
+
+
+@pytest.mark.parametrize("incidence", ["dense", "sparse", "omitted"])
+@pytest.mark.parametrize("chunk", [None, 8])
+def test_facet_mask_of_a_pyramid_keeps_its_triangles_once(monkeypatch, incidence, chunk):
+    # the 4 sides have 3 vertices each (n in 3-D; the base has 4): a side row first, then its copy, the
+    # other sides and the base, then a row tight at the apex only and one along a side edge (corner, apex);
+    # chunk 8 (8 rows x 1 byte of vertex bits) compares one row per block
+    if chunk is not None:
+        monkeypatch.setattr(en, "_CHUNK", chunk)
+    A, b, V, _ = _pyramid()
+    up = A[:4].sum(axis=0) / np.linalg.norm(A[:4].sum(axis=0))     # the axis: tight at the apex only
+    ridge = (A[0] + A[1]) / np.linalg.norm(A[0] + A[1])            # along the edge from corner 0 to the apex
+    A = np.vstack([A[0], A[0], A[1:], up, ridge])
+    b = np.concatenate([b[:1], b[:1], b[1:], [up @ V[4], ridge @ V[0]]])
+    assert _mask(A, b, V, incidence, 1e-9) == [True, False, True, True, True, True, False, False]
+
+
+@pytest.mark.parametrize("incidence", ["dense", "sparse", "omitted"])
+def test_facet_mask_drops_two_faces_of_a_tesseract_with_vertices_off_by_a_fraction_of_the_tolerance(
+        incidence):
+    # a 2-face of the 4-cube has 4 vertices (as many as a facet needs in 4-D) spanning 2 dimensions: it is
+    # no facet (dense incidence: it lies in a facet; sparse: its rank). The vertices are moved by 2e-9 (a
+    # fifth of the 1e-8 incidence and rank tolerance), so exact-arithmetic rank tests would see 3 dimensions
+    A, b, V = _tesseract()
+    V = V + 2e-9 * unit_directions(4, 16, seed=9)
+    face = V[np.all(V[:, :2] > 0.5, axis=1)]
+    sv = np.linalg.svd(face[1:] - face[0], compute_uv=False)
+    assert 1.5e-9 < sv[-1] < 0.5e-8                                 # off its plane: more than 1e-9, below tol
+    assert _mask(A, b, V, incidence, 1e-8) == [True] * 8 + [False, False]
+
+
+@pytest.mark.parametrize("incidence", ["sparse", "omitted"])
+def test_facet_mask_tolerance_follows_the_largest_vertex_coordinate(incidence):
+    # a needle: offsets about 1e-3, a vertex at 1e3; the vertices 1e-6 (1e-9 of the size 1e3) off their
+    # rows are on them at the stated 10 GEOMETRY_TOL of the size
+    tip = np.array([1e3, 0.0])
+    V = np.array([[0.0, 1e-3], [0.0, -1e-3], tip])
+    sides = np.array([[1e-3, 1e3], [1e-3, -1e3]])
+    sides /= np.linalg.norm(sides, axis=1, keepdims=True)
+    A = np.vstack([[[-1.0, 0.0]], sides])
+    b = np.array([0.0, sides[0] @ tip, sides[1] @ tip])
+    moved = V.copy()
+    moved[0] -= 1e-6 * (A[0] + A[1])
+    moved[1] -= 1e-6 * (A[0] + A[2])
+    slack = b - moved @ A.T
+    assert np.all(slack >= -1e-15) and slack.max() > 0.9e-6
+    assert _mask(A, b, moved, incidence, 1e-5) == [True, True, True]
+
+
+def test_facet_mask_tolerance_shrinks_with_a_small_set():
+    # the cube of half-width 1e-6 after a row 1e-9 outside its facet x <= 1e-6 (1e-3 of the size): that row
+    # touches nothing at 10 GEOMETRY_TOL of the size, so the facet row itself is kept
+    V = 1e-6 * np.array(list(itertools.product([-1.0, 1.0], repeat=3)))
+    A = np.vstack([[[1.0, 0.0, 0.0]], np.eye(3), -np.eye(3)])
+    b = np.concatenate([[1e-6 + 1e-9], 1e-6 * np.ones(6)])
+    assert _mask(A, b, V, "omitted", None) == [False] + [True] * 6
+
+
+# ---------------------------------------------------------------------------------------- exhaustive
+@pytest.mark.parametrize("scale", [1e-6, 1.0, 1e6])
+def test_exhaustive_finds_a_rotated_octahedron_once_per_vertex_at_any_scale(scale):
+    # 8 rows, 4 through each of the 6 vertices (4 of the 3-subsets solve to each): merged to one point
+    # each, at every scale (the feasibility and merge tolerances are relative to the set's size)
+    Q = _rotation(3, 1)
+    A = np.array(list(itertools.product([-1.0, 1.0], repeat=3))) / np.sqrt(3) @ Q.T
+    s = scale * np.ones(8) / np.sqrt(3)
+    V = en.exhaustive(A, s)
+    assert hausdorff(V, scale * np.vstack([Q.T, -Q.T])) <= 1e-12 * scale
+    assert V.shape == (6, 3)
+
+
+def test_exhaustive_in_blocks_equals_the_brute_force_vertices():
+    # 24 rows in 4-D: 10626 subsets (more than one flush of the 20 000-subset block is not needed for the
+    # answer, so the block size is only memory); every vertex, once, as the reference enumeration
+    A, b, c = _random_polytope(4, 24, seed=11, shift=1.0)
+    V = en.exhaustive(A, b - A @ c) + c
+    ref = exhaustive_vertices(A, b)
+    assert V.shape == ref.shape and hausdorff(V, ref) <= 1e-9 * np.abs(ref).max()
+
+
+def test_exhaustive_without_a_feasible_intersection_fails():
+    A = np.eye(3)[:2]                                              # 2 rows in 3-D: no 3-subset at all
+    with pytest.raises(en.EnumerationError, match="no feasible"):
+        en.exhaustive(A, np.ones(2))
+    B = np.vstack([np.eye(3), [[-1.0, -1.0, -1.0]] / np.sqrt(3)])  # the simplex, but every row offset
+    with pytest.raises(en.EnumerationError, match="no feasible"):  # negative: the set is empty
+        en.exhaustive(B, -np.ones(4))
+
+
+def test_vertex_enumeration_of_an_unbounded_or_flat_set_fails_clearly():
+    # (too few rows for a vertex, and a slab: Qhull and the exhaustive fallback both fail) SolverError
+    with pytest.raises(SolverError, match="vertex enumeration"):
+        en.vertex_enumeration(np.eye(3)[:2], np.ones(2), np.zeros(3))
+    A = np.vstack([np.eye(2), -np.eye(2)[:1]])                     # x <= 1, y <= 1, -x <= 1: unbounded below
+    with pytest.raises(SolverError, match="vertex enumeration"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)            # (scipy's dual of an unbounded set)
+        en.vertex_enumeration(A, np.ones(3), np.zeros(2))
+
+
+# --------------------------------------------------------------------------------- facet_enumeration
+def _hull_check(X, A, b, W, scale):
+    hull = X[np.sort(ConvexHull(X).vertices)]                      # Qhull's own hull: the reference
+    assert np.allclose(np.linalg.norm(A, axis=1), 1.0, rtol=0, atol=1e-12)
+    assert np.max(X @ A.T - b) <= 1e-12 * scale                    # every point inside every facet
+    tight = (b - X @ A.T) <= 1e-9 * scale
+    assert np.all(tight.sum(axis=0) >= X.shape[1])                 # each facet through n points at least
+    assert W.shape == hull.shape and hausdorff(W, hull) == 0.0     # the vertices are the hull's, as given
+
+
+@pytest.mark.parametrize("scale, shift", [(1.0, 0.0), (1.0, 50.0), (1e-10, 3e-10), (1e6, 1e7)])
+def test_facet_enumeration_of_a_point_cloud_at_any_scale_and_position(scale, shift):
+    # 40 Gaussian points in 3-D (15 on the hull), scaled and moved away from the origin
+    X = scale * np.random.default_rng(7).normal(size=(40, 3)) + shift
+    A, b, W = en.facet_enumeration(X)
+    _hull_check(X, A, b, W, scale)
+    assert A.shape == (26, 3)
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-10])
+def test_facet_enumeration_detects_a_missing_facet(monkeypatch, scale):
+    # the polar enumeration loses one vertex (one facet): the facets' own polytope then has a vertex
+    # about 0.25 of the size away from every point, which the back-check must report at any scale
+    X = scale * np.random.default_rng(7).normal(size=(40, 3))
+    real = en.vertex_enumeration
+    calls = []
+
+    def lossy(A, b, centre, **kwargs):
+        out = real(A, b, centre, **kwargs)
+        calls.append(out.route)
+        return en.Enumeration(out.vertices[1:], out.tight[1:], out.route) if len(calls) == 1 else out
+
+    monkeypatch.setattr(en, "vertex_enumeration", lossy)
+    with pytest.raises(SolverError, match="missed a facet"):
+        en.facet_enumeration(X)
+    assert len(calls) == 2
+
+
+# ------------------------------------------------------------------------------------ verify and _walk
+def _centred(A, b, V, c):
+    """``(A, s, V)`` about the interior point c (as verify receives them)."""
+    return A, b - A @ c, V - c
+
+
+def _walk_cases():
+    """``name -> (A, s, V, T)``: complete vertex sets (V by the brute-force enumeration) and incidences."""
+    cases = {}
+    for name, (n, m, seed) in {"random 3-D": (3, 14, 21), "random 4-D": (4, 16, 22)}.items():
+        A, b, c = _random_polytope(n, m, seed, shift=2.0)
+        cases[name] = _centred(A, b, exhaustive_vertices(A, b), c)
+    A, b, V, c = _pyramid()
+    cases["pyramid"] = _centred(A, b, V, c)
+    out = {}
+    for name, (A, s, V) in cases.items():
+        T, least = en.tight_matrix(A, s, V, 1e-9 * np.abs(V).max())
+        assert least.min() >= -1e-12 * np.abs(V).max()
+        out[name] = (A, s, V, T)
+    return out
+
+
+_WALK_CASES = _walk_cases()
+
+
+def _no_edge_followed(*args, **kwargs):
+    raise AssertionError("an edge was followed by the ratio test")
+
+
+@pytest.mark.parametrize("name", list(_WALK_CASES))
+@pytest.mark.parametrize("sparse", [False, True])
+@pytest.mark.parametrize("subsets", [None, 2])
+def test_verify_accounts_for_every_edge_of_a_complete_set_by_its_rows(monkeypatch, name, sparse, subsets):
+    # a complete vertex set with its full incidence: the other end of every edge of a simple vertex is a
+    # vertex tight on the edge's n - 1 rows (found by the row-subset lookup, or for a degenerate vertex with
+    # more than _MAX_EDGE_SUBSETS subsets -- the apex at 2 -- by its incidence row), so no edge needs
+    # following; the dense and the sparse incidence alike
+    A, s, V, T = _WALK_CASES[name]
+    if subsets is not None:
+        monkeypatch.setattr(en, "_MAX_EDGE_SUBSETS", subsets)
+    monkeypatch.setattr(en, "cKDTree", _no_edge_followed)
+    en.verify(A, s, V, csr_matrix(T) if sparse else T, np.zeros(V.shape[0], dtype=bool))
+
+
+@pytest.mark.parametrize("name", list(_WALK_CASES))
+@pytest.mark.parametrize("sparse", [False, True])
+@pytest.mark.parametrize("subsets", [None, 2])
+def test_verify_finds_a_missing_vertex_by_following_edges(monkeypatch, name, sparse, subsets):
+    # each vertex left out in turn (the pyramid's apex and corners included; at subsets 2 the apex is
+    # matched by its incidence, which must not account for a corner's edges along the base)
+    A, s, V, T = _WALK_CASES[name]
+    if subsets is not None:
+        monkeypatch.setattr(en, "_MAX_EDGE_SUBSETS", subsets)
+    for k in range(V.shape[0]):
+        keep = np.arange(V.shape[0]) != k
+        Tk = T[keep]
+        with pytest.raises(en.EnumerationError, match="edge ends"):
+            en.verify(A, s, V[keep], csr_matrix(Tk) if sparse else Tk, np.zeros(keep.sum(), dtype=bool))
+
+
+@pytest.mark.parametrize("sparse", [False, True])
+@pytest.mark.parametrize("chunk", [None, 5])
+def test_verify_follows_the_edges_a_partial_incidence_leaves_open(monkeypatch, sparse, chunk):
+    # polish lists each vertex's defining rows, not every tight row: here the pyramid's apex with 3 of its 4
+    # sides and each vertex of a rotated octahedron (4 rows through each) with 3 of its 4. The edges no
+    # other vertex lists are followed by the ratio test: each ends at a vertex, or at once (t = 0, on a
+    # tight unlisted row); with chunk 5 one edge (5 rows) or fewer per block
+    if chunk is not None:
+        monkeypatch.setattr(en, "_CHUNK", chunk)
+    A, s, V, T = _WALK_CASES["pyramid"]
+    T = T.copy()
+    T[4, 3] = False
+    Q = _rotation(3, 2)
+    Ao = np.array(list(itertools.product([-1.0, 1.0], repeat=3))) / np.sqrt(3) @ Q.T
+    so = np.ones(8) / np.sqrt(3)
+    Vo = np.vstack([Q.T, -Q.T])
+    To, _ = en.tight_matrix(Ao, so, Vo, 1e-9)
+    assert np.all(To.sum(axis=1) == 4)
+    for k in range(6):
+        To[k, np.flatnonzero(To[k])[k % 4]] = False
+    followed = []
+    real = en.cKDTree
+
+    def spy(points):
+        followed.append(points.shape[0])
+        return real(points)
+
+    monkeypatch.setattr(en, "cKDTree", spy)
+    for A_, s_, V_, T_ in ((A, s, V, T), (Ao, so, Vo, To)):
+        en.verify(A_, s_, V_, csr_matrix(T_) if sparse else T_, np.zeros(V_.shape[0], dtype=bool))
+    assert len(followed) == 2                                      # both went through the ratio test
+
+
+def test_verify_rejects_an_unbounded_edge_too_few_vertices_or_rows_and_a_violation(monkeypatch):
+    # y <= 1, x <= 1, -x <= 1, x + y <= 1.5: three vertices, unbounded below (from (-1, 1) along x = -1)
+    r = 1.0 / np.sqrt(2.0)
+    A = np.array([[0.0, 1.0], [1.0, 0.0], [-1.0, 0.0], [r, r]])
+    s = np.array([1.0, 1.0, 1.0, 1.5 * r])
+    V = np.array([[-1.0, 1.0], [0.5, 1.0], [1.0, 0.5]])
+    T, _ = en.tight_matrix(A, s, V, 1e-9)
+    with pytest.raises(en.EnumerationError, match="unbounded"):
+        en.verify(A, s, V, T, np.zeros(3, dtype=bool))
+    A, s, V, T = _WALK_CASES["pyramid"]
+    none = np.zeros(V.shape[0], dtype=bool)
+    with pytest.raises(en.EnumerationError, match="cannot span"):
+        en.verify(A, s, V[:3], T[:3], none[:3])                    # 3 points cannot span 3 dimensions
+    T2 = T.copy()
+    T2[0, np.flatnonzero(T2[0])[0]] = False                        # a corner tight on 2 rows only
+    with pytest.raises(en.EnumerationError, match="fewer than n"):
+        en.verify(A, s, V, T2, none)
+    W = V.copy()
+    W[2] += 1e-6 * A[T[2]].sum(axis=0)                             # a corner pushed out of its rows
+    with pytest.raises(en.EnumerationError, match="violates"):
+        en.verify(A, s, W, T, none)
+    monkeypatch.setattr(en, "_FULL_CHECK", 0)                      # large sets: only moved vertices checked
+    moved = none.copy()
+    moved[2] = True
+    with pytest.raises(en.EnumerationError, match="violates"):
+        en.verify(A, s, W, T, moved)
+
+
+def test_verify_checks_every_vertex_from_five_dimensions(monkeypatch):
+    # from 5-D every vertex is checked against every row however many pairs there are (_FULL_CHECK 0)
+    monkeypatch.setattr(en, "_FULL_CHECK", 0)
+    A = np.vstack([np.eye(5), -np.eye(5)])
+    V = np.array(list(itertools.product([-1.0, 1.0], repeat=5)))
+    T, _ = en.tight_matrix(A, np.ones(10), V, 1e-9)
+    en.verify(A, np.ones(10), V, T, np.zeros(32, dtype=bool))
+    W = V.copy()
+    W[7] *= 1 + 1e-6
+    with pytest.raises(en.EnumerationError, match="violates"):
+        en.verify(A, np.ones(10), W, T, np.zeros(32, dtype=bool))
+
+
+@pytest.mark.parametrize("m, width", [(5, 3), (7, 1), (2 ** 31, 2), (2 ** 31, 3)])
+def test_edge_keys_are_equal_exactly_for_equal_row_subsets(m, width):
+    # every subset of width row indices (below m) drawn from a few values, each twice: one int64 key per
+    # subset when width * log2(m) < 62, else the subset's bytes; equal keys exactly for equal subsets
+    values = list(range(m)) if m <= 7 else [0, 1, 2, 2 ** 16 + 3, m - 1]
+    sub = np.array(list(itertools.product(values, repeat=width)), dtype=np.intp)
+    sub = np.vstack([sub, sub[::-1]])
+    keys = en._as_keys(sub, m)
+    assert keys.shape == (sub.shape[0],)
+    _, key_group = np.unique(keys, return_inverse=True)
+    _, row_group = np.unique(sub, axis=0, return_inverse=True)
+    same_key = key_group.reshape(-1)[:, None] == key_group.reshape(-1)[None, :]
+    same_row = row_group.reshape(-1)[:, None] == row_group.reshape(-1)[None, :]
+    assert np.array_equal(same_key, same_row)
+
+
+def _cube(n):
+    return np.vstack([np.eye(n), -np.eye(n)]), np.ones(2 * n), np.array(list(itertools.product([-1.0, 1.0],
+                                                                                                  repeat=n)))
+
+
+@pytest.mark.parametrize("dense_limit", [None, 0])
+def test_vertex_enumeration_of_well_posed_sets_comes_from_qhull_with_the_exact_incidence(monkeypatch,
+                                                                                         dense_limit):
+    # a cube, a simplex, random polytopes (3-D and 4-D, away from the origin) and the pyramid (an apex on 4
+    # rows): Qhull's default route passes its checks (no joggle, no exhaustive fallback), every vertex of
+    # the brute-force enumeration once, and the incidence of the brute-force slack test; dense_limit 0
+    # makes every incidence sparse (the representation of large sets)
+    if dense_limit is not None:
+        monkeypatch.setattr(en, "_DENSE", dense_limit)
+    A3, b3, V3 = _cube(3)
+    simplex = np.vstack([-np.eye(4), np.ones((1, 4)) / 2.0])
+    cases = [(A3, b3, np.full(3, 0.1)), (simplex, np.r_[np.zeros(4), 0.5], np.full(4, 0.1))]
+    cases += [_random_polytope(3, 14, 21, shift=2.0), _random_polytope(4, 16, 22, shift=2.0)]
+    A, b, _, c = _pyramid()
+    cases.append((A, b, c))
+    for A, b, c in cases:
+        found = en.vertex_enumeration(A, b, c)
+        ref = exhaustive_vertices(A, b)
+        scale = float(np.abs(ref).max())
+        assert found.route == "qhull"
+        assert found.vertices.shape == ref.shape and hausdorff(found.vertices, ref) <= 1e-9 * scale
+        T = found.tight
+        assert issparse(T) == (dense_limit == 0)
+        T = T.toarray() if issparse(T) else T
+        assert T.shape == (ref.shape[0], A.shape[0])
+        assert np.array_equal(T, _brute_tight(A, b, found.vertices, 1e-9 * scale))
+        facets = [np.linalg.matrix_rank(P[1:] - P[0], tol=1e-9 * scale) == A.shape[1] - 1 if len(P) else False
+                  for P in (found.vertices[T[:, i]] for i in range(A.shape[0]))]
+        assert en.facet_mask(A, b, found.vertices, found.tight).tolist() == facets
+
+
+def test_vertex_enumeration_of_an_interval():
+    # 1-D (Qhull needs 2): the exhaustive route, the two ends and their rows; a half-line fails clearly.
+    # (Before, the edge walk's reshape raised ValueError in 1-D.)
+    found = en.vertex_enumeration(np.array([[1.0], [-1.0], [1.0]]), np.array([1.0, 2.0, 3.0]), np.zeros(1))
+    assert found.route == "exhaustive"
+    assert found.vertices.ravel().tolist() == [1.0, -2.0]
+    assert np.asarray(found.tight).tolist() == [[True, False, False], [False, True, False]]
+    with pytest.raises(SolverError, match="vertex enumeration"):
+        en.vertex_enumeration(np.array([[1.0]]), np.array([1.0]), np.zeros(1))

@@ -387,7 +387,7 @@ def _walk(A: FloatArray, s: FloatArray, V: FloatArray, T: Incidence, size: float
     keep_cols = np.array([[j for j in range(n) if j != i] for i in range(n)], dtype=np.intp)
     edge_rows = rows[:, keep_cols]                                       # (k, n edges, n - 1): edge j leaves row j
     m = A.shape[0]
-    parts = [_as_keys(edge_rows.reshape(-1, n - 1), m)]
+    parts = [_as_keys(edge_rows.reshape(simple.size * n, n - 1), m)]
     many = []
     for t in np.unique(counts[counts > n]):
         vs = np.flatnonzero(counts == t)
@@ -396,7 +396,7 @@ def _walk(A: FloatArray, s: FloatArray, V: FloatArray, T: Incidence, size: float
             continue
         deg_rows = rows_of(T, vs, int(t))
         combo = np.array(list(combinations(range(int(t)), n - 1)), dtype=np.intp)
-        parts.append(_as_keys(deg_rows[:, combo].reshape(-1, n - 1), m))
+        parts.append(_as_keys(deg_rows[:, combo].reshape(vs.size * combo.shape[0], n - 1), m))
     _, inverse, seen = np.unique(np.concatenate(parts), return_inverse=True, return_counts=True)
     lonely = (seen[inverse.reshape(-1)[: simple.size * n]] < 2).reshape(-1, n)
     if not lonely.any():
