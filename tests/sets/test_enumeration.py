@@ -398,17 +398,33 @@ def test_facet_mask_of_a_pyramid_keeps_its_triangles_once(monkeypatch, incidence
 
 
 @pytest.mark.parametrize("incidence", ["dense", "sparse", "omitted"])
+@pytest.mark.parametrize("scale", [1.0, 1e3])
 def test_facet_mask_drops_two_faces_of_a_tesseract_with_vertices_off_by_a_fraction_of_the_tolerance(
-        incidence):
+        incidence, scale):
     # a 2-face of the 4-cube has 4 vertices (as many as a facet needs in 4-D) spanning 2 dimensions: it is
-    # no facet (dense incidence: it lies in a facet; sparse: its rank). The vertices are moved by 2e-9 (a
-    # fifth of the 1e-8 incidence and rank tolerance), so exact-arithmetic rank tests would see 3 dimensions
+    # no facet (dense incidence: it lies in a facet; sparse: its rank). The vertices are moved by 2e-9 of
+    # the size (a fifth of the 1e-8 incidence and rank tolerance), so exact rank tests would see 3 dimensions
     A, b, V = _tesseract()
-    V = V + 2e-9 * unit_directions(4, 16, seed=9)
-    face = V[np.all(V[:, :2] > 0.5, axis=1)]
-    sv = np.linalg.svd(face[1:] - face[0], compute_uv=False)
+    V = scale * (V + 2e-9 * unit_directions(4, 16, seed=9))
+    face = V[np.all(V[:, :2] > 0.5 * scale, axis=1)]
+    sv = np.linalg.svd(face[1:] - face[0], compute_uv=False) / scale
     assert 1.5e-9 < sv[-1] < 0.5e-8                                 # off its plane: more than 1e-9, below tol
-    assert _mask(A, b, V, incidence, 1e-8) == [True] * 8 + [False, False]
+    assert _mask(A, scale * b, V, incidence, 1e-8 * scale) == [True] * 8 + [False, False]
+
+
+def test_facet_mask_tolerance_follows_the_largest_offset():
+    # the 4-D cross-polytope moved to (L, L, L, L): its diagonal facet has offset 2 L + 1/2, twice the
+    # largest vertex coordinate L + 1, and that offset sets the size. Each vertex moved inward, 0.7 of the
+    # tolerance 10 GEOMETRY_TOL (2 L + 1/2) off its 8 facets (simplices: all 4 vertices needed), is on them
+    L = 1e3
+    S = np.array(list(itertools.product([-1.0, 1.0], repeat=4))) / 2.0
+    V = np.vstack([np.eye(4), -np.eye(4)])
+    size = 2 * L + 0.5
+    V = V - 1.4e-8 * size * V + L                                   # a facet normal has 1/2 along each axis
+    b = 0.5 + S @ np.full(4, L)
+    slack = (b - V @ S.T) / (1e-8 * size)
+    assert np.allclose(slack[slack < 1.0], 0.7, rtol=0, atol=1e-3)
+    assert _mask(S, b, V, "omitted", None) == [True] * 16
 
 
 @pytest.mark.parametrize("incidence", ["sparse", "omitted"])
