@@ -658,10 +658,13 @@ def test_verify_rejects_an_unbounded_edge_too_few_vertices_or_rows_and_a_violati
     T2[0, np.flatnonzero(T2[0])[0]] = False                        # a corner tight on 2 rows only
     with pytest.raises(en.EnumerationError, match="fewer than n"):
         en.verify(A, s, V, T2, none)
+    for A_, s_, V_, T_ in (_walk_case("pyramid"), _walk_case("pyramid, 1e-4")):
+        W = V_.copy()                                              # a corner pushed out of its rows by 1e-6
+        W[3] += 1e-6 * np.abs(V_).max() * A_[T_[3]].sum(axis=0)   # of the size
+        with pytest.raises(en.EnumerationError, match="violates"):
+            en.verify(A_, s_, W, T_, none)
     W = V.copy()
-    W[3] += 1e-6 * A[T[3]].sum(axis=0)                             # a corner pushed out of its rows
-    with pytest.raises(en.EnumerationError, match="violates"):
-        en.verify(A, s, W, T, none)
+    W[3] += 1e-6 * A[T[3]].sum(axis=0)
     monkeypatch.setattr(en, "_FULL_CHECK", 0)                      # large sets: only moved vertices checked
     moved = none.copy()
     moved[3] = True
