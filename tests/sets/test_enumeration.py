@@ -728,7 +728,7 @@ def test_vertex_enumeration_of_well_posed_sets_comes_from_qhull_with_the_exact_i
         assert found.route == "qhull"
         assert found.vertices.shape == ref.shape and hausdorff(found.vertices, ref) <= 1e-9 * scale
         T = found.tight
-        assert issparse(T) == (dense_limit == 0)
+        assert issparse(T) == (dense_limit == 0) and T.dtype == bool  # a boolean incidence, dense or sparse
         T = T.toarray() if issparse(T) else T
         assert T.shape == (ref.shape[0], A.shape[0])
         assert np.array_equal(T, _brute_tight(A, b, found.vertices, 1e-9 * scale))
