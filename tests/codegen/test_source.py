@@ -11,7 +11,7 @@ from recede.errors import InvalidParameterError
 
 from controllers.examples import explicit_mpc, linear_mpc, offset_free_mpc, partial_enumeration_mpc, robust
 
-REFUSED = "must be a LinearMPC, an OffsetFreeMPC or an ExplicitMPC"
+REFUSED = "must be a LinearMPC, an OffsetFreeMPC, an ExplicitMPC, or a controller whose step is one QP in theta = x"
 
 
 class Foreign:
@@ -47,10 +47,9 @@ def test_each_kind_from_the_export():
 @pytest.mark.parametrize("make", [
     lambda: object(),
     lambda: "not a controller",
-    lambda: robust(rc.TubeMPC),  # its QP's move is u = ubar_0 + K (x - xbar_0), and it has no parameter map
     partial_enumeration_mpc,  # exports the QP of the LinearMPC inside it, whose step it is not
     lambda: _no_export(),
-], ids=["object", "str", "TubeMPC", "PartialEnumerationMPC", "export raises"])
+], ids=["object", "str", "PartialEnumerationMPC", "export raises"])
 def test_refused_with_todays_message(make):
     with pytest.raises(InvalidParameterError, match=REFUSED):
         read_source(make(), "generate_c")

@@ -274,6 +274,10 @@ def compiled_explicit_mpc():
     return rc.compile(explicit_mpc())
 
 
+def compiled_tube_mpc(**kw):
+    return rc.compile(scalar_robust(rc.TubeMPC, **kw))
+
+
 _DI = double_integrator()
 _R0 = {"r": [0.0]}
 _X0 = np.array([0.5, 0.0])
@@ -341,4 +345,6 @@ EXAMPLES = [
     _example("CompiledMPC", rc.codegen.CompiledMPC, compiled_mpc),
     _example("CompiledExplicitMPC", rc.codegen.CompiledExplicitMPC, compiled_explicit_mpc, ref={}, policy=False,
              not_applicable=_POLICY_NA),
+    _example("CompiledRobustMPC", rc.codegen.CompiledRobustMPC, compiled_tube_mpc, _SCALAR, _X1, {}, _BAD1,
+             disturbance=_W1, **_TUBE),
 ]

@@ -40,6 +40,8 @@ XFAIL: dict[tuple[str, str], str] = {
     ("CompiledExplicitMPC", "pickle"): _REPR_PATH,
     ("CompiledMPC", "replace"): _REPR_PATH,
     ("CompiledExplicitMPC", "replace"): _REPR_PATH,
+    ("CompiledRobustMPC", "pickle"): _REPR_PATH,
+    ("CompiledRobustMPC", "replace"): _REPR_PATH,
 }
 
 CHECKS = ("pickle", "replace", "repr", "guards", "solve_call", "bad_state", "raise_policy", "fallback_first",

@@ -115,21 +115,38 @@ def prebuilt(cls: type, build: Build, controller: Any, prefix: str, float_type: 
         _PREBUILT.reset(token)
 
 
+#: The compiled controller that runs each kind of source (``Source.kind``), and what it takes.
+_RUNS = {"qp": ("CompiledMPC", "a LinearMPC or an OffsetFreeMPC"),
+         "observer": ("CompiledMPC", "a LinearMPC or an OffsetFreeMPC"),
+         "move": ("CompiledRobustMPC", "a controller whose move is its export's map of a QP in theta = x"),
+         "explicit": ("CompiledExplicitMPC", "an ExplicitMPC")}
+
+
 def take_build(controller: Any, prefix: str, float_type: str, max_iter: int | None, owner: str,
-               explicit: bool) -> Build:
-    """The build ``compile`` made for this construction, else a fresh one in a temporary directory; it must be of
-    an explicit law (``explicit``) or of a QP, as the class being built runs."""
+               explicit: bool | None = None, *, kinds: tuple[str, ...] | None = None) -> Build:
+    """The build ``compile`` made for this construction, else a fresh one in a temporary directory; its source
+    must be of one of ``kinds`` (``explicit``: ``("explicit",)``, else ``("qp", "observer")``), as the class being
+    built runs."""
+    if kinds is None:
+        kinds = ("explicit",) if explicit else ("qp", "observer")
     build = _PREBUILT.get()
     if build is None:
         build = build_controller(controller, prefix, float_type, max_iter, owner=owner)
-    if is_explicit(build) != explicit:
+    kind = build.source.kind
+    if kind not in kinds:
         if build.temporary:
             shutil.rmtree(build.directory, ignore_errors=True)
+        if kinds == ("explicit",):
+            raise InvalidParameterError(
+                f"The 'controller' parameter of {owner} must be an ExplicitMPC; got a QP controller: "
+                f"recede.compile gives its {_RUNS[kind][0]}.")
+        if kind == "explicit":
+            raise InvalidParameterError(
+                f"The 'controller' parameter of {owner} must be {_RUNS[kinds[0]][1]}; got an explicit law: "
+                "recede.compile gives its CompiledExplicitMPC.")
         raise InvalidParameterError(
-            f"The 'controller' parameter of {owner} must be "
-            + ("an ExplicitMPC; got a QP controller: recede.compile gives its CompiledMPC." if explicit else
-               "a LinearMPC or an OffsetFreeMPC; got an explicit law: recede.compile gives its "
-               "CompiledExplicitMPC."))
+            f"The 'controller' parameter of {owner} must be {_RUNS[kinds[0]][1]}; got "
+            f"{type(controller).__name__}: recede.compile gives its {_RUNS[kind][0]}.")
     return build
 
 
@@ -144,7 +161,8 @@ _VIEWS = {"nx": "Length of the state ``solve`` expects.", "nu": "Number of input
           "u_ref": "Target of the input weight.", "control_horizon": "Number of free moves Nu.",
           "model": "The prediction model of the source controller.", "Qy": "Output weight.",
           "Qx": "State weight.", "Ru": "Input weight.", "Rdu": "Input-increment weight.",
-          "regions": "The source controller's regions (the generated table's rows, in order)."}
+          "regions": "The source controller's regions (the generated table's rows, in order).",
+          "K": "The source controller's feedback gain (``u = K x``)."}
 
 
 def source_views(*names: str) -> tuple[Any, ...]:
@@ -479,4 +497,8 @@ def compile(controller: Any, *, prefix: str = "mpc", float_type: str = "double",
         from ._compile_explicit import CompiledExplicitMPC
 
         return prebuilt(CompiledExplicitMPC, build, controller, prefix, float_type, max_iter)
+    if build.source.kind == "move":
+        from ._compile_robust import CompiledRobustMPC
+
+        return prebuilt(CompiledRobustMPC, build, controller, prefix, float_type, max_iter)
     return prebuilt(CompiledMPC, build, controller, prefix, float_type, max_iter)

@@ -31,8 +31,9 @@ from numpy.typing import NDArray
 from .._validate import as_choice, as_int, checked_keywords, describe
 from ..errors import InvalidParameterError
 from ._c_text import c_array, fill_template, header_head, size_macros, status_enum, version
+from ._move_c import MOVE_STEP_TEMPLATE
 from ._observer_c import OBSERVER_TEMPLATE
-from ._solver_c import SOLVER_TEMPLATE
+from ._solver_c import SOLVER_CORE, SOLVER_TEMPLATE
 from ._source import Source, read_source
 
 FloatArray = NDArray[np.float64]
@@ -91,9 +92,12 @@ def qp_data(source: Source, float_type: str) -> CodeData:
     try:
         L = np.linalg.cholesky(0.5 * (H + H.T))
     except np.linalg.LinAlgError as exc:
+        hint = ("Add an input or input-increment weight." if source.kind != "move" else
+                "Its QP has variables without a quadratic cost (multipliers, generator coefficients), which "
+                "the generated solver does not take.")
         raise InvalidParameterError(
             f"{_OWNER} needs a positive definite QP Hessian (the C solver factors it offline); "
-            f"the controller's H is not ({exc}). Add an input or input-increment weight.") from exc
+            f"the {type(source.controller).__name__}'s H is not ({exc}). {hint}") from exc
     Linv = scipy.linalg.solve_triangular(L, np.eye(nz), lower=True)
     # theta = T q with q = [x; increments of r; u_prev; increments of v] (the blocks the layout uses)
     uses_r, uses_u, uses_v = lay.r is not None, lay.u_prev is not None, lay.v is not None
@@ -216,7 +220,14 @@ def _header(prefix: str, data: CodeData, float_type: str, max_iter: int, source:
     guard = f"{P}_H_INCLUDED"
     first = "y" if observer is not None else "x"
     v_arg = f"const {ft} *v, " if s["nv"] else ""
-    if observer is not None:
+    if source.kind == "move":
+        what_first = f"x has {P}_NX entries"
+        extra_api = f"""/* The QP solution z ({P}_NZ entries) and the move u ({P}_NU) on {P}_OPTIMAL; returns a {prefix}_status. */
+int {prefix}_solve_move(const {ft} *x, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr,
+    {ft} *z, {ft} *u);
+"""
+        memory = "the solver works in static memory and keeps its last active set"
+    elif observer is not None:
         what_first = (f"y has {P}_NYM entries (the measured outputs, in the order of the controller's "
                       "`measured`)")
         extra_api = f"""/* The filtered estimate x(t|t) of the last step ({P}_NXA entries). */
@@ -228,8 +239,13 @@ void {prefix}_estimate({ft} *x_hat);
         what_first = f"x has {P}_NX entries"
         extra_api = ""
         memory = "the solver works in static memory and keeps its last active set"
-    outcome = (f"On {P}_OPTIMAL the first move is written into u\n * ({P}_NU entries); otherwise u is left "
-               f"unchanged.\n * Not reentrant: {memory}.")
+    if source.kind == "move":
+        outcome = (f"The QP is in theta = x: r, u_prev and v are\n * not used (pass NULL). On {P}_OPTIMAL the "
+                   f"move of the export's map at the QP solution z,\n * u = S z + T x + c, is written into u "
+                   f"({P}_NU entries); otherwise u is left unchanged.\n * Not reentrant: {memory}.")
+    else:
+        outcome = (f"On {P}_OPTIMAL the first move is written into u\n * ({P}_NU entries); otherwise u is left "
+                   f"unchanged.\n * Not reentrant: {memory}.")
     controller = source.controller
     head = header_head(prefix, type(controller).__name__, controller, first, what_first, s, outcome, float_type,
                        data.digest, macros)
@@ -241,7 +257,7 @@ void {prefix}_estimate({ft} *x_hat);
 
 {status_enum(prefix)}
 
-/* The first move u (nu); returns a {prefix}_status. */
+/* The {"move" if source.kind == "move" else "first move"} u (nu); returns a {prefix}_status. */
 int {prefix}_step(const {ft} *{first}, const {ft} *r, const {ft} *u_prev, {v_arg}{ft} *u);
 /* The same with reference and disturbance previews (nr, nvr >= 1 rows; NULL means zeros). */
 int {prefix}_step_preview(const {ft} *{first}, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr,
@@ -266,7 +282,7 @@ def _data_files(prefix: str, data: CodeData, float_type: str,
                 extra: dict[str, FloatArray] | None = None) -> tuple[str, str]:
     P, ft = prefix.upper(), f"{prefix}_float"
     extra = extra or {}
-    described = [(name, what) for name, what in _OBSERVER_ARRAYS if name in extra]
+    described = [(name, what) for name, what in _OBSERVER_ARRAYS + _MOVE_ARRAYS if name in extra]
     arrays = [("LinvT", "L^-T (nz x nz, row-major): z = L^-T w"), ("g0", "L^-1 f0"),
               ("G", "L^-1 F' T (nz x nq)"), ("N", "unit constraint normals (nc x nz)"),
               ("b0", "constraint bounds at q = 0"), ("S", "bound dependence on q (nc x nq)"),
@@ -375,6 +391,22 @@ _OBSERVER_ARRAYS = (("obs_A", "A of the filter's model (NXA x NXA)"), ("obs_B", 
                     ("obs_x0", "prior x(0|-1) (NXA)"))
 
 
+_MOVE_ARRAYS = (("move_S", "the move's map on z (NU x NZ)"), ("move_T", "on x (NU x NX)"),
+                ("move_c", "its constant (NU)"))
+
+
+def move_data(source: Source) -> dict[str, FloatArray]:
+    """The export's move map ``u = S z + T theta + c`` (theta = x), for a source of kind ``"move"``."""
+    move = source.extra["move"]
+    S = move.S.toarray() if hasattr(move.S, "toarray") else move.S
+    arrays = {"move_S": S, "move_T": move.T, "move_c": move.c}
+    out = {name: np.ascontiguousarray(value, dtype=np.float64) for name, value in arrays.items()}
+    for name, value in out.items():
+        if not np.all(np.isfinite(value)):
+            raise InvalidParameterError(f"{_OWNER}: the move map's array {name} is not finite.")
+    return out
+
+
 def observer_data(source: Source) -> dict[str, FloatArray]:
     """The steady-state Kalman filter of the export (``extra["observer"]``, its gain ``extra["kalman_gain"]``)."""
     obs = source.extra["observer"]
@@ -397,13 +429,14 @@ def write_sources(source: Source, directory: Path, prefix: str, float_type: str,
     """Write the files of a QP source (arguments already checked); also return the data written.
 
     A QP gets four files; with an observer, also ``<prefix>_observer.c`` (the filter) and the filter's
-    matrices in the data file.
+    matrices in the data file; with a move map (kind ``"move"``), the map's matrices in the data file and its
+    step in ``<prefix>_qp.c``.
     """
     observer = source.kind == "observer"
     data = qp_data(source, float_type)
     extra: dict[str, FloatArray] = {}
-    if observer:
-        extra = observer_data(source)
+    if observer or source.kind == "move":
+        extra = observer_data(source) if observer else move_data(source)
         digest = hashlib.sha256(data.digest.encode())
         for name in sorted(extra):
             digest.update(name.encode())
@@ -421,7 +454,8 @@ def write_sources(source: Source, directory: Path, prefix: str, float_type: str,
         "header": (directory / f"{prefix}.h", _header(prefix, data, float_type, cap, source, sizes)),
         "data_header": (directory / f"{prefix}_data.h", data_header),
         "data": (directory / f"{prefix}_data.c", data_source),
-        "solver": (directory / f"{prefix}_qp.c", fill_template(SOLVER_TEMPLATE, prefix)),
+        "solver": (directory / f"{prefix}_qp.c", fill_template(
+            SOLVER_CORE + MOVE_STEP_TEMPLATE if source.kind == "move" else SOLVER_TEMPLATE, prefix)),
     }
     if observer:
         files["observer"] = (directory / f"{prefix}_observer.c",

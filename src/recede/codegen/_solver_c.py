@@ -17,7 +17,7 @@ negative multipliers until the point is dual feasible.
 
 from __future__ import annotations
 
-__all__ = ["SOLVER_TEMPLATE"]
+__all__ = ["SOLVER_TEMPLATE", "SOLVER_CORE", "STEP_TEMPLATE"]
 
 SOLVER_TEMPLATE = r"""/* rcg_qp.c -- dense dual active-set QP solver (Goldfarb-Idnani, least-distance form).
  *
@@ -575,3 +575,9 @@ int rcg_step(const rcg_float *x, const rcg_float *r, const rcg_float *u_prev, rc
 }
 #endif
 """
+
+_STEP_START = "int rcg_step_preview("
+#: The solver up to the step functions (what every QP controller's ``<prefix>_qp.c`` starts with) ...
+SOLVER_CORE = SOLVER_TEMPLATE[:SOLVER_TEMPLATE.index(_STEP_START)]
+#: ... and the step functions of a controller whose move is the first planned input ``z[u_index[0]]``.
+STEP_TEMPLATE = SOLVER_TEMPLATE[SOLVER_TEMPLATE.index(_STEP_START):]

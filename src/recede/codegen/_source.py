@@ -8,11 +8,14 @@ decides the code:
 - ``extra["observer"]`` with ``extra["kalman_gain"]``, for a controller that ``measures_outputs``: a
   steady-state Kalman filter on the measurements, then the QP at the estimate (``kind="observer"``);
 - otherwise the QP itself, when it is the controller's own step (``extra["controller"]`` is the controller)
-  and its move is the first planned input ``z[u_index[0]]`` (``kind="qp"``).
+  and its move is the first planned input ``z[u_index[0]]`` (``kind="qp"``); this needs what the export of a
+  LinearMPC carries besides the QP (``extra["parameters"]``, the map to theta with its checks;
+  ``extra["prediction"]``; ``extra["control_horizon"]``; ``extra["slack"]``, the slack's index in z or None);
+- or a QP in ``theta = x`` alone (no reference, previous input or measured disturbance in theta, no observer)
+  whose move is ``extra["move"]``, ``u = S z + T theta + c`` at the QP solution z (``kind="move"``: the
+  tube, tightening and robust controllers; a fallback replays the last plan as ``extra["fallback"]`` says).
 
-Each needs what the export of a LinearMPC carries besides the QP (``extra["parameters"]``, the map
-to theta with its checks; ``extra["prediction"]``; ``extra["control_horizon"]``; ``extra["slack"]``, the
-slack's index in z or None) and a condensed problem. Anything else is refused with the message below.
+Each needs a condensed problem. Anything else is refused with the message below.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ _NEEDS = ("controller", "parameters", "prediction", "control_horizon", "slack")
 class Source:
     """A controller as code generation reads it.
 
-    ``kind`` is ``"qp"``, ``"observer"`` or ``"explicit"``; ``export`` the controller's exported problem;
+    ``kind`` is ``"qp"``, ``"observer"``, ``"move"`` or ``"explicit"``; ``export`` the controller's exported problem;
     ``qp_owner`` the controller whose QP the export is (``extra["controller"]``: the given one, or the one
     inside it), whose sizes, failure policy, costs and constraints the generated step has.
     """
@@ -57,14 +60,18 @@ class Source:
 
     @property
     def control_horizon(self) -> int:
-        """The number of free moves Nu."""
-        return int(self.export.extra["control_horizon"])
+        """The number of free moves Nu (the horizon when the export does not block moves)."""
+        return int(self.export.extra.get("control_horizon", self.export.horizon))
+
+
+#: What the refusal lists: the controllers whose exports code generation reads.
+ACCEPTED = ("a LinearMPC, an OffsetFreeMPC, an ExplicitMPC, or a controller whose step is one QP in theta = x "
+            "mapped to the move by its export's extra['move'] (TubeMPC, ConstraintTighteningMPC, RobustMPC)")
 
 
 def _refuse(controller: Any, owner: str) -> InvalidParameterError:
     return InvalidParameterError(
-        f"The 'controller' parameter of {owner} must be a LinearMPC, an OffsetFreeMPC or an ExplicitMPC; got "
-        f"{describe(controller)}.")
+        f"The 'controller' parameter of {owner} must be {ACCEPTED}; got {describe(controller)}.")
 
 
 def _exported(controller: Any) -> Export | None:
@@ -91,6 +98,22 @@ def _moves_first_plan_row(export: Export) -> bool:
     return bool(S.shape == pick.shape and np.array_equal(S, pick) and not np.any(move.T) and not np.any(move.c))
 
 
+def _moves_from_state(export: Export, controller: Any) -> bool:
+    """True when the step is the QP at ``theta = x`` alone with the move ``extra["move"]`` (a state-feedback
+    step: no reference, previous input or measured disturbance in theta, no observer before the QP)."""
+    lay, extra = export.layout, export.extra
+    move = extra.get("move")
+    if move is None or "observer" in extra or getattr(controller, "measures_outputs", False):
+        return False
+    nx = int(getattr(controller, "nx", -1))
+    if lay.r is not None or lay.u_prev is not None or lay.v is not None or lay.size != nx \
+            or (lay.x.start, lay.x.stop) != (0, nx) or export.input_delay:
+        return False
+    nu, nz = export.u_index.shape[1], export.qp.n_variables
+    shapes = (np.shape(move.S), np.shape(move.T), np.shape(move.c))
+    return shapes == ((nu, nz), (nu, nx), (nu,))
+
+
 def read_source(controller: Any, owner: str) -> Source:
     """The controller as code generation reads it; InvalidParameterError for one it cannot generate."""
     export = _exported(controller)
@@ -106,7 +129,9 @@ def read_source(controller: Any, owner: str) -> Source:
     else:
         raise _refuse(controller, owner)
     if not all(name in extra for name in _NEEDS) or not _moves_first_plan_row(export):
-        raise _refuse(controller, owner)
+        if kind != "qp" or not _moves_from_state(export, controller):
+            raise _refuse(controller, owner)
+        kind = "move"
     if export.formulation != "condensed":
         raise InvalidParameterError(
             f"{owner} needs a LinearMPC with formulation='condensed'; got formulation="

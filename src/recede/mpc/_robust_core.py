@@ -316,10 +316,14 @@ class RobustCore:
 
     def exported(self, extra: Mapping[str, Any]) -> Export:
         """The Export of a step that is this QP in ``theta = x``; ``extra`` holds ``"move"`` (the
-        ``move_expression``: ``u = S z + T theta + c`` at the QP solution z), ``"K"`` and what ``extra`` adds."""
+        ``move_expression``: ``u = S z + T theta + c`` at the QP solution z), ``"K"``, ``"fallback"`` (how the
+        default fallback replays the last optimal plan ``age`` steps on: ``"feedback"``,
+        ``ubar_age + K (x - xbar_age)``, or ``"open_loop"``, ``ubar_age``; ``K x`` beyond the horizon) and what
+        ``extra`` adds (a controller with a fallback of its own names it there)."""
         s = self.setup
+        fallback = "feedback" if self.feedback else "open_loop"
         return Export(self.qp, self.layout, self.u_index(), self.expressions(), s.model, s.horizon, 0, "condensed",
-                      self.solver, {"move": self.move_expression(), "K": s.K, **extra})
+                      self.solver, {"move": self.move_expression(), "K": s.K, "fallback": fallback, **extra})
 
     def summary(self, on_failure: str) -> str:
         """The text inside ``ClassName(...)`` of a robust controller's repr."""

@@ -194,8 +194,10 @@ class DisturbanceFeedbackMPC(Controller):
 
     def export(self) -> Export:
         """The QP in ``theta = x`` over ``(v, M, multipliers)``; ``extra["move"]`` maps its solution z to ``u = v_0``,
-        ``extra["m_index"]`` locates the blocks ``M_{i,j}`` in z (row-major (nu, nx) from that index)."""
-        return self._core.exported({"controller": self, "m_index": dict(self._m_index)})
+        ``extra["m_index"]`` locates the blocks ``M_{i,j}`` in z (row-major (nu, nx) from that index);
+        ``extra["fallback"]`` is ``"disturbance_feedback"`` (the plan's ``v_age + sum_j M_{age,j} w_j``)."""
+        return self._core.exported({"controller": self, "m_index": dict(self._m_index),
+                                    "fallback": "disturbance_feedback"})
 
     def certificate(self) -> RobustCertificate:
         """LP checks: Xf robustly invariant for ``A + B K`` with ``K Xf`` inside U, and Xf inside X."""

@@ -1,0 +1,245 @@
+"""compile / generate_c of the controllers whose step is one QP in theta = x mapped to the move (tube, tightening,
+robust): the compiled C against the Python controller along closed loops, its fallback, its C under sanitizers, and
+the controllers still refused.
+
+Tolerance: the Python robust controllers ask DAQP for primal_tol 1e-10 (``RobustCore``), the generated C for
+``CODEGEN_PRIMAL_TOL`` (1e-10); both end at the same active set and solve the same equality-constrained QP, so the
+plans agree to rounding. The brief asked for 1e-9 along the loops; measured today: 2e-14 (tube, Mayne).
+"""
+
+import pickle
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from support.robust_cases import case
+
+import recede as rc
+from recede.codegen import CFLAGS, CompiledMPC, CompiledRobustMPC, find_compiler
+from recede.errors import InfeasibleError, InvalidParameterError
+
+pytestmark = [pytest.mark.numerics,
+              pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                                 reason="no C compiler found")]
+
+AGREE = 1e-9  # what the brief asks of states, moves and plans along the loops (see the module docstring)
+STRICT = ("-Wconversion", "-Wdouble-promotion", "-Wshadow", "-Wstrict-prototypes", "-Wmissing-prototypes",
+          "-Wcast-qual", "-Wundef")
+# (family, example): Mayne's double integrator for the tube and the tightening (RobustMPC's open-loop tightening
+# has an empty terminal set there: A is unstable), the notes' stabilised one for RobustMPC
+LOOPS = {"tube": (rc.TubeMPC, "mayne"), "tightening": (rc.ConstraintTighteningMPC, "mayne"),
+         "robust": (rc.RobustMPC, "notes")}
+START = {"robust": np.array([-3.0, 3.0])}  # the notes' x0 leaves RobustMPC's constraints inactive; this one does not
+
+
+def controller(name, **kw):
+    cls, example = LOOPS[name]
+    c = case(example)
+    return cls(c.plant, c.W, c.horizon, **c.kwargs(), **kw), c
+
+
+def vertex_disturbances(c, steps, seed=0):
+    V = c.W.vertices()
+    return V[np.random.default_rng(seed).integers(len(V), size=steps)]
+
+
+@pytest.fixture(scope="module", params=sorted(LOOPS))
+def loop(request):
+    ctrl, c = controller(request.param)
+    return request.param, ctrl, rc.compile(ctrl, prefix=request.param), c, START.get(request.param, c.x0)
+
+
+def test_closed_loop_equals_python_step_by_step(loop):
+    """States, moves and statuses along the loop under vertex disturbances, and at each state the plan, the
+    predictions, the cost and the active set of solve()."""
+    name, ctrl, compiled, c, x0 = loop
+    steps = 40
+    w = vertex_disturbances(c, steps)
+    py = rc.simulate(c.plant, ctrl, x0, steps, w=w)
+    cc = rc.simulate(c.plant, compiled, x0, steps, w=w)
+    assert list(cc.status) == list(py.status) and all(s is rc.Status.OPTIMAL for s in py.status)
+    scale = max(1.0, float(np.abs(py.x).max()))
+    np.testing.assert_allclose(cc.u, py.u, rtol=0, atol=AGREE)
+    np.testing.assert_allclose(cc.x, py.x, rtol=0, atol=AGREE * scale)
+    assert np.abs(py.u).max() > 0.3  # the loops do move (Mayne's reaches |u| = 1)
+    compiled.reset()
+    constrained = 0
+    for x in py.x[:steps]:
+        a, b = ctrl.solve(x), compiled.solve(x)
+        assert b.status is a.status is rc.Status.OPTIMAL
+        np.testing.assert_allclose(b.u, a.u, rtol=0, atol=AGREE)
+        np.testing.assert_allclose(b.U, a.U, rtol=0, atol=AGREE)
+        np.testing.assert_allclose(b.X, a.X, rtol=0, atol=AGREE * scale)
+        np.testing.assert_allclose(b.Y, a.Y, rtol=0, atol=AGREE * scale)
+        assert b.cost == pytest.approx(a.cost, rel=AGREE, abs=AGREE)
+        assert b.active_set == a.active_set
+        constrained += len(a.active_set) > 0
+        np.testing.assert_allclose(compiled(x), a.u, rtol=0, atol=AGREE)
+    assert constrained >= 3  # the constraints bite along the loop, so the active-set path is exercised
+
+
+def test_tube_move_is_nominal_input_plus_feedback_and_keeps_the_tube():
+    """Mayne's law from the C: u = ubar_0 + K (x - xbar_0), x in xbar_0 + E, |u| <= 1 and x2 <= 2 throughout."""
+    ctrl, c = controller("tube")
+    compiled = rc.compile(ctrl, prefix="mayne")
+    x = c.x0.copy()
+    for w in vertex_disturbances(c, 40, seed=3):
+        sol = compiled.solve(x)
+        assert sol.ok
+        np.testing.assert_allclose(sol.u, sol.U[0] + ctrl.K @ (x - sol.X[0]), rtol=0, atol=1e-12)
+        assert ctrl.error_set.contains(x - sol.X[0], tol=1e-7)
+        assert abs(sol.u[0]) <= 1 + 1e-9
+        x = c.plant.A @ x + c.plant.B @ sol.u + w
+        assert x[1] <= 2 + 1e-9
+    assert ctrl.error_set.contains(x, tol=1e-7)  # converged into E
+
+
+@pytest.mark.parametrize("name", sorted(LOOPS))
+def test_float_build_agrees_to_1e4_relative(name):
+    ctrl, c = controller(name)
+    compiled = rc.compile(ctrl, float_type="float")
+    w = vertex_disturbances(c, 30)
+    x0 = START.get(name, c.x0)
+    py = rc.simulate(c.plant, ctrl, x0, 30, w=w)
+    cc = rc.simulate(c.plant, compiled, x0, 30, w=w)
+    assert list(cc.status) == list(py.status)
+    assert np.abs(cc.u - py.u).max() <= 1e-4 * max(1.0, float(np.abs(py.u).max()))
+
+
+@pytest.mark.parametrize("name", ["tube", "tightening", "robust"])
+def test_fallback_replays_the_plan_as_python_does(name):
+    """An infeasible state after an optimal one: the same FALLBACK move and shifted plan as the Python controller
+    (with the plan's feedback for the tube and the tightening, open loop for RobustMPC), K x beyond the horizon;
+    reset() forgets the plan (and the C's warm start)."""
+    ctrl, c = controller(name, on_failure="fallback")
+    compiled = rc.compile(ctrl)
+    far = np.array([40.0, 40.0])  # outside X: infeasible
+    ctrl.solve(c.x0), compiled.solve(c.x0)
+    for age in range(1, c.horizon + 2):
+        x = far * (1 + 0.01 * age)
+        a, b = ctrl.solve(x), compiled.solve(x)
+        assert b.status is a.status is rc.Status.FALLBACK and b.cause is rc.Status.INFEASIBLE
+        np.testing.assert_allclose(b.u, a.u, rtol=0, atol=1e-9 * np.abs(a.u).max())
+        np.testing.assert_allclose(b.U, a.U, rtol=0, atol=AGREE)
+        np.testing.assert_allclose(b.X, a.X, rtol=0, atol=AGREE * 10)
+        np.testing.assert_allclose(compiled(x * 1.001), ctrl(x * 1.001), rtol=0, atol=1e-9 * np.abs(a.u).max())
+    compiled.reset()
+    held = compiled.solve(far)
+    assert held.status is rc.Status.INFEASIBLE and "no earlier plan" in held.message
+
+
+def test_raise_policy_and_argument_checks():
+    ctrl, c = controller("tube")
+    compiled = rc.compile(ctrl)
+    far = np.array([40.0, 40.0])
+    assert compiled.solve(far).status is rc.Status.INFEASIBLE is ctrl.solve(far).status
+    with pytest.raises(InfeasibleError):
+        compiled(far)
+    with pytest.raises(InvalidParameterError, match="r and v must be None"):
+        compiled.solve(c.x0, r=[0.0, 0.0])
+    with pytest.raises(rc.errors.DimensionError, match=r"x of CompiledRobustMPC.solve must have shape \(2,\)"):
+        compiled.solve([1.0, 2.0, 3.0])
+    with pytest.raises(InvalidParameterError, match="must be finite"):
+        compiled.solve([np.nan, 0.0])
+    with pytest.raises(rc.errors.DimensionError, match="u_prev"):
+        compiled.solve(c.x0, u_prev=[0.0, 0.0])
+
+
+def test_copies_compile_their_own_and_agree():
+    ctrl, c = controller("tube")
+    compiled = rc.compile(ctrl, prefix="tcopy")
+    clone = pickle.loads(pickle.dumps(compiled))
+    assert isinstance(clone, CompiledRobustMPC) and clone.library != compiled.library
+    x = np.array([-3.0, 0.5])
+    np.testing.assert_allclose(clone(x), compiled(x), rtol=0, atol=1e-15)
+    assert compiled.replace(float_type="float").float_type == "float"
+    assert (compiled.nx, compiled.nu, compiled.ny, compiled.horizon) == (2, 1, 2, 9)
+    np.testing.assert_array_equal(compiled.K, ctrl.K)
+    assert compiled.export().qp is ctrl.qp and compiled.cost_terms().weights.keys() == ctrl.cost_terms().weights.keys()
+    with pytest.raises(InvalidParameterError, match="CompiledRobustMPC"):
+        CompiledMPC(ctrl)
+    with pytest.raises(InvalidParameterError, match="CompiledMPC"):
+        CompiledRobustMPC(rc.LinearMPC(c.plant, 5, weights=rc.Weights(x=[1.0, 1.0], u=1.0)))
+
+
+def test_generated_c_is_strict_clean_and_carries_the_move_map(tmp_path):
+    ctrl, _ = controller("tube")
+    files = rc.generate_c(ctrl, tmp_path, prefix="tube")
+    assert set(files) == {"header", "data_header", "data", "solver"}
+    header = files["header"].read_text()
+    assert "from TubeMPC" in header and "u = S z + T x + c" in header and "tube_solve_move(" in header
+    data = files["data"].read_text()
+    assert "tube_data_move_S[11]" in data and "tube_data_move_T[2]" in data
+    command = [find_compiler(), *CFLAGS, *STRICT, "-c", str(files["solver"]), str(files["data"]), f"-I{tmp_path}"]
+    done = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+
+
+DRIVER = r"""
+#include <stdio.h>
+#include "san.h"
+
+static const san_float xs[][SAN_NX] = {%(states)s};
+
+int main(void)
+{
+    san_float u[SAN_NU], z[SAN_NZ];
+    int i, k;
+    for (k = 0; k < (int)(sizeof xs / sizeof xs[0]); ++k) {
+        int status = san_step(xs[k], NULL, NULL, u);
+        int again = san_solve_move(xs[k], NULL, 1, NULL, NULL, 1, z, u);
+        printf("%%d %%d", status, again);
+        for (i = 0; i < SAN_NU; ++i) {
+            printf(" %%.17g", status == SAN_OPTIMAL ? (double)u[i] : 0.0);
+        }
+        printf(" %%s\n", san_status_message(status));
+    }
+    san_reset();
+    return 0;
+}
+"""
+
+
+def test_runs_clean_under_sanitizers(tmp_path):
+    """The tube's C along its Python closed loop, plus an infeasible state, under ASan/UBSan (as
+    test_generate.py runs the LinearMPC's)."""
+    ctrl, c = controller("tube")
+    sim = rc.simulate(c.plant, ctrl, c.x0, 25, w=vertex_disturbances(c, 25))
+    states = [*sim.x[:25], np.array([40.0, 40.0])]
+    files = rc.generate_c(ctrl, tmp_path, prefix="san")
+    rows = ", ".join("{" + ", ".join(f"{v:.17e}" for v in x) + "}" for x in states)
+    (tmp_path / "main.c").write_text(DRIVER % {"states": rows})
+    exe = tmp_path / "driver"
+    command = [find_compiler(), *CFLAGS, "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+               "-o", str(exe), str(tmp_path / "main.c"), str(files["solver"]), str(files["data"]), "-lm",
+               f"-I{tmp_path}"]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0 and "sanitize" in done.stderr:
+        pytest.skip(f"the compiler has no sanitizer runtime: {done.stderr[:200]}")
+    assert done.returncode == 0, done.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0 and "runtime error" not in out.stderr and "ERROR" not in out.stderr, out.stderr
+    lines = out.stdout.strip().splitlines()
+    assert len(lines) == len(states)
+    assert all(line.split()[:2] == ["0", "0"] and line.endswith("optimal") for line in lines[:-1])
+    assert lines[-1].split()[:2] == ["1", "1"] and "infeasible" in lines[-1]
+    moves = np.array([float(line.split()[2]) for line in lines[:-1]])
+    np.testing.assert_allclose(moves, sim.u[:25, 0], rtol=0, atol=AGREE)
+
+
+@pytest.mark.parametrize("name", ["DisturbanceFeedbackMPC", "StochasticMPC", "ScenarioMPC", "OutputFeedbackTubeMPC"])
+def test_the_families_not_generated_are_refused_with_what_is_accepted(tmp_path, name):
+    """DisturbanceFeedbackMPC's QP has multipliers without cost (a semidefinite Hessian); StochasticMPC's and
+    ScenarioMPC's theta holds more than x (a nominal state, tightening drawn per step); OutputFeedbackTubeMPC
+    filters measurements with an observer of its own."""
+    from controllers.examples import EXAMPLES
+
+    make = next(ex.make for ex in EXAMPLES if ex.name == name)
+    ctrl = make()
+    if name == "DisturbanceFeedbackMPC":
+        with pytest.raises(InvalidParameterError, match="positive definite QP Hessian.*without a quadratic cost"):
+            rc.generate_c(ctrl, tmp_path)
+        return
+    with pytest.raises(InvalidParameterError, match=r"TubeMPC, ConstraintTighteningMPC, RobustMPC"):
+        rc.compile(ctrl)
