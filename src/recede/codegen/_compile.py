@@ -468,7 +468,7 @@ def compile(controller: Any, *, prefix: str = "mpc", float_type: str = "double",
 
     Parameters
     ----------
-    controller : LinearMPC, OffsetFreeMPC or ExplicitMPC
+    controller : LinearMPC, OffsetFreeMPC, ExplicitMPC, TubeMPC, ConstraintTighteningMPC or RobustMPC
         As :func:`generate_c` takes.
     .. shared:: c_build
     out_dir : str or os.PathLike, optional
@@ -479,7 +479,7 @@ def compile(controller: Any, *, prefix: str = "mpc", float_type: str = "double",
 
     Returns
     -------
-    CompiledMPC or CompiledExplicitMPC
+    CompiledMPC, CompiledExplicitMPC or CompiledRobustMPC
         ``solve`` / ``__call__`` like the source controller's, plus ``nx, nu, ny, horizon, bounds``
         (and ``measures_outputs`` for an OffsetFreeMPC), so that :func:`recede.simulate` accepts it.
 

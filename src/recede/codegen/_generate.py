@@ -326,13 +326,15 @@ void {prefix}_observer_reset(void);
 @checked_keywords
 def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type: str = "double",
                max_iter: int | None = None) -> dict[str, Path]:
-    """Write library-free C99 for a condensed LinearMPC, an OffsetFreeMPC or an ExplicitMPC into ``out_dir``.
+    """Write library-free C99 for a condensed LinearMPC, an OffsetFreeMPC, an ExplicitMPC or a tube or
+    tightening MPC into ``out_dir``.
 
     Parameters
     ----------
-    controller : LinearMPC, OffsetFreeMPC or ExplicitMPC
+    controller : LinearMPC, OffsetFreeMPC, ExplicitMPC, TubeMPC, ConstraintTighteningMPC or RobustMPC
         The controller (read, never changed). A LinearMPC (or an OffsetFreeMPC's inner one) must be
-        condensed with a positive definite Hessian.
+        condensed with a positive definite Hessian; so must the QP of a controller whose step is one QP in
+        ``theta = x`` mapped to the move by its export's ``extra["move"]`` (the last three).
     out_dir : str or os.PathLike
         Directory for the files (created if missing; existing files of the same names are
         overwritten).
@@ -360,7 +362,8 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
     Notes
     -----
     ``<prefix>_step(x, r, u_prev, u)`` (with measured disturbances ``(x, r, u_prev, v, u)``; for an
-    OffsetFreeMPC the first argument is the measurement y) gives the first move.
+    OffsetFreeMPC the first argument is the measurement y) gives the first move; with a move map, the move
+    ``u = S z + T x + c`` at the QP solution z (``<prefix>_solve_move`` gives both).
     ``<prefix>_step_preview`` takes reference and disturbance previews. A QP controller is solved by
     a dense dual active-set method (Goldfarb-Idnani) warm-started from the last active set; an explicit
     law is evaluated after point location in a binary search tree. See docs/codegen.md.
