@@ -1,10 +1,14 @@
 """compile / generate_c of the controllers whose step is one QP in theta = x mapped to the move (tube, tightening,
-robust): the compiled C against the Python controller along closed loops, its fallback, its C under sanitizers, and
-the controllers still refused.
+robust, output-feedback tube): the compiled C against the Python controller along closed loops, its fallback, its C
+under sanitizers, and the controllers still refused.
 
 Tolerance: the Python robust controllers ask DAQP for primal_tol 1e-10 (``RobustCore``), the generated C for
-``CODEGEN_PRIMAL_TOL`` (1e-10); both end at the same active set and solve the same equality-constrained QP, so the
-plans agree to rounding. The brief asked for 1e-9 along the loops; measured today: 2e-14 (tube, Mayne).
+``CODEGEN_PRIMAL_TOL`` (1e-10, relative to 1 + |b_i|). Where both end at the same active set they solve the same
+equality-constrained QP and agree to rounding: 1e-9 is asked (measured today 2e-14 along the Mayne, tightening and
+robust loops). The output-feedback tube's QP (300 rows, many nearly parallel facets) has degenerate steps where the
+two solvers stop at different active sets, each within its tolerance (one row violated by 1.5e-10 in the C): there
+the plans differ by up to 7e-9 and the move by 8.5e-10 (measured), so its loop is held to ``TIGHT_AGREEMENT``
+(1e-8, the generated C's agreement with a Python route at the same tolerance, tests/support/tolerances.py).
 """
 
 import pickle
@@ -14,6 +18,7 @@ import subprocess
 import numpy as np
 import pytest
 from support.robust_cases import case
+from support.tolerances import TIGHT_AGREEMENT
 
 import recede as rc
 from recede.codegen import CFLAGS, CompiledMPC, CompiledRobustMPC, find_compiler
@@ -180,16 +185,16 @@ DRIVER = r"""
 #include <stdio.h>
 #include "san.h"
 
-static const san_float xs[][SAN_NX] = {%(states)s};
+static const san_float xs[][%(width)s] = {%(states)s};
 
 int main(void)
 {
     san_float u[SAN_NU], z[SAN_NZ];
     int i, k;
     for (k = 0; k < (int)(sizeof xs / sizeof xs[0]); ++k) {
-        int status = san_step(xs[k], NULL, NULL, u);
-        int again = san_solve_move(xs[k], NULL, 1, NULL, NULL, 1, z, u);
-        printf("%%d %%d", status, again);
+        /* one call per sample (an observer advances at each): the step and the plan-and-move API in turn */
+        int status = k %% 2 == 0 ? san_step(xs[k], NULL, NULL, u) : san_solve_move(xs[k], NULL, 1, NULL, NULL, 1, z, u);
+        printf("%%d", status);
         for (i = 0; i < SAN_NU; ++i) {
             printf(" %%.17g", status == SAN_OPTIMAL ? (double)u[i] : 0.0);
         }
@@ -201,19 +206,26 @@ int main(void)
 """
 
 
-def test_runs_clean_under_sanitizers(tmp_path):
-    """The tube's C along its Python closed loop, plus an infeasible state, under ASan/UBSan (as
-    test_generate.py runs the LinearMPC's)."""
-    ctrl, c = controller("tube")
-    sim = rc.simulate(c.plant, ctrl, c.x0, 25, w=vertex_disturbances(c, 25))
-    states = [*sim.x[:25], np.array([40.0, 40.0])]
+@pytest.mark.parametrize("name", ["tube", "output_feedback"])
+def test_runs_clean_under_sanitizers(tmp_path, name):
+    """The C along the Python closed loop under ASan/UBSan (as test_generate.py runs the LinearMPC's): the tube's at
+    its states, plus an infeasible one; the output-feedback tube's at its measurements, its observer in the C."""
+    if name == "tube":
+        ctrl, c = controller("tube")
+        sim = rc.simulate(c.plant, ctrl, c.x0, 25, w=vertex_disturbances(c, 25))
+        rows_in, expected, width, tol = [*sim.x[:25], np.array([40.0, 40.0])], sim.u[:25, 0], "SAN_NX", AGREE
+    else:
+        ctrl = output_feedback()
+        loop = measured_loop(ctrl, ctrl, 25, give_u_prev=False)  # the C's observer uses its own last move too
+        rows_in, expected, width, tol = [s[5] for s in loop], np.array([s[1][0] for s in loop]), "SAN_NYM", \
+            TIGHT_AGREEMENT
     files = rc.generate_c(ctrl, tmp_path, prefix="san")
-    rows = ", ".join("{" + ", ".join(f"{v:.17e}" for v in x) + "}" for x in states)
-    (tmp_path / "main.c").write_text(DRIVER % {"states": rows})
+    rows = ", ".join("{" + ", ".join(f"{v:.17e}" for v in x) + "}" for x in rows_in)
+    (tmp_path / "main.c").write_text(DRIVER % {"states": rows, "width": width})
     exe = tmp_path / "driver"
+    sources = [str(f) for f in files.values() if f.suffix == ".c"]
     command = [find_compiler(), *CFLAGS, "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-               "-o", str(exe), str(tmp_path / "main.c"), str(files["solver"]), str(files["data"]), "-lm",
-               f"-I{tmp_path}"]
+               "-o", str(exe), str(tmp_path / "main.c"), *sources, "-lm", f"-I{tmp_path}"]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0 and "sanitize" in done.stderr:
         pytest.skip(f"the compiler has no sanitizer runtime: {done.stderr[:200]}")
@@ -221,18 +233,19 @@ def test_runs_clean_under_sanitizers(tmp_path):
     out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0 and "runtime error" not in out.stderr and "ERROR" not in out.stderr, out.stderr
     lines = out.stdout.strip().splitlines()
-    assert len(lines) == len(states)
-    assert all(line.split()[:2] == ["0", "0"] and line.endswith("optimal") for line in lines[:-1])
-    assert lines[-1].split()[:2] == ["1", "1"] and "infeasible" in lines[-1]
-    moves = np.array([float(line.split()[2]) for line in lines[:-1]])
-    np.testing.assert_allclose(moves, sim.u[:25, 0], rtol=0, atol=AGREE)
+    assert len(lines) == len(rows_in)
+    n = len(expected)
+    assert all(line.split()[0] == "0" and line.endswith("optimal") for line in lines[:n])
+    if name == "tube":
+        assert lines[-1].split()[0] == "1" and "infeasible" in lines[-1]
+    moves = np.array([float(line.split()[1]) for line in lines[:n]])
+    np.testing.assert_allclose(moves, expected, rtol=0, atol=tol)
 
 
-@pytest.mark.parametrize("name", ["DisturbanceFeedbackMPC", "StochasticMPC", "ScenarioMPC", "OutputFeedbackTubeMPC"])
+@pytest.mark.parametrize("name", ["DisturbanceFeedbackMPC", "StochasticMPC", "ScenarioMPC"])
 def test_the_families_not_generated_are_refused_with_what_is_accepted(tmp_path, name):
     """DisturbanceFeedbackMPC's QP has multipliers without cost (a semidefinite Hessian); StochasticMPC's and
-    ScenarioMPC's theta holds more than x (a nominal state, tightening drawn per step); OutputFeedbackTubeMPC
-    filters measurements with an observer of its own."""
+    ScenarioMPC's theta holds more than x (a nominal state, tightening drawn per step)."""
     from controllers.examples import EXAMPLES
 
     make = next(ex.make for ex in EXAMPLES if ex.name == name)
@@ -243,3 +256,63 @@ def test_the_families_not_generated_are_refused_with_what_is_accepted(tmp_path, 
         return
     with pytest.raises(InvalidParameterError, match=r"TubeMPC, ConstraintTighteningMPC, RobustMPC"):
         rc.compile(ctrl)
+
+
+def output_feedback(**kw):
+    """The notes' output-feedback example (tests/mpc/robust/test_output_feedback.py): y = x1 + noise."""
+    plant = rc.LinearSystem([[1, 1], [0, 1]], [[1], [0.5]], C=[[1, 0]], dt=1.0)
+    return rc.OutputFeedbackTubeMPC(plant, rc.Box([-0.01, -0.01], [0.01, 0.01]), rc.Box([-0.01], [0.01]), 10,
+                                    weights=rc.Weights(x=[1, 1], u=[10], terminal="lqr"),
+                                    constraints=rc.Constraints(u=(-1, 1), x=(-5, 5)), **kw)
+
+
+def measured_loop(ctrl, design, steps, give_u_prev, seed=1):
+    """The closed loop of ctrl under the vertex disturbances and noise of design: per step (status, u, estimate, X,
+    cost, y)."""
+    plant = design.model
+    rng = np.random.default_rng(seed)
+    VW, VV = design.disturbance.vertices(), design.noise.vertices()
+    x, u, out = np.array([-3.0, 1.0]), None, []
+    for _ in range(steps):
+        y = plant.C @ x + VV[rng.integers(len(VV))]
+        sol = ctrl.solve(y, u_prev=u if give_u_prev else None)
+        out.append((sol.status, sol.u, ctrl.estimate, sol.X, sol.cost, y))
+        u = sol.u
+        x = plant.A @ x + plant.B @ u + VW[rng.integers(len(VW))]
+    return out
+
+
+@pytest.mark.parametrize("give_u_prev", [True, False], ids=["u_prev", "own_last_move"])
+def test_output_feedback_tube_observer_runs_in_c(give_u_prev):
+    """The Luenberger observer in the C (x_hat0 first, then A x_hat + B u + L (y_last - C x_hat)), the QP at its
+    estimate and the move u = ubar_0 + K (x_hat - xbar_0): statuses, moves, estimates, plans and costs as Python's,
+    with u_prev given or the observer's own last move; reset() starts over from x_hat0."""
+    ctrl = output_feedback()
+    compiled = rc.compile(ctrl, prefix="oft")
+    assert compiled.measures_outputs
+    py, cc = measured_loop(ctrl, ctrl, 30, give_u_prev), measured_loop(compiled, ctrl, 30, give_u_prev)
+    assert [s[0] for s in cc] == [s[0] for s in py] and all(s[0] is rc.Status.OPTIMAL for s in py)
+    for a, b in zip(py, cc):
+        np.testing.assert_allclose(b[1], a[1], rtol=0, atol=TIGHT_AGREEMENT)
+        np.testing.assert_allclose(b[2], a[2], rtol=0, atol=TIGHT_AGREEMENT)
+        np.testing.assert_allclose(b[3], a[3], rtol=0, atol=TIGHT_AGREEMENT * 5)  # |X| <= 5
+        assert b[4] == pytest.approx(a[4], rel=TIGHT_AGREEMENT, abs=TIGHT_AGREEMENT)
+    assert max(abs(s[1][0]) for s in py) > 0.9  # the input bound is reached
+    np.testing.assert_array_equal(py[0][2], ctrl.x_hat0)
+    compiled.reset()
+    compiled.solve(cc[5][5])
+    np.testing.assert_array_equal(compiled.estimate, ctrl.x_hat0)  # reset: the first call plans at x_hat0 again
+    with pytest.raises(rc.errors.DimensionError, match="y"):
+        compiled.solve([1.0, 2.0])
+
+
+def test_output_feedback_tube_c_is_strict_clean_with_its_observer(tmp_path):
+    files = rc.generate_c(output_feedback(), tmp_path, prefix="oft")
+    assert set(files) == {"header", "data_header", "data", "solver", "observer"}
+    header = files["header"].read_text()
+    assert "#define OFT_OBSERVER 1 " in header and "oft_estimate(" in header and "x_hat0" in header
+    assert "oft_data_obs_L[2]" in files["data"].read_text()
+    command = [find_compiler(), *CFLAGS, *STRICT, "-c", *(str(f) for k, f in files.items() if f.suffix == ".c"),
+               f"-I{tmp_path}"]
+    done = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr

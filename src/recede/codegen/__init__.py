@@ -5,11 +5,12 @@ generate_c   write the C for a controller: ``<prefix>.h``, ``<prefix>_data.h``, 
              condensed LinearMPC, plus ``<prefix>_observer.c`` (steady-state Kalman filter) for an
              OffsetFreeMPC, or ``<prefix>_explicit.c`` (search tree and region table) for an ExplicitMPC; a
              controller whose step is one QP in theta = x with a move map (TubeMPC, ConstraintTighteningMPC,
-             RobustMPC) gets the map ``u = S z + T x + c`` in ``<prefix>_qp.c``
+             RobustMPC) gets the map ``u = S z + T x + c`` in ``<prefix>_qp.c``, and an OutputFeedbackTubeMPC
+             also ``<prefix>_observer.c`` (its Luenberger observer)
 compile      generate, build with the system C compiler and load: a drop-in controller
 CompiledMPC  the compiled LinearMPC / OffsetFreeMPC: ``solve``, ``__call__``, ``nx, nu, ny, horizon, bounds``
 CompiledExplicitMPC  the compiled ExplicitMPC, likewise
-CompiledRobustMPC  the compiled TubeMPC / ConstraintTighteningMPC / RobustMPC, likewise
+CompiledRobustMPC  the compiled TubeMPC / ConstraintTighteningMPC / RobustMPC / OutputFeedbackTubeMPC, likewise
 
 Codegen only reads frozen controllers; see docs/codegen.md.
 """

@@ -468,7 +468,7 @@ def compile(controller: Any, *, prefix: str = "mpc", float_type: str = "double",
 
     Parameters
     ----------
-    controller : LinearMPC, OffsetFreeMPC, ExplicitMPC, TubeMPC, ConstraintTighteningMPC or RobustMPC
+    controller : LinearMPC, OffsetFreeMPC, ExplicitMPC or a tube or tightening MPC
         As :func:`generate_c` takes.
     .. shared:: c_build
     out_dir : str or os.PathLike, optional

@@ -5,7 +5,9 @@ What it runs is read off ``controller.export()`` (``_source``'s kind ``"move"``)
 predictions ``"X"``, ``"Y"``, ``"U"``, and for ``on_failure="fallback"`` how the last optimal plan is replayed
 (``extra["fallback"]``: ``"feedback"``, ``ubar_k + K (x - xbar_k)`` with ``K = extra["K"]``, or ``"open_loop"``,
 ``ubar_k``; ``K x`` beyond the horizon), as the Python controller does. The C keeps no state between steps but
-the QP's warm start (the QP is in theta = x); ``reset()`` clears it with the fallback plan.
+the QP's warm start (the QP is in theta = x); ``reset()`` clears it with the fallback plan. With a Luenberger
+observer before the QP (``extra["observer"]``, an OutputFeedbackTubeMPC) the step takes the measurement y, and the
+C also keeps the observer's estimate, the last y and the last move (reset to ``x_hat0``).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from numpy.typing import NDArray
 
 from .._controller import ConstraintSpec, Controller, CostTerms, Export, FailurePolicy, Memory, Step
 from .._docstrings import shared_doc
-from .._validate import describe
+from .._validate import as_vector, describe
 from ..errors import DimensionError, InvalidParameterError
 from ..qp import Status
 from ._compile import STATUS_MAP, CMemory, source_views, take_build
@@ -71,16 +73,17 @@ class CompiledRobustMPC(Controller):
     """A controller whose step is one QP in ``theta = x`` with a move map, run by its generated C.
 
     Built by :func:`recede.compile` from a TubeMPC, ConstraintTighteningMPC or RobustMPC (any controller whose
-    ``export()`` is a condensed QP in theta = x with ``extra["move"]``). ``solve(x)`` and ``__call__`` take the
-    state only (``r`` and ``v`` must be None; ``u_prev``, unused, must have nu entries), as the source controller
-    does; the move comes from the C (``<prefix>_solve_move``), and the nominal plan ``U``, the predictions
+    ``export()`` is a condensed QP in theta = x with ``extra["move"]``), or an OutputFeedbackTubeMPC (the same after
+    a Luenberger observer, ``extra["observer"]``, which runs in the C too). ``solve(x)`` and ``__call__`` take the
+    state only (the measurement y after an observer; ``r`` and ``v`` must be None; ``u_prev``, unused without an
+    observer, must have nu entries), as the source controller does; the move comes from the C (``<prefix>_solve_move``), and the nominal plan ``U``, the predictions
     ``X`` (``xbar_0..xbar_N``) and ``Y``, the cost and the active set from the C's QP solution z through the
     export. The failure policy is the source's ``on_failure``; a fallback replays the last optimal plan as the
     source does (``extra["fallback"]``). ``controller`` is the source controller (read only).
 
     Parameters
     ----------
-    controller : TubeMPC, ConstraintTighteningMPC or RobustMPC
+    controller : TubeMPC, ConstraintTighteningMPC, RobustMPC or OutputFeedbackTubeMPC
         The controller to run in C.
     .. shared:: c_build
 
@@ -92,7 +95,7 @@ class CompiledRobustMPC(Controller):
 
     __slots__ = ("controller", "prefix", "float_type", "max_iter", "directory", "library", "files", "data_hash",
                  "_lib", "_c_solve", "_statistics", "_reset", "_buffers", "_ptr", "_info", "_origin", "_export",
-                 "_move_dims", "_lines", "_C", "_K", "_replay", "_finalizer", "__weakref__")
+                 "_move_dims", "_lines", "_C", "_K", "_replay", "_estimate", "_finalizer", "__weakref__")
     controller: Any
     prefix: str
     float_type: str
@@ -105,8 +108,8 @@ class CompiledRobustMPC(Controller):
     _c_solve: Any  # <prefix>_solve_move
     _statistics: Any
     _reset: Any
-    _buffers: tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[np.intc]]  # x, z, u, active (C types)
-    _ptr: tuple[Any, Any, Any]  # their addresses (x, z, u)
+    _buffers: tuple[NDArray[Any], ...]  # x (or y), z, u, u_prev, x_hat in the C type; the active set (int)
+    _ptr: tuple[Any, ...]  # the addresses of the first five
     _info: tuple[Any, Any, Any, Any, Any]  # pointers to (iterations, objective, active set), and the 2 values
     _origin: list[int]
     _export: Export
@@ -115,6 +118,7 @@ class CompiledRobustMPC(Controller):
     _C: FloatArray  # the output map of the predictions (Y = X C')
     _K: FloatArray | None  # the feedback gain of a replayed plan (extra["K"])
     _replay: str | None  # extra["fallback"] when on_failure="fallback", else None
+    _estimate: Any  # <prefix>_estimate with an observer before the QP, else None
     _finalizer: Any
 
     def __init__(self, controller: Any, *, prefix: str = "mpc", float_type: str = "double",
@@ -145,11 +149,16 @@ class CompiledRobustMPC(Controller):
         ctype = ctypes.c_float if float_type == "float" else ctypes.c_double
         nx, nu = export.layout.size, export.u_index.shape[1]
         nz, N = export.qp.n_variables, export.horizon
-        buffers = (np.zeros(max(nx, 1), dtype), np.zeros(max(nz, 1), dtype), np.zeros(max(nu, 1), dtype),
-                   np.zeros(max(nz, 1), np.intc))
-        ptr = tuple(ctypes.c_void_p(b.ctypes.data) for b in buffers[:3])
+        observed = build.source.predictor is not None
+        estimate = getattr(lib, f"{prefix}_estimate") if observed else None
+        if estimate is not None:
+            estimate.restype = None
+        nfirst = export.model.ny if observed else nx
+        buffers = (np.zeros(max(nfirst, 1), dtype), np.zeros(max(nz, 1), dtype), np.zeros(max(nu, 1), dtype),
+                   np.zeros(max(nu, 1), dtype), np.zeros(max(nx, 1), dtype), np.zeros(max(nz, 1), np.intc))
+        ptr = tuple(ctypes.c_void_p(b.ctypes.data) for b in buffers[:5])
         iterations, objective = ctypes.c_int(0), ctype(0.0)
-        info = (ctypes.byref(iterations), ctypes.byref(objective), ctypes.c_void_p(buffers[3].ctypes.data),
+        info = (ctypes.byref(iterations), ctypes.byref(objective), ctypes.c_void_p(buffers[5].ctypes.data),
                 iterations, objective)
         X, Y = export.expressions["X"], export.expressions["Y"]
         lines = tuple(np.asarray(a, dtype=np.float64) for a in (X.S, X.T, X.c, Y.S, Y.T, Y.c))
@@ -161,6 +170,7 @@ class CompiledRobustMPC(Controller):
                   _origin=build.data.origin.tolist(), _export=export, _move_dims=(nx, nu, nz, N), _lines=lines,
                   _C=np.asarray(export.model.C, dtype=np.float64),
                   _K=np.asarray(extra["K"], dtype=np.float64) if "K" in extra else None, _replay=replay,
+                  _estimate=estimate,
                   _policy=FailurePolicy(on_failure, _OWNER),
                   _finalizer=weakref.finalize(self, shutil.rmtree, str(build.directory), True) if build.temporary
                   else None)
@@ -171,6 +181,20 @@ class CompiledRobustMPC(Controller):
     # -- what simulate and the reports read ------------------------------------------------------
     nx, nu, ny, nv, horizon, dt, bounds, model, K = source_views(
         "nx", "nu", "ny", "nv", "horizon", "dt", "bounds", "model", "K")
+
+    @property
+    def measures_outputs(self) -> bool:  # type: ignore[override]  # per instance: the source's
+        """True with an observer before the QP: ``solve`` takes the measurement y (``simulate`` reads this)."""
+        return self._estimate is not None
+
+    @property
+    def estimate(self) -> FloatArray | None:
+        """The C observer's estimate the last step planned at (None without an observer)."""
+        if self._estimate is None:
+            return None
+        x_hat = self._buffers[4]
+        self._estimate(self._ptr[4])
+        return x_hat[: self._move_dims[0]].astype(np.float64)
 
     def cost_terms(self) -> CostTerms | None:
         """The cost of the QP the C solves (the source controller's)."""
@@ -186,8 +210,8 @@ class CompiledRobustMPC(Controller):
 
     # -- per step ------------------------------------------------------------------------------
     def _state(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> FloatArray:
-        """x as a finite (nx,) array; r and v must be None and u_prev, unused, of nu entries (the source's
-        checks)."""
+        """x (or, with an observer, y) as a finite array; r and v must be None and u_prev of nu entries (the
+        source's checks)."""
         owner = f"{_OWNER}.solve" if detail else f"{_OWNER}.__call__"
         nx, nu = self._move_dims[:2]
         if r is not None or v is not None:
@@ -196,6 +220,12 @@ class CompiledRobustMPC(Controller):
                 "r and v must be None.")
         if u_prev is not None and np.shape(u_prev) != (nu,):
             raise DimensionError(f"u_prev of {owner} must have shape ({nu},); got {np.shape(u_prev)}.")
+        if self._estimate is not None:
+            ny = self._buffers[0].shape[0]
+            ya = np.array(x, dtype=np.float64)
+            if ya.shape != (ny,) or not np.isfinite(ya).all():
+                ya = as_vector(x, "y", owner=owner, size=ny, label="ny")
+            return ya
         xa = np.array(x, dtype=np.float64)
         if xa.shape != (nx,):
             raise DimensionError(f"x of {owner} must have shape ({nx},); got {np.shape(x)}.")
@@ -214,12 +244,20 @@ class CompiledRobustMPC(Controller):
     def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
         """One call of the generated C: the QP at x and the move of the export's map."""
         xa = self._state(x, r, u_prev, v, detail)
-        bx, bz, bu, active = self._buffers
+        bx, bz, bu, bp, bh, active = self._buffers
         bx[: xa.shape[0]] = xa
-        p_x, p_z, p_u = self._ptr
+        p_x, p_z, p_u, p_p, p_h = self._ptr
+        p_prev = None
+        if u_prev is not None and self._estimate is not None:  # the observer's update uses it
+            bp[: self._move_dims[1]] = as_vector(u_prev, "u_prev", owner=f"{_OWNER}.solve", size=self._move_dims[1],
+                                                 label="nu")
+            p_prev = p_p
         start = time.perf_counter()
-        code = int(self._c_solve(p_x, None, 1, None, None, 1, p_z, p_u))
+        code = int(self._c_solve(p_x, None, 1, p_prev, None, 1, p_z, p_u))
         elapsed = time.perf_counter() - start
+        if self._estimate is not None:  # plan at the C observer's estimate
+            self._estimate(p_h)
+            xa = bh[: self._move_dims[0]].astype(np.float64)
         call = _Call(xa, detail)
         nz = self._move_dims[2]
         p_iter, p_obj, p_active, iterations, objective = self._info

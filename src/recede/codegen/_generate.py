@@ -33,6 +33,7 @@ from ..errors import InvalidParameterError
 from ._c_text import c_array, fill_template, header_head, size_macros, status_enum, version
 from ._move_c import MOVE_STEP_TEMPLATE
 from ._observer_c import OBSERVER_TEMPLATE
+from ._predictor_c import PREDICTOR_TEMPLATE
 from ._solver_c import SOLVER_CORE, SOLVER_TEMPLATE
 from ._source import Source, read_source
 
@@ -213,20 +214,28 @@ def _header(prefix: str, data: CodeData, float_type: str, max_iter: int, source:
         ("INPUT_DELAY", s["input_delay"], "compensated input delay d"),
         ("MAX_ITER", max_iter, "iteration cap of the QP solver"),
         ("REFACTOR", _REFACTOR, "warm starts on kept factors between two rebuilds from scratch"),
-        ("OBSERVER", int(observer is not None), "1 if the step takes measured outputs (Kalman filter)")]
+        ("OBSERVER", int(observer is not None), "1 if the step takes measured outputs (Kalman filter)"
+         if source.kind != "move" else "1 if the step takes measured outputs (Luenberger observer)")]
     if observer is not None:
-        macros += [("NXA", observer["nxa"], "states of the filter's (augmented) model"),
+        macros += [("NXA", observer["nxa"], "states of the filter's (augmented) model"
+                    if source.kind != "move" else "states of the observer's model"),
                    ("NYM", observer["nym"], "measured outputs (length of y)")]
     guard = f"{P}_H_INCLUDED"
     first = "y" if observer is not None else "x"
     v_arg = f"const {ft} *v, " if s["nv"] else ""
     if source.kind == "move":
-        what_first = f"x has {P}_NX entries"
+        what_first = f"y has {P}_NYM entries (the measurement)" if observer is not None else f"x has {P}_NX entries"
         extra_api = f"""/* The QP solution z ({P}_NZ entries) and the move u ({P}_NU) on {P}_OPTIMAL; returns a {prefix}_status. */
-int {prefix}_solve_move(const {ft} *x, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr,
+int {prefix}_solve_move(const {ft} *{first}, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr,
     {ft} *z, {ft} *u);
 """
         memory = "the solver works in static memory and keeps its last active set"
+        if observer is not None:
+            extra_api += f"""/* The observer's estimate x_hat the last step planned at ({P}_NXA entries). */
+void {prefix}_estimate({ft} *x_hat);
+"""
+            memory += (",\n * the observer its estimate, the last y and the last move (u_prev, when not NULL, is the "
+                       f"input applied\n * since the last step); {prefix}_reset() starts over from x_hat0")
     elif observer is not None:
         what_first = (f"y has {P}_NYM entries (the measured outputs, in the order of the controller's "
                       "`measured`)")
@@ -240,8 +249,9 @@ void {prefix}_estimate({ft} *x_hat);
         extra_api = ""
         memory = "the solver works in static memory and keeps its last active set"
     if source.kind == "move":
-        outcome = (f"The QP is in theta = x: r, u_prev and v are\n * not used (pass NULL). On {P}_OPTIMAL the "
-                   f"move of the export's map at the QP solution z,\n * u = S z + T x + c, is written into u "
+        at = "x" if observer is None else "x_hat"
+        outcome = (f"The QP is in theta = {at}: r and v are\n * not used (pass NULL). On {P}_OPTIMAL the "
+                   f"move of the export's map at the QP solution z,\n * u = S z + T {at} + c, is written into u "
                    f"({P}_NU entries); otherwise u is left unchanged.\n * Not reentrant: {memory}.")
     else:
         outcome = (f"On {P}_OPTIMAL the first move is written into u\n * ({P}_NU entries); otherwise u is left "
@@ -279,16 +289,19 @@ int {prefix}_statistics(int *iterations, {ft} *objective, int *active_set);
 
 
 def _data_files(prefix: str, data: CodeData, float_type: str,
-                extra: dict[str, FloatArray] | None = None) -> tuple[str, str]:
+                extra: dict[str, FloatArray] | None = None, move: bool = False) -> tuple[str, str]:
     P, ft = prefix.upper(), f"{prefix}_float"
     extra = extra or {}
-    described = [(name, what) for name, what in _OBSERVER_ARRAYS + _MOVE_ARRAYS if name in extra]
+    described = [(name, what) for name, what in _OBSERVER_ARRAYS + _MOVE_ARRAYS + _PREDICTOR_ARRAYS
+                 if name in extra]
     arrays = [("LinvT", "L^-T (nz x nz, row-major): z = L^-T w"), ("g0", "L^-1 f0"),
               ("G", "L^-1 F' T (nz x nq)"), ("N", "unit constraint normals (nc x nz)"),
               ("b0", "constraint bounds at q = 0"), ("S", "bound dependence on q (nc x nq)"),
               ("ck0", "conditions on q alone: 0 <= ck0 + Sk q"), ("Sk", "(ncheck x nq)"),
               ("scan", "a_i / |n_i| on its nonzero columns, all rows concatenated (the z-space scan)")]
     decl = "\n".join(f"extern const {ft} {prefix}_data_{name}[]; /* {what} */" for name, what in arrays + described)
+    move_decl = (f"/* the move map u = S z + T x + c at the state (or estimate) x and the QP solution z */\n"
+                 f"void {prefix}_move_at(const {ft} *x, const {ft} *z, {ft} *u);\n") if move else ""
     header = f"""/* {prefix}_data.h -- generated by recede {version()}; do not edit. Internal to the solver. */
 #ifndef {P}_DATA_H_INCLUDED
 #define {P}_DATA_H_INCLUDED
@@ -301,7 +314,7 @@ extern const int {prefix}_data_scan_start[]; /* NC + 1 offsets into scan */
 extern const int {prefix}_data_scan_lo[]; /* first column of each scan row */
 /* the QP at the state x (what {prefix}_solve calls; with an observer, at the estimate) */
 int {prefix}_qp_solve(const {ft} *x, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr, {ft} *z);
-#if {P}_OBSERVER
+{move_decl}#if {P}_OBSERVER
 void {prefix}_observer_reset(void);
 #endif
 
@@ -331,10 +344,11 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
 
     Parameters
     ----------
-    controller : LinearMPC, OffsetFreeMPC, ExplicitMPC, TubeMPC, ConstraintTighteningMPC or RobustMPC
+    controller : LinearMPC, OffsetFreeMPC, ExplicitMPC or a tube or tightening MPC
         The controller (read, never changed). A LinearMPC (or an OffsetFreeMPC's inner one) must be
         condensed with a positive definite Hessian; so must the QP of a controller whose step is one QP in
-        ``theta = x`` mapped to the move by its export's ``extra["move"]`` (the last three).
+        ``theta = x`` mapped to the move by its export's ``extra["move"]`` (TubeMPC, ConstraintTighteningMPC,
+        RobustMPC, OutputFeedbackTubeMPC; the last one's after its observer, whose C is ``<prefix>_observer.c``).
     out_dir : str or os.PathLike
         Directory for the files (created if missing; existing files of the same names are
         overwritten).
@@ -398,11 +412,20 @@ _MOVE_ARRAYS = (("move_S", "the move's map on z (NU x NZ)"), ("move_T", "on x (N
                 ("move_c", "its constant (NU)"))
 
 
+_PREDICTOR_ARRAYS = (("obs_L", "observer gain L (NXA x NYM)"),)
+
+
 def move_data(source: Source) -> dict[str, FloatArray]:
-    """The export's move map ``u = S z + T theta + c`` (theta = x), for a source of kind ``"move"``."""
+    """The export's move map ``u = S z + T theta + c`` (theta = x), for a source of kind ``"move"``; with an
+    observer before the QP, also its model (``obs_A``, ``obs_B``, ``obs_C``), gain ``obs_L`` and start ``obs_x0``."""
     move = source.extra["move"]
     S = move.S.toarray() if hasattr(move.S, "toarray") else move.S
     arrays = {"move_S": S, "move_T": move.T, "move_c": move.c}
+    predictor = source.predictor
+    if predictor is not None:
+        model = source.export.model
+        arrays.update(obs_A=model.A, obs_B=model.B, obs_C=model.C, obs_L=predictor["L"],
+                      obs_x0=predictor["x_hat0"])
     out = {name: np.ascontiguousarray(value, dtype=np.float64) for name, value in arrays.items()}
     for name, value in out.items():
         if not np.all(np.isfinite(value)):
@@ -449,9 +472,10 @@ def write_sources(source: Source, directory: Path, prefix: str, float_type: str,
     cap = default_iter if max_iter is None else as_int(max_iter, "max_iter", owner=_OWNER, minimum=1)
     data.sizes["max_iter"] = cap
     directory.mkdir(parents=True, exist_ok=True)
-    data_header, data_source = _data_files(prefix, data, float_type, extra)
+    data_header, data_source = _data_files(prefix, data, float_type, extra, move=source.kind == "move")
     sizes = None
-    if observer:
+    predictor = source.predictor is not None
+    if observer or predictor:
         sizes = {"nxa": int(extra["obs_A"].shape[0]), "nym": int(extra["obs_C"].shape[0])}
     files = {
         "header": (directory / f"{prefix}.h", _header(prefix, data, float_type, cap, source, sizes)),
@@ -460,9 +484,9 @@ def write_sources(source: Source, directory: Path, prefix: str, float_type: str,
         "solver": (directory / f"{prefix}_qp.c", fill_template(
             SOLVER_CORE + MOVE_STEP_TEMPLATE if source.kind == "move" else SOLVER_TEMPLATE, prefix)),
     }
-    if observer:
+    if observer or predictor:
         files["observer"] = (directory / f"{prefix}_observer.c",
-                             fill_template(OBSERVER_TEMPLATE, prefix))
+                             fill_template(OBSERVER_TEMPLATE if observer else PREDICTOR_TEMPLATE, prefix))
     return write_files(files), data
 
 

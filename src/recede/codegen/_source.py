@@ -11,9 +11,11 @@ decides the code:
   and its move is the first planned input ``z[u_index[0]]`` (``kind="qp"``); this needs what the export of a
   LinearMPC carries besides the QP (``extra["parameters"]``, the map to theta with its checks;
   ``extra["prediction"]``; ``extra["control_horizon"]``; ``extra["slack"]``, the slack's index in z or None);
-- or a QP in ``theta = x`` alone (no reference, previous input or measured disturbance in theta, no observer)
-  whose move is ``extra["move"]``, ``u = S z + T theta + c`` at the QP solution z (``kind="move"``: the
-  tube, tightening and robust controllers; a fallback replays the last plan as ``extra["fallback"]`` says).
+- or a QP in ``theta = x`` alone (no reference, previous input or measured disturbance in theta) whose move is
+  ``extra["move"]``, ``u = S z + T theta + c`` at the QP solution z (``kind="move"``: the tube, tightening and
+  robust controllers; a fallback replays the last plan as ``extra["fallback"]`` says), for a controller that
+  ``measures_outputs`` with the Luenberger observer ``extra["observer"] = {"L", "x_hat0"}`` before it, at its
+  estimate (the output-feedback tube MPC).
 
 Each needs a condensed problem. Anything else is refused with the message below.
 """
@@ -59,6 +61,11 @@ class Source:
         return self.export.extra.get("slack") is not None
 
     @property
+    def predictor(self) -> Any:
+        """The Luenberger observer ``{"L", "x_hat0"}`` before a move map's QP, or None."""
+        return self.export.extra.get("observer") if self.kind == "move" else None
+
+    @property
     def control_horizon(self) -> int:
         """The number of free moves Nu (the horizon when the export does not block moves)."""
         return int(self.export.extra.get("control_horizon", self.export.horizon))
@@ -66,7 +73,8 @@ class Source:
 
 #: What the refusal lists: the controllers whose exports code generation reads.
 ACCEPTED = ("a LinearMPC, an OffsetFreeMPC, an ExplicitMPC, or a controller whose step is one QP in theta = x "
-            "mapped to the move by its export's extra['move'] (TubeMPC, ConstraintTighteningMPC, RobustMPC)")
+            "mapped to the move by its export's extra['move'] (TubeMPC, ConstraintTighteningMPC, RobustMPC, "
+            "OutputFeedbackTubeMPC)")
 
 
 def _refuse(controller: Any, owner: str) -> InvalidParameterError:
@@ -103,7 +111,9 @@ def _moves_from_state(export: Export, controller: Any) -> bool:
     step: no reference, previous input or measured disturbance in theta, no observer before the QP)."""
     lay, extra = export.layout, export.extra
     move = extra.get("move")
-    if move is None or "observer" in extra or getattr(controller, "measures_outputs", False):
+    if move is None or ("observer" in extra) != bool(getattr(controller, "measures_outputs", False)):
+        return False
+    if "observer" in extra and not _is_predictor(extra["observer"], export):
         return False
     nx = int(getattr(controller, "nx", -1))
     if lay.r is not None or lay.u_prev is not None or lay.v is not None or lay.size != nx \
@@ -112,6 +122,15 @@ def _moves_from_state(export: Export, controller: Any) -> bool:
     nu, nz = export.u_index.shape[1], export.qp.n_variables
     shapes = (np.shape(move.S), np.shape(move.T), np.shape(move.c))
     return shapes == ((nu, nz), (nu, nx), (nu,))
+
+
+def _is_predictor(observer: Any, export: Export) -> bool:
+    """True for a Luenberger observer ``{"L": (nx, ny), "x_hat0": (nx,)}`` on the export's model (an output-feedback
+    tube MPC's: ``x_hat+ = A x_hat + B u + L (y - C x_hat)``, with D = 0)."""
+    model = export.model
+    if not isinstance(observer, dict) or set(observer) != {"L", "x_hat0"} or np.any(model.D):
+        return False
+    return bool(np.shape(observer["L"]) == (model.nx, model.ny) and np.shape(observer["x_hat0"]) == (model.nx,))
 
 
 def read_source(controller: Any, owner: str) -> Source:
