@@ -1,11 +1,11 @@
 """compile / generate_c of the controllers whose step is one QP in theta = x mapped to the move (tube, tightening,
-robust, output-feedback tube): the compiled C against the Python controller along closed loops, its fallback, its C
+robust, output-feedback tube, stochastic): the compiled C against the Python controller along closed loops, its fallback, its C
 under sanitizers, and the controllers still refused.
 
 Tolerance: the Python robust controllers ask DAQP for primal_tol 1e-10 (``RobustCore``), the generated C for
 ``CODEGEN_PRIMAL_TOL`` (1e-10, relative to 1 + |b_i|). Where both end at the same active set they solve the same
-equality-constrained QP and agree to rounding: 1e-9 is asked (measured today 2e-14 along the Mayne, tightening and
-robust loops). The output-feedback tube's QP (300 rows, many nearly parallel facets) has degenerate steps where the
+equality-constrained QP and agree to rounding: 1e-9 is asked (measured today 2e-14 along the Mayne, tightening,
+robust and stochastic loops). The output-feedback tube's QP (300 rows, many nearly parallel facets) has degenerate steps where the
 two solvers stop at different active sets, each within its tolerance (one row violated by 1.5e-10 in the C): there
 the plans differ by up to 7e-9 and the move by 8.5e-10 (measured), so its loop is held to ``TIGHT_AGREEMENT``
 (1e-8, the generated C's agreement with a Python route at the same tolerance, tests/support/tolerances.py).
@@ -242,10 +242,10 @@ def test_runs_clean_under_sanitizers(tmp_path, name):
     np.testing.assert_allclose(moves, expected, rtol=0, atol=tol)
 
 
-@pytest.mark.parametrize("name", ["DisturbanceFeedbackMPC", "StochasticMPC", "ScenarioMPC"])
+@pytest.mark.parametrize("name", ["DisturbanceFeedbackMPC", "ScenarioMPC"])
 def test_the_families_not_generated_are_refused_with_what_is_accepted(tmp_path, name):
-    """DisturbanceFeedbackMPC's QP has multipliers without cost (a semidefinite Hessian); StochasticMPC's and
-    ScenarioMPC's theta holds more than x (a nominal state, tightening drawn per step)."""
+    """DisturbanceFeedbackMPC's QP has multipliers without cost (a semidefinite Hessian); ScenarioMPC's theta holds a
+    tightening drawn from samples at each step."""
     from controllers.examples import EXAMPLES
 
     make = next(ex.make for ex in EXAMPLES if ex.name == name)
@@ -316,3 +316,56 @@ def test_output_feedback_tube_c_is_strict_clean_with_its_observer(tmp_path):
                f"-I{tmp_path}"]
     done = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
+
+
+def stochastic(**kw):
+    """tests/mpc/stochastic/test_stochastic.py's example: the speed chance constraint P[x2 <= 0.5] >= 0.9."""
+    plant = rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], dt=1.0)
+    return rc.StochasticMPC(plant, rc.Gaussian([0.0, 0.0], np.diag([0.02**2, 0.05**2])), 8, risk=0.1,
+                            constraints=rc.Constraints(u=(-1.0, 1.0), x=([-10.0, -10.0], [10.0, 0.5])),
+                            weights=rc.Weights(x=[1.0, 1.0], u=1.0, terminal="lqr"), **kw)
+
+
+@pytest.mark.parametrize("initialization", ["indirect", "reset"])
+def test_stochastic_nominal_state_runs_in_c(initialization):
+    """The C carries the nominal state z_0 and the error age (theta = (x, z_0, tau(age))), tries z_0 = x first
+    without one (or always, with "reset") and else the carried one, as StochasticMPC does: statuses, moves, states,
+    predicted means, costs and active sets along a loop under sampled disturbances, with a kick at step 12 that
+    leaves z_0 = x infeasible (the carried nominal state plans instead); reset() starts over at z_0 = x."""
+    ctrl = stochastic(initialization=initialization)
+    compiled = rc.compile(ctrl)
+    plant = ctrl.model
+    w = np.random.default_rng(0).multivariate_normal([0.0, 0.0], np.diag([0.02**2, 0.05**2]), size=30)
+    w[12] += [0.0, 1.5]  # x2 jumps above the speed limit: no plan from z_0 = x
+    loops = []
+    for c in (ctrl, compiled):
+        x, rows = np.array([-3.0, 0.0]), []
+        for t in range(30):
+            sol = c.solve(x)
+            rows.append((sol.status, x, sol.u, sol.U, sol.X, sol.cost, sol.active_set))
+            x = plant.A @ x + plant.B @ sol.u + w[t]
+        loops.append(rows)
+    constrained = 0
+    for a, b in zip(*loops):
+        assert b[0] is a[0] is rc.Status.OPTIMAL
+        for k in (1, 2, 3, 4):
+            np.testing.assert_allclose(b[k], a[k], rtol=0, atol=AGREE * 10)  # |x| <= 3
+        assert b[5] == pytest.approx(a[5], rel=AGREE, abs=AGREE) and b[6] == a[6]
+        constrained += len(a[6]) > 0
+    assert constrained >= 3
+    x_kick = loops[0][13][1]  # solved from the carried nominal state: from z_0 = x it is infeasible ...
+    assert x_kick[1] > 0.5 and ctrl.replace().solve(x_kick).status is rc.Status.INFEASIBLE
+    ctrl.reset()
+    compiled.reset()
+    assert compiled.solve(x_kick).status is ctrl.solve(x_kick).status is rc.Status.INFEASIBLE  # ... as after reset()
+    ctrl.reset()
+    compiled.reset()
+    a, b = ctrl.solve(loops[0][5][1]), compiled.solve(loops[0][5][1])
+    np.testing.assert_allclose(b.u, a.u, rtol=0, atol=AGREE)
+    fresh = ctrl.replace().solve(loops[0][5][1])  # planned from z_0 = x, as a new controller does
+    np.testing.assert_allclose(b.U, fresh.U, rtol=0, atol=AGREE)
+
+
+def test_stochastic_with_fallback_is_refused_with_a_fix():
+    with pytest.raises(InvalidParameterError, match="on_failure='raise'"):
+        rc.compile(stochastic(on_failure="fallback"))

@@ -119,6 +119,7 @@ def prebuilt(cls: type, build: Build, controller: Any, prefix: str, float_type: 
 _RUNS = {"qp": ("CompiledMPC", "a LinearMPC or an OffsetFreeMPC"),
          "observer": ("CompiledMPC", "a LinearMPC or an OffsetFreeMPC"),
          "move": ("CompiledRobustMPC", "a controller whose move is its export's map of a QP in theta = x"),
+         "nominal": ("CompiledRobustMPC", "a controller whose move is its export's map of a QP in theta = x"),
          "explicit": ("CompiledExplicitMPC", "an ExplicitMPC")}
 
 
@@ -497,7 +498,7 @@ def compile(controller: Any, *, prefix: str = "mpc", float_type: str = "double",
         from ._compile_explicit import CompiledExplicitMPC
 
         return prebuilt(CompiledExplicitMPC, build, controller, prefix, float_type, max_iter)
-    if build.source.kind == "move":
+    if build.source.kind in ("move", "nominal"):
         from ._compile_robust import CompiledRobustMPC
 
         return prebuilt(CompiledRobustMPC, build, controller, prefix, float_type, max_iter)

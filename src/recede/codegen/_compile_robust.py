@@ -1,13 +1,15 @@
 """CompiledRobustMPC: a controller whose step is one QP in theta = x, mapped to the move, run in compiled C.
 
-What it runs is read off ``controller.export()`` (``_source``'s kind ``"move"``): the QP, its move map
+What it runs is read off ``controller.export()`` (``_source``'s kind ``"move"`` or ``"nominal"``): the QP, its move map
 ``extra["move"]`` (``u = S z + T x + c``: for Mayne's tube MPC ``u = ubar_0 + K (x - xbar_0)``), the nominal
 predictions ``"X"``, ``"Y"``, ``"U"``, and for ``on_failure="fallback"`` how the last optimal plan is replayed
 (``extra["fallback"]``: ``"feedback"``, ``ubar_k + K (x - xbar_k)`` with ``K = extra["K"]``, or ``"open_loop"``,
 ``ubar_k``; ``K x`` beyond the horizon), as the Python controller does. The C keeps no state between steps but
 the QP's warm start (the QP is in theta = x); ``reset()`` clears it with the fallback plan. With a Luenberger
 observer before the QP (``extra["observer"]``, an OutputFeedbackTubeMPC) the step takes the measurement y, and the
-C also keeps the observer's estimate, the last y and the last move (reset to ``x_hat0``).
+C also keeps the observer's estimate, the last y and the last move (reset to ``x_hat0``). With a nominal state
+(``_source``'s kind ``"nominal"``, a StochasticMPC) the QP is in ``theta = (x, z_0, tau)``, and the C keeps z_0 and
+the error age (reset: the next step starts at ``z_0 = x``).
 """
 
 from __future__ import annotations
@@ -74,7 +76,9 @@ class CompiledRobustMPC(Controller):
 
     Built by :func:`recede.compile` from a TubeMPC, ConstraintTighteningMPC or RobustMPC (any controller whose
     ``export()`` is a condensed QP in theta = x with ``extra["move"]``), or an OutputFeedbackTubeMPC (the same after
-    a Luenberger observer, ``extra["observer"]``, which runs in the C too). ``solve(x)`` and ``__call__`` take the
+    a Luenberger observer, ``extra["observer"]``, which runs in the C too), or a StochasticMPC (a QP in
+    ``theta = (x, z_0, tau)`` whose nominal state z_0 and error age the C carries; ``on_failure="raise"`` only).
+    ``solve(x)`` and ``__call__`` take the
     state only (the measurement y after an observer; ``r`` and ``v`` must be None; ``u_prev``, unused without an
     observer, must have nu entries), as the source controller does; the move comes from the C (``<prefix>_solve_move``), and the nominal plan ``U``, the predictions
     ``X`` (``xbar_0..xbar_N``) and ``Y``, the cost and the active set from the C's QP solution z through the
@@ -83,7 +87,7 @@ class CompiledRobustMPC(Controller):
 
     Parameters
     ----------
-    controller : TubeMPC, ConstraintTighteningMPC, RobustMPC or OutputFeedbackTubeMPC
+    controller : TubeMPC, ConstraintTighteningMPC, RobustMPC, OutputFeedbackTubeMPC or StochasticMPC
         The controller to run in C.
     .. shared:: c_build
 
@@ -95,7 +99,8 @@ class CompiledRobustMPC(Controller):
 
     __slots__ = ("controller", "prefix", "float_type", "max_iter", "directory", "library", "files", "data_hash",
                  "_lib", "_c_solve", "_statistics", "_reset", "_buffers", "_ptr", "_info", "_origin", "_export",
-                 "_move_dims", "_lines", "_C", "_K", "_replay", "_estimate", "_finalizer", "__weakref__")
+                 "_move_dims", "_lines", "_C", "_K", "_replay", "_estimate", "_observed", "_n_theta", "_finalizer",
+                 "__weakref__")
     controller: Any
     prefix: str
     float_type: str
@@ -114,16 +119,18 @@ class CompiledRobustMPC(Controller):
     _origin: list[int]
     _export: Export
     _move_dims: tuple[int, int, int, int]  # nx, nu, nz, N
-    _lines: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]  # X, Y: S, T, c
+    _lines: tuple[FloatArray, ...]  # S, T, c of the export's "X", "Y" and "U"
     _C: FloatArray  # the output map of the predictions (Y = X C')
     _K: FloatArray | None  # the feedback gain of a replayed plan (extra["K"])
     _replay: str | None  # extra["fallback"] when on_failure="fallback", else None
-    _estimate: Any  # <prefix>_estimate with an observer before the QP, else None
+    _estimate: Any  # <prefix>_estimate (the observer's estimate, or theta with a nominal state), else None
+    _observed: bool  # an observer before the QP: the step takes y
+    _n_theta: int  # length of the QP's parameter theta (x, x_hat, or (x, z_0, tau))
     _finalizer: Any
 
     def __init__(self, controller: Any, *, prefix: str = "mpc", float_type: str = "double",
                  max_iter: int | None = None) -> None:
-        build = take_build(controller, prefix, float_type, max_iter, _OWNER, kinds=("move",))
+        build = take_build(controller, prefix, float_type, max_iter, _OWNER, kinds=("move", "nominal"))
         export = build.source.export
         extra = export.extra
         on_failure = getattr(controller, "on_failure", "raise")
@@ -147,21 +154,22 @@ class CompiledRobustMPC(Controller):
         reset.restype = None
         dtype = np.float32 if float_type == "float" else np.float64
         ctype = ctypes.c_float if float_type == "float" else ctypes.c_double
-        nx, nu = export.layout.size, export.u_index.shape[1]
+        nx, nu, n_theta = export.layout.x.stop, export.u_index.shape[1], export.layout.size
         nz, N = export.qp.n_variables, export.horizon
         observed = build.source.predictor is not None
-        estimate = getattr(lib, f"{prefix}_estimate") if observed else None
+        estimate = getattr(lib, f"{prefix}_estimate") if observed or build.source.kind == "nominal" else None
         if estimate is not None:
             estimate.restype = None
         nfirst = export.model.ny if observed else nx
         buffers = (np.zeros(max(nfirst, 1), dtype), np.zeros(max(nz, 1), dtype), np.zeros(max(nu, 1), dtype),
-                   np.zeros(max(nu, 1), dtype), np.zeros(max(nx, 1), dtype), np.zeros(max(nz, 1), np.intc))
+                   np.zeros(max(nu, 1), dtype), np.zeros(max(n_theta, 1), dtype), np.zeros(max(nz, 1), np.intc))
         ptr = tuple(ctypes.c_void_p(b.ctypes.data) for b in buffers[:5])
         iterations, objective = ctypes.c_int(0), ctype(0.0)
         info = (ctypes.byref(iterations), ctypes.byref(objective), ctypes.c_void_p(buffers[5].ctypes.data),
                 iterations, objective)
-        X, Y = export.expressions["X"], export.expressions["Y"]
-        lines = tuple(np.asarray(a, dtype=np.float64) for a in (X.S, X.T, X.c, Y.S, Y.T, Y.c))
+        X, Y, U = export.expressions["X"], export.expressions["Y"], export.expressions["U"]
+        lines = tuple(np.asarray(a.toarray() if hasattr(a, "toarray") else a, dtype=np.float64)
+                      for a in (X.S, X.T, X.c, Y.S, Y.T, Y.c, U.S, U.T, U.c))
         # the buffers are the C's working memory: written on every call, so left writeable (object.__setattr__)
         object.__setattr__(self, "_buffers", buffers)
         self._set(controller=controller, prefix=prefix, float_type=float_type, max_iter=build.data.sizes["max_iter"],
@@ -170,7 +178,7 @@ class CompiledRobustMPC(Controller):
                   _origin=build.data.origin.tolist(), _export=export, _move_dims=(nx, nu, nz, N), _lines=lines,
                   _C=np.asarray(export.model.C, dtype=np.float64),
                   _K=np.asarray(extra["K"], dtype=np.float64) if "K" in extra else None, _replay=replay,
-                  _estimate=estimate,
+                  _estimate=estimate, _observed=observed, _n_theta=n_theta,
                   _policy=FailurePolicy(on_failure, _OWNER),
                   _finalizer=weakref.finalize(self, shutil.rmtree, str(build.directory), True) if build.temporary
                   else None)
@@ -185,12 +193,12 @@ class CompiledRobustMPC(Controller):
     @property
     def measures_outputs(self) -> bool:  # type: ignore[override]  # per instance: the source's
         """True with an observer before the QP: ``solve`` takes the measurement y (``simulate`` reads this)."""
-        return self._estimate is not None
+        return self._observed
 
     @property
     def estimate(self) -> FloatArray | None:
         """The C observer's estimate the last step planned at (None without an observer)."""
-        if self._estimate is None:
+        if not self._observed:
             return None
         x_hat = self._buffers[4]
         self._estimate(self._ptr[4])
@@ -220,7 +228,7 @@ class CompiledRobustMPC(Controller):
                 "r and v must be None.")
         if u_prev is not None and np.shape(u_prev) != (nu,):
             raise DimensionError(f"u_prev of {owner} must have shape ({nu},); got {np.shape(u_prev)}.")
-        if self._estimate is not None:
+        if self._observed:
             ny = self._buffers[0].shape[0]
             ya = np.array(x, dtype=np.float64)
             if ya.shape != (ny,) or not np.isfinite(ya).all():
@@ -233,13 +241,13 @@ class CompiledRobustMPC(Controller):
             raise InvalidParameterError(f"x of {owner} must be finite; got {describe(xa)}.")
         return xa
 
-    def _nominal(self, z: FloatArray, x: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The plan of a QP solution z at state x: ``X (N+1, nx)``, ``Y (N+1, ny)``, ``U (N, nu)``."""
-        SX, TX, cX, SY, TY, cY = self._lines
+    def _nominal(self, z: FloatArray, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The plan of a QP solution z at theta: the export's ``X (N+1, nx)``, ``Y (N+1, ny)``, ``U (N, nu)``."""
+        SX, TX, cX, SY, TY, cY, SU, TU, cU = self._lines
         N = self._move_dims[3]
-        X = (SX @ z + TX @ x + cX).reshape(N + 1, -1)
-        Y = (SY @ z + TY @ x + cY).reshape(N + 1, -1)
-        return X, Y, z[self._export.u_index]
+        X = (SX @ z + TX @ theta + cX).reshape(N + 1, -1)
+        Y = (SY @ z + TY @ theta + cY).reshape(N + 1, -1)
+        return X, Y, (SU @ z + TU @ theta + cU).reshape(N, -1)
 
     def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
         """One call of the generated C: the QP at x and the move of the export's map."""
@@ -248,16 +256,19 @@ class CompiledRobustMPC(Controller):
         bx[: xa.shape[0]] = xa
         p_x, p_z, p_u, p_p, p_h = self._ptr
         p_prev = None
-        if u_prev is not None and self._estimate is not None:  # the observer's update uses it
+        if u_prev is not None and self._observed:  # the observer's update uses it
             bp[: self._move_dims[1]] = as_vector(u_prev, "u_prev", owner=f"{_OWNER}.solve", size=self._move_dims[1],
                                                  label="nu")
             p_prev = p_p
         start = time.perf_counter()
         code = int(self._c_solve(p_x, None, 1, p_prev, None, 1, p_z, p_u))
         elapsed = time.perf_counter() - start
-        if self._estimate is not None:  # plan at the C observer's estimate
+        theta = xa
+        if self._estimate is not None:  # plan at the C observer's estimate, or the theta the C built
             self._estimate(p_h)
-            xa = bh[: self._move_dims[0]].astype(np.float64)
+            theta = bh[: self._n_theta].astype(np.float64)
+            if self._observed:
+                xa = theta
         call = _Call(xa, detail)
         nz = self._move_dims[2]
         p_iter, p_obj, p_active, iterations, objective = self._info
@@ -268,12 +279,12 @@ class CompiledRobustMPC(Controller):
             if not detail:
                 return Step.brief(Status.OPTIMAL, u, None, plan, call, "optimal (generated C solver)")
             count = int(self._statistics(p_iter, p_obj, p_active))
-            X, Y, U = self._nominal(z, xa)
+            X, Y, U = self._nominal(z, theta)
             U.flags.writeable = False
             origin = self._origin
             active_set = tuple(sorted({origin[i] for i in active[:count].tolist()}))
             qp = self._export.qp
-            cost = float(objective.value) + float(0.5 * xa @ qp.Y @ xa + qp.y0 @ xa) + qp.c0
+            cost = float(objective.value) + float(0.5 * theta @ qp.Y @ theta + qp.y0 @ theta) + qp.c0
             return Step(Status.OPTIMAL, u, U, plan, call, "optimal (generated C solver)", int(iterations.value),
                         elapsed, cost, active_set, 0.0, _prediction(X, Y))
         self._statistics(p_iter, None, None)

@@ -32,6 +32,7 @@ from .._validate import as_choice, as_int, checked_keywords, describe
 from ..errors import InvalidParameterError
 from ._c_text import c_array, fill_template, header_head, size_macros, status_enum, version
 from ._move_c import MOVE_STEP_TEMPLATE
+from ._nominal_c import NOMINAL_TEMPLATE
 from ._observer_c import OBSERVER_TEMPLATE
 from ._predictor_c import PREDICTOR_TEMPLATE
 from ._solver_c import SOLVER_CORE, SOLVER_TEMPLATE
@@ -89,11 +90,14 @@ def qp_data(source: Source, float_type: str) -> CodeData:
     qp, lay = export.qp, export.layout
     nz, nth = qp.n_variables, qp.n_parameters
     nx, nu, ny, N = owner.nx, owner.nu, owner.ny, export.horizon
+    x_rows = lay.x
+    if source.kind == "nominal":  # the step builds all of theta = (x, z_0, tau): the QP's "x" is theta
+        nx, x_rows = nth, slice(0, nth)
     H = np.asarray(qp.H, dtype=np.float64)
     try:
         L = np.linalg.cholesky(0.5 * (H + H.T))
     except np.linalg.LinAlgError as exc:
-        hint = ("Add an input or input-increment weight." if source.kind != "move" else
+        hint = ("Add an input or input-increment weight." if source.kind not in ("move", "nominal") else
                 "Its QP has variables without a quadratic cost (multipliers, generator coefficients), which "
                 "the generated solver does not take.")
         raise InvalidParameterError(
@@ -106,7 +110,7 @@ def qp_data(source: Source, float_type: str) -> CodeData:
     v_rows = (lay.v.stop - lay.v.start) // nv if lay.v is not None else 0
     nq = nx + (N * ny if uses_r else 0) + (nu if uses_u else 0) + v_rows * nv
     T = np.zeros((nth, nq))
-    T[lay.x, :nx] = np.eye(nx)
+    T[x_rows, :nx] = np.eye(nx)
     col = nx
     if lay.r is not None:  # r_k = dr_0 + ... + dr_k: row block k sums the increments up to k
         T[lay.r, col:col + N * ny] = np.kron(np.tril(np.ones((N, N))), np.eye(ny))
@@ -200,7 +204,11 @@ def _header(prefix: str, data: CodeData, float_type: str, max_iter: int, source:
     P, s = prefix.upper(), data.sizes
     ft = f"{prefix}_float"
     tol_p, tol_d, tol_dep = _TOLERANCES[float_type]
-    macros = size_macros(s, "state length of the QP (with input delay: x, then queued inputs)") + [
+    nominal = source.kind == "nominal"
+    mapped = source.kind in ("move", "nominal")
+    state = ("length of theta = (x, z_0, tau), the QP's parameter" if nominal else
+             "state length of the QP (with input delay: x, then queued inputs)")
+    macros = size_macros(s, state) + [
         ("CONTROL_HORIZON", source.control_horizon, "free moves Nu"),
         ("NZ", s["nz"], "QP variables"), ("NC", s["nc"], "one-sided QP constraints"),
         ("NQ", s["nq"], "length of q = [x; dr; u_prev; dv] (used blocks)"),
@@ -216,14 +224,31 @@ def _header(prefix: str, data: CodeData, float_type: str, max_iter: int, source:
         ("REFACTOR", _REFACTOR, "warm starts on kept factors between two rebuilds from scratch"),
         ("OBSERVER", int(observer is not None), "1 if the step takes measured outputs (Kalman filter)"
          if source.kind != "move" else "1 if the step takes measured outputs (Luenberger observer)")]
-    if observer is not None:
+    if nominal:
+        macros[-1] = ("OBSERVER", 1, "1: the step carries a nominal state and error age before the QP")
+        nom = observer or {}
+        macros += [("NXS", nom["nxs"], "plant states (length of x)"),
+                   ("NTAU", nom["ntau"], "tightening entries of theta"),
+                   ("AGES", nom["ages"], "last row of the tightening table (error ages beyond share it)"),
+                   ("RESET_FIRST", nom["reset_first"], "1: try z_0 = x first at every step (initialization 'reset')")]
+    elif observer is not None:
         macros += [("NXA", observer["nxa"], "states of the filter's (augmented) model"
                     if source.kind != "move" else "states of the observer's model"),
                    ("NYM", observer["nym"], "measured outputs (length of y)")]
     guard = f"{P}_H_INCLUDED"
-    first = "y" if observer is not None else "x"
+    first = "y" if observer is not None and not nominal else "x"
     v_arg = f"const {ft} *v, " if s["nv"] else ""
-    if source.kind == "move":
+    if nominal:
+        what_first = f"x has {P}_NXS entries (the state)"
+        extra_api = f"""/* The QP solution z ({P}_NZ entries) and the move u ({P}_NU) on {P}_OPTIMAL; returns a {prefix}_status. */
+int {prefix}_solve_move(const {ft} *x, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr,
+    {ft} *z, {ft} *u);
+/* theta = (x, z_0, tau) of the last QP tried ({P}_NX entries). */
+void {prefix}_estimate({ft} *theta);
+"""
+        memory = ("the solver works in static memory and keeps its last active set,\n * the step its nominal state "
+                  f"z_0 and error age; {prefix}_reset() forgets them (the next step starts at z_0 = x)")
+    elif source.kind == "move":
         what_first = f"y has {P}_NYM entries (the measurement)" if observer is not None else f"x has {P}_NX entries"
         extra_api = f"""/* The QP solution z ({P}_NZ entries) and the move u ({P}_NU) on {P}_OPTIMAL; returns a {prefix}_status. */
 int {prefix}_solve_move(const {ft} *{first}, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr,
@@ -248,7 +273,11 @@ void {prefix}_estimate({ft} *x_hat);
         what_first = f"x has {P}_NX entries"
         extra_api = ""
         memory = "the solver works in static memory and keeps its last active set"
-    if source.kind == "move":
+    if nominal:
+        outcome = (f"The QP is in theta = (x, z_0, tau): r, u_prev and v\n * are not used (pass NULL). On "
+                   f"{P}_OPTIMAL the move of the export's map,\n * u = S z + T theta + c, is written into u "
+                   f"({P}_NU entries); otherwise u is left unchanged.\n * Not reentrant: {memory}.")
+    elif source.kind == "move":
         at = "x" if observer is None else "x_hat"
         outcome = (f"The QP is in theta = {at}: r and v are\n * not used (pass NULL). On {P}_OPTIMAL the "
                    f"move of the export's map at the QP solution z,\n * u = S z + T {at} + c, is written into u "
@@ -267,7 +296,7 @@ void {prefix}_estimate({ft} *x_hat);
 
 {status_enum(prefix)}
 
-/* The {"move" if source.kind == "move" else "first move"} u (nu); returns a {prefix}_status. */
+/* The {"move" if mapped else "first move"} u (nu); returns a {prefix}_status. */
 int {prefix}_step(const {ft} *{first}, const {ft} *r, const {ft} *u_prev, {v_arg}{ft} *u);
 /* The same with reference and disturbance previews (nr, nvr >= 1 rows; NULL means zeros). */
 int {prefix}_step_preview(const {ft} *{first}, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr,
@@ -348,7 +377,8 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
         The controller (read, never changed). A LinearMPC (or an OffsetFreeMPC's inner one) must be
         condensed with a positive definite Hessian; so must the QP of a controller whose step is one QP in
         ``theta = x`` mapped to the move by its export's ``extra["move"]`` (TubeMPC, ConstraintTighteningMPC,
-        RobustMPC, OutputFeedbackTubeMPC; the last one's after its observer, whose C is ``<prefix>_observer.c``).
+        RobustMPC, OutputFeedbackTubeMPC after its observer, StochasticMPC with its nominal state; the C of
+        those two steps is ``<prefix>_observer.c``).
     out_dir : str or os.PathLike
         Directory for the files (created if missing; existing files of the same names are
         overwritten).
@@ -412,7 +442,8 @@ _MOVE_ARRAYS = (("move_S", "the move's map on z (NU x NZ)"), ("move_T", "on x (N
                 ("move_c", "its constant (NU)"))
 
 
-_PREDICTOR_ARRAYS = (("obs_L", "observer gain L (NXA x NYM)"),)
+_PREDICTOR_ARRAYS = (("obs_L", "observer gain L (NXA x NYM)"), ("nom_A", "A of the nominal model (NXS x NXS)"),
+                     ("nom_B", "B (NXS x NU)"), ("nom_tau", "tightening by error age ((AGES + 1) x NTAU)"))
 
 
 def move_data(source: Source) -> dict[str, FloatArray]:
@@ -421,6 +452,9 @@ def move_data(source: Source) -> dict[str, FloatArray]:
     move = source.extra["move"]
     S = move.S.toarray() if hasattr(move.S, "toarray") else move.S
     arrays = {"move_S": S, "move_T": move.T, "move_c": move.c}
+    if source.kind == "nominal":
+        model = source.export.model
+        arrays.update(nom_A=model.A, nom_B=model.B, nom_tau=source.extra["tightening"])
     predictor = source.predictor
     if predictor is not None:
         model = source.export.model
@@ -461,7 +495,7 @@ def write_sources(source: Source, directory: Path, prefix: str, float_type: str,
     observer = source.kind == "observer"
     data = qp_data(source, float_type)
     extra: dict[str, FloatArray] = {}
-    if observer or source.kind == "move":
+    if observer or source.kind in ("move", "nominal"):
         extra = observer_data(source) if observer else move_data(source)
         digest = hashlib.sha256(data.digest.encode())
         for name in sorted(extra):
@@ -472,21 +506,25 @@ def write_sources(source: Source, directory: Path, prefix: str, float_type: str,
     cap = default_iter if max_iter is None else as_int(max_iter, "max_iter", owner=_OWNER, minimum=1)
     data.sizes["max_iter"] = cap
     directory.mkdir(parents=True, exist_ok=True)
-    data_header, data_source = _data_files(prefix, data, float_type, extra, move=source.kind == "move")
+    mapped = source.kind in ("move", "nominal")
+    data_header, data_source = _data_files(prefix, data, float_type, extra, move=mapped)
     sizes = None
     predictor = source.predictor is not None
     if observer or predictor:
         sizes = {"nxa": int(extra["obs_A"].shape[0]), "nym": int(extra["obs_C"].shape[0])}
+    if source.kind == "nominal":
+        sizes = {"nxs": int(extra["nom_A"].shape[0]), "ntau": int(extra["nom_tau"].shape[1]),
+                 "ages": int(extra["nom_tau"].shape[0]) - 1, "reset_first": int(source.extra["nominal"] == "reset")}
     files = {
         "header": (directory / f"{prefix}.h", _header(prefix, data, float_type, cap, source, sizes)),
         "data_header": (directory / f"{prefix}_data.h", data_header),
         "data": (directory / f"{prefix}_data.c", data_source),
         "solver": (directory / f"{prefix}_qp.c", fill_template(
-            SOLVER_CORE + MOVE_STEP_TEMPLATE if source.kind == "move" else SOLVER_TEMPLATE, prefix)),
+            SOLVER_CORE + MOVE_STEP_TEMPLATE if mapped else SOLVER_TEMPLATE, prefix)),
     }
-    if observer or predictor:
-        files["observer"] = (directory / f"{prefix}_observer.c",
-                             fill_template(OBSERVER_TEMPLATE if observer else PREDICTOR_TEMPLATE, prefix))
+    if observer or predictor or source.kind == "nominal":
+        template = OBSERVER_TEMPLATE if observer else PREDICTOR_TEMPLATE if predictor else NOMINAL_TEMPLATE
+        files["observer"] = (directory / f"{prefix}_observer.c", fill_template(template, prefix))
     return write_files(files), data
 
 

@@ -15,7 +15,9 @@ decides the code:
   ``extra["move"]``, ``u = S z + T theta + c`` at the QP solution z (``kind="move"``: the tube, tightening and
   robust controllers; a fallback replays the last plan as ``extra["fallback"]`` says), for a controller that
   ``measures_outputs`` with the Luenberger observer ``extra["observer"] = {"L", "x_hat0"}`` before it, at its
-  estimate (the output-feedback tube MPC).
+  estimate (the output-feedback tube MPC);
+- or such a QP in ``theta = (x, z_0, tau)`` with a nominal state z_0 and error age the step carries
+  (``extra["nominal"]``, ``extra["tightening"]``: the stochastic MPC; ``kind="nominal"``).
 
 Each needs a condensed problem. Anything else is refused with the message below.
 """
@@ -40,7 +42,7 @@ _NEEDS = ("controller", "parameters", "prediction", "control_horizon", "slack")
 class Source:
     """A controller as code generation reads it.
 
-    ``kind`` is ``"qp"``, ``"observer"``, ``"move"`` or ``"explicit"``; ``export`` the controller's exported problem;
+    ``kind`` is ``"qp"``, ``"observer"``, ``"move"``, ``"nominal"`` or ``"explicit"``; ``export`` the controller's exported problem;
     ``qp_owner`` the controller whose QP the export is (``extra["controller"]``: the given one, or the one
     inside it), whose sizes, failure policy, costs and constraints the generated step has.
     """
@@ -74,7 +76,7 @@ class Source:
 #: What the refusal lists: the controllers whose exports code generation reads.
 ACCEPTED = ("a LinearMPC, an OffsetFreeMPC, an ExplicitMPC, or a controller whose step is one QP in theta = x "
             "mapped to the move by its export's extra['move'] (TubeMPC, ConstraintTighteningMPC, RobustMPC, "
-            "OutputFeedbackTubeMPC)")
+            "OutputFeedbackTubeMPC; StochasticMPC, with its nominal state)")
 
 
 def _refuse(controller: Any, owner: str) -> InvalidParameterError:
@@ -124,6 +126,24 @@ def _moves_from_state(export: Export, controller: Any) -> bool:
     return shapes == ((nu, nz), (nu, nx), (nu,))
 
 
+def _moves_from_nominal(export: Export, controller: Any) -> bool:
+    """True when the step is the QP at ``theta = (x, z_0, tau)`` with the move ``extra["move"]``, z_0 a nominal
+    state the step carries (``extra["nominal"]``: ``"indirect"``, or ``"reset"`` to try ``z_0 = x`` first) and
+    tau row ``min(age, ages)`` of ``extra["tightening"]`` (a stochastic MPC's)."""
+    lay, extra = export.layout, export.extra
+    move, table = extra.get("move"), extra.get("tightening")
+    if move is None or extra.get("nominal") not in ("indirect", "reset") or getattr(table, "ndim", 0) != 2 \
+            or getattr(controller, "measures_outputs", False) or "observer" in extra:
+        return False
+    nx = int(getattr(controller, "nx", -1))
+    nth, n_tau = export.qp.n_parameters, int(getattr(table, "shape", (0, -1))[1])
+    if lay.r is not None or lay.u_prev is not None or lay.v is not None or (lay.x.start, lay.x.stop) != (0, nx) \
+            or lay.size != nth or nth != 2 * nx + n_tau or export.input_delay:
+        return False
+    nu, nz = export.u_index.shape[1], export.qp.n_variables
+    return (np.shape(move.S), np.shape(move.T), np.shape(move.c)) == ((nu, nz), (nu, nth), (nu,))
+
+
 def _is_predictor(observer: Any, export: Export) -> bool:
     """True for a Luenberger observer ``{"L": (nx, ny), "x_hat0": (nx,)}`` on the export's model (an output-feedback
     tube MPC's: ``x_hat+ = A x_hat + B u + L (y - C x_hat)``, with D = 0)."""
@@ -148,9 +168,12 @@ def read_source(controller: Any, owner: str) -> Source:
     else:
         raise _refuse(controller, owner)
     if not all(name in extra for name in _NEEDS) or not _moves_first_plan_row(export):
-        if kind != "qp" or not _moves_from_state(export, controller):
+        if kind == "qp" and _moves_from_state(export, controller):
+            kind = "move"
+        elif kind == "qp" and _moves_from_nominal(export, controller):
+            kind = "nominal"
+        else:
             raise _refuse(controller, owner)
-        kind = "move"
     if export.formulation != "condensed":
         raise InvalidParameterError(
             f"{owner} needs a LinearMPC with formulation='condensed'; got formulation="
