@@ -1,14 +1,15 @@
 """compile / generate_c of the controllers whose step is one QP in theta = x mapped to the move (tube, tightening,
-robust, output-feedback tube, stochastic): the compiled C against the Python controller along closed loops, its fallback, its C
-under sanitizers, and the controllers still refused.
+robust, output-feedback tube, stochastic): the compiled C against the Python controller along closed loops, its
+fallback, its C under sanitizers, and the controllers still refused.
 
 Tolerance: the Python robust controllers ask DAQP for primal_tol 1e-10 (``RobustCore``), the generated C for
 ``CODEGEN_PRIMAL_TOL`` (1e-10, relative to 1 + |b_i|). Where both end at the same active set they solve the same
 equality-constrained QP and agree to rounding: 1e-9 is asked (measured today 2e-14 along the Mayne, tightening,
-robust and stochastic loops). The output-feedback tube's QP (300 rows, many nearly parallel facets) has degenerate steps where the
-two solvers stop at different active sets, each within its tolerance (one row violated by 1.5e-10 in the C): there
-the plans differ by up to 7e-9 and the move by 8.5e-10 (measured), so its loop is held to ``TIGHT_AGREEMENT``
-(1e-8, the generated C's agreement with a Python route at the same tolerance, tests/support/tolerances.py).
+robust and stochastic loops). The output-feedback tube's QP (300 rows, many nearly parallel facets) has degenerate
+steps where the two solvers stop at different active sets, each within its tolerance (one row violated by 1.5e-10 in
+the C): there the plans differ by up to 7e-9 and the move by 8.5e-10 (measured), so its loop is held to
+``TIGHT_AGREEMENT`` (1e-8, the generated C's agreement with a Python route at the same tolerance,
+tests/support/tolerances.py).
 """
 
 import pickle

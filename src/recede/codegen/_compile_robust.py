@@ -76,14 +76,14 @@ class CompiledRobustMPC(Controller):
 
     Built by :func:`recede.compile` from a TubeMPC, ConstraintTighteningMPC or RobustMPC (any controller whose
     ``export()`` is a condensed QP in theta = x with ``extra["move"]``), or an OutputFeedbackTubeMPC (the same after
-    a Luenberger observer, ``extra["observer"]``, which runs in the C too), or a StochasticMPC (a QP in
-    ``theta = (x, z_0, tau)`` whose nominal state z_0 and error age the C carries; ``on_failure="raise"`` only).
-    ``solve(x)`` and ``__call__`` take the
-    state only (the measurement y after an observer; ``r`` and ``v`` must be None; ``u_prev``, unused without an
-    observer, must have nu entries), as the source controller does; the move comes from the C (``<prefix>_solve_move``), and the nominal plan ``U``, the predictions
-    ``X`` (``xbar_0..xbar_N``) and ``Y``, the cost and the active set from the C's QP solution z through the
-    export. The failure policy is the source's ``on_failure``; a fallback replays the last optimal plan as the
-    source does (``extra["fallback"]``). ``controller`` is the source controller (read only).
+    a Luenberger observer, ``extra["observer"]``, which runs in the C too), or a StochasticMPC (a QP in ``theta =
+    (x, z_0, tau)`` whose nominal state z_0 and error age the C carries; ``on_failure="raise"`` only). ``solve(x)``
+    and ``__call__`` take the state only (the measurement y after an observer; ``r`` and ``v`` must be None;
+    ``u_prev``, unused without an observer, must have nu entries), as the source controller does; the move comes
+    from the C (``<prefix>_solve_move``), and the nominal plan ``U``, the predictions ``X`` (``xbar_0..xbar_N``) and
+    ``Y``, the cost and the active set from the C's QP solution z through the export. The failure policy is the
+    source's ``on_failure``; a fallback replays the last optimal plan as the source does (``extra["fallback"]``).
+    ``controller`` is the source controller (read only).
 
     Parameters
     ----------

@@ -1,16 +1,17 @@
 """The fixed C of the step of a controller whose move is an affine map of its QP solution and the state.
 
-``generate_c`` appends it to the QP solver (``SOLVER_CORE``) in place of the first-planned-input step, for an
-export with ``extra["move"]`` (a tube MPC's ``u = ubar_0 + K (x - xbar_0)``, say), and replaces only the symbol
-stem ``rcg`` / ``RCG``. With an observer before the QP (``_predictor_c``) the map is applied at its estimate. The map's matrices ``move_S``, ``move_T``, ``move_c`` live in ``rcg_data.c``.
+``generate_c`` appends it to the QP solver (``SOLVER_CORE``) in place of the first-planned-input step, for an export with
+``extra["move"]`` (a tube MPC's ``u = ubar_0 + K (x - xbar_0)``, say), and replaces only the symbol stem ``rcg`` /
+``RCG``. With an observer before the QP (``_predictor_c``) the map is applied at its estimate. The map's matrices
+``move_S``, ``move_T``, ``move_c`` live in ``rcg_data.c``.
 """
 
 from __future__ import annotations
 
 __all__ = ["MOVE_STEP_TEMPLATE"]
 
-MOVE_STEP_TEMPLATE = r"""/* The move of the export's map at the QP solution z and the state x: u = S z + T x + c. The QP is in
- * theta = x (with an observer, theta = its estimate), so the QP keeps no state between steps besides the
+MOVE_STEP_TEMPLATE = r"""/* The move of the export's map at the QP solution z and the state x: u = S z + T x + c.
+ * The QP is in theta = x (with an observer, theta = its estimate), so the QP keeps no state between steps besides the
  * solver's warm start. */
 void rcg_move_at(const rcg_float *x, const rcg_float *z, rcg_float *u)
 {

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 __all__ = ["PREDICTOR_TEMPLATE"]
 
-PREDICTOR_TEMPLATE = r"""/* rcg_observer.c -- Luenberger observer of an output-feedback tube MPC, then the QP and the move.
+PREDICTOR_TEMPLATE = r"""/* rcg_observer.c -- Luenberger observer of an output-feedback tube MPC, then the QP.
  *
  * Hand-written and fixed: recede's generator copies this file and changes only the symbol
  * prefix. The observer's matrices live in rcg_data.c. C99, no dynamic memory, no recursion.

@@ -42,7 +42,8 @@ _NEEDS = ("controller", "parameters", "prediction", "control_horizon", "slack")
 class Source:
     """A controller as code generation reads it.
 
-    ``kind`` is ``"qp"``, ``"observer"``, ``"move"``, ``"nominal"`` or ``"explicit"``; ``export`` the controller's exported problem;
+    ``kind`` is ``"qp"``, ``"observer"``, ``"move"``, ``"nominal"`` or ``"explicit"``; ``export`` the controller's
+    exported problem;
     ``qp_owner`` the controller whose QP the export is (``extra["controller"]``: the given one, or the one
     inside it), whose sizes, failure policy, costs and constraints the generated step has.
     """
