@@ -63,8 +63,12 @@ class Design:
 
 
 def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, weights: Any, constraints: Any,
-                   input_delay: Any, u_ref: Any, x_ref: Any, *, lqr_terminal: bool = True) -> Design:
-    """Check every design argument and resolve weights, constraints and terminal ingredients."""
+                   input_delay: Any, u_ref: Any, x_ref: Any, *, lqr_terminal: bool = True,
+                   per_stage: bool = False) -> Design:
+    """Check every design argument and resolve weights, constraints and terminal ingredients.
+
+    ``per_stage``: the owner transcribes per-stage constraints (otherwise they are refused).
+    """
     model = as_linear_system(model, "model", owner)
     if np.any(model.D != 0):
         raise InvalidParameterError(
@@ -90,8 +94,13 @@ def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, w
         P = P_given
     u_ref_ = np.zeros(nu) if u_ref is None else as_vector(u_ref, "u_ref", owner=owner, size=nu, label="nu")
     x_ref_ = np.zeros(nx) if x_ref is None else as_vector(x_ref, "x_ref", owner=owner, size=nx, label="nx")
-    resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, owner)
+    resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, owner, N if per_stage else None)
     if isinstance(constraints.terminal_set, str):  # "mpi"
+        if resolved.staged:
+            raise InvalidParameterError(
+                f"Constraints.terminal_set='mpi' needs constraints that hold at every stage (the LQR closed loop "
+                f"continues them beyond N); got {', '.join(constraints.staged)} varying over the stages in "
+                f"{owner}. Pass a terminal set (a Polytope or (A, b)) instead.")
         if Nu < N:
             warnings.warn("terminal_set='mpi' with control_horizon < horizon: the shifted plan is not "
                           "in the blocked move set, so recursive feasibility is not guaranteed.",

@@ -89,7 +89,7 @@ def layout_for(problem: Problem) -> ParameterLayout:
     if _uses(problem.Qy):
         r = slice(pos, pos + problem.horizon * ny)
         pos = r.stop
-    du_lo, du_hi = cons.bounds["du"]
+    du_lo, du_hi = cons.stage_bounds.get("du", cons.bounds["du"])
     if _uses(problem.Rdu) or np.isfinite(du_lo).any() or np.isfinite(du_hi).any() or "du" in cons.polytopes:
         u_prev = slice(pos, pos + nu)
         pos = u_prev.stop
@@ -271,18 +271,29 @@ def transcribe(problem: Problem, formulation: str) -> tuple[ParametricQP, Parame
     if soft:
         b.cost(Expression(select(nz - 1, 1), np.zeros((1, nth)), np.zeros(1)), np.array([[cons.rho]]))
 
-    # constraint rows
-    du_lo, du_hi = cons.bounds["du"]
-    b.bound(stack(dU[:Nu]), np.tile(du_lo, Nu), np.tile(du_hi, Nu))
-    for name, items, stages in (("y", Y[1:], N), ("x", X[1:], N)):
+    # constraint rows (a field's bounds per stage, row k of (N, n); infinite rows are not emitted)
+    def per_stage(name: str) -> tuple[FloatArray, FloatArray]:
+        if name in cons.stage_bounds:
+            return cons.stage_bounds[name]
         lo, hi = cons.bounds[name]
+        return np.tile(lo, (N, 1)), np.tile(hi, (N, 1))
+
+    du_lo, du_hi = per_stage("du")  # du_k = 0 for k >= Nu (moves held), inside every stage's bounds
+    b.bound(stack(dU[:Nu]), du_lo[:Nu].reshape(-1), du_hi[:Nu].reshape(-1))
+    for name, items, stages in (("y", Y[1:], N), ("x", X[1:], N)):
+        lo, hi = per_stage(name)
         relax = cons.soft.get(name)
         eps_lo = np.tile(relax[0], stages) if relax else None
         eps_hi = np.tile(relax[1], stages) if relax else None
-        b.bound(stack(items), np.tile(lo, stages), np.tile(hi, stages), eps_lo, eps_hi)
+        b.bound(stack(items), lo.reshape(-1), hi.reshape(-1), eps_lo, eps_hi)
     poly_items = {"u": U[:Nu], "du": dU[:Nu], "y": Y[1:], "x": X[1:]}
     for name, poly in cons.polytopes.items():
-        for e in poly_items[name]:
+        mask = cons.polytope_stages.get(name, np.ones(N, dtype=bool))
+        if name == "u":  # u_k = u_{Nu-1} for k >= Nu: a constrained stage there constrains the held move
+            mask = np.append(mask[:Nu - 1], mask[Nu - 1:].any())
+        for e, on in zip(poly_items[name], mask):
+            if not on:
+                continue
             row = Expression(mat(poly.A) @ e.S, poly.A @ e.T, poly.A @ e.c)
             ones = np.ones(poly.b.shape[0]) if name in cons.soft else None
             b.bound(row, np.full(poly.b.shape[0], -np.inf), np.array(poly.b), None, ones)
@@ -290,8 +301,10 @@ def transcribe(problem: Problem, formulation: str) -> tuple[ParametricQP, Parame
         Af, bf = cons.terminal_set.A, cons.terminal_set.b
         b.bound(Expression(mat(Af) @ xN.S, Af @ xN.T, Af @ xN.c), np.full(bf.shape[0], -np.inf), np.array(bf))
 
-    u_lo, u_hi = cons.bounds["u"]
-    lb = np.concatenate([np.full(n_state_vars, -np.inf), np.tile(u_lo, Nu), np.zeros(int(soft))])
-    ub = np.concatenate([np.full(n_state_vars, np.inf), np.tile(u_hi, Nu), np.full(int(soft), np.inf)])
+    u_lo, u_hi = per_stage("u")  # the held move u_{Nu-1} is applied at k = Nu-1..N-1: all their bounds
+    u_lo = np.vstack([u_lo[:Nu - 1], u_lo[Nu - 1:].max(axis=0)]).reshape(-1)
+    u_hi = np.vstack([u_hi[:Nu - 1], u_hi[Nu - 1:].min(axis=0)]).reshape(-1)
+    lb = np.concatenate([np.full(n_state_vars, -np.inf), u_lo, np.zeros(int(soft))])
+    ub = np.concatenate([np.full(n_state_vars, np.inf), u_hi, np.full(int(soft), np.inf)])
     qp = b.finish(lb, ub)
     return qp, lay, {"X": stack(X), "Y": stack(Y), "U": Ustack}

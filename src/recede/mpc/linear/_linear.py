@@ -95,7 +95,7 @@ class LinearMPC(DesignedController):
         formulation = as_choice(formulation, "formulation", owner=_OWNER, choices=("auto", "condensed", "sparse"))
         as_choice(solver, "solver", owner=_OWNER, choices=BACKENDS)
         base = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, input_delay, u_ref,
-                              x_ref)
+                              x_ref, per_stage=True)
         problem = base.problem
         transcription = transcribe(problem, "sparse" if formulation == "sparse" else "condensed")
         if formulation != "sparse":

@@ -123,6 +123,11 @@ class ScaledMPC(Controller):
         if not isinstance(mpc, LinearMPC):
             raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got {describe(mpc)}.")
         model, res = mpc.model, mpc._resolved
+        if res.staged:
+            raise InvalidParameterError(
+                f"{_OWNER} rescales constraints that hold at every stage; the 'mpc' has "
+                f"{', '.join(mpc.constraints.staged)} varying over the stages (per-stage bounds or "
+                "Constraints.stages), which it does not carry over.")
         sx = _factors(x, "x", res, model.nx)
         su = _factors(u, "u", res, model.nu)
         sy = _factors(y, "y", res, model.ny)
