@@ -18,7 +18,8 @@ from numpy.typing import NDArray
 
 from .._frozen import view
 from .._controller import ConstraintSpec, Controller, CostTerms, Step
-from .._validate import as_int, as_vector, describe
+from .._validate import as_choice, as_int, as_vector, describe
+from ..control import dlqr
 from ..errors import InvalidParameterError, RecedeWarning
 from ..qp import ParametricQP
 from ..sets import Polytope
@@ -64,10 +65,11 @@ class Design:
 
 def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, weights: Any, constraints: Any,
                    input_delay: Any, u_ref: Any, x_ref: Any, *, lqr_terminal: bool = True,
-                   per_stage: bool = False) -> Design:
+                   per_stage: bool = False, tail: Any = "hold") -> Design:
     """Check every design argument and resolve weights, constraints and terminal ingredients.
 
-    ``per_stage``: the owner transcribes per-stage constraints (otherwise they are refused).
+    ``per_stage``: the owner transcribes per-stage constraints (otherwise they are refused). ``tail``:
+    ``"hold"`` (u_k = u_{Nu-1} for k >= Nu) or ``"lqr"`` (u_k = K x_k, K the LQR gain of (A, B, Qt, Ru)).
     """
     model = as_linear_system(model, "model", owner)
     if np.any(model.D != 0):
@@ -107,8 +109,17 @@ def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, w
                           RecedeWarning, stacklevel=4)
         terminal_set, _ = mpi_terminal_set(model.A, model.B, model.C, Qt, Ru, resolved)
         resolved = dataclasses.replace(resolved, terminal_set=terminal_set)
+    tail = as_choice(tail, "tail", owner=owner, choices=("hold", "lqr"))
+    K = None
+    if tail == "lqr":
+        low = float(np.linalg.eigvalsh(Ru).min())
+        if low <= 1e-12 * max(1.0, float(np.abs(Ru).max())):
+            raise InvalidParameterError(f"tail='lqr' of {owner} needs Weights.u (Ru) symmetric positive definite "
+                                        f"(the LQR gain solves a DARE); got min eigenvalue {low:.3g}.")
+        K = dlqr(model.A, model.B, Qt, Ru)[0]
+        K.flags.writeable = False
     problem = Problem(model.A, model.B, model.C, model.Bv, model.Dv, N, Nu, delay, Qy, Qx, Ru, Rdu, P,
-                      u_ref_, x_ref_, resolved)
+                      u_ref_, x_ref_, resolved, K)
     return Design(model, N, Nu, weights, constraints, delay, problem)
 
 
@@ -137,7 +148,7 @@ class LinearDesign:
         """The design with its problem transcribed (or with a transcription already made)."""
         qp, layout, expr = transcription if transcription is not None else transcribe(base.problem, formulation)
         model, N = base.model, base.horizon
-        u_index = _u_index(expr["U"], N, model.nu)
+        u_index = _u_index(expr["U"], N, model.nu, base.control_horizon)
         for arr in (u_index, base.problem.u_ref, base.problem.x_ref, base.problem.Qy, base.problem.Qx,
                     base.problem.Ru, base.problem.Rdu, base.problem.P):
             arr.flags.writeable = False
@@ -254,7 +265,10 @@ class DesignedController(Controller):
         return self.design.constraint_specs()
 
 
-def _u_index(U: Any, N: int, nu: int) -> NDArray[np.intp]:
-    """Indices into z of the planned inputs u_0..u_{N-1} (each row of U's S picks one entry of z)."""
+def _u_index(U: Any, N: int, nu: int, Nu: int) -> NDArray[np.intp]:
+    """Indices into z of the planned inputs u_0..u_{N-1} (each row of U's S picks one entry of z; with an LQR
+    tail, rows k >= Nu are not entries of z and repeat the indices of u_{Nu-1})."""
     S = U.S.toarray() if hasattr(U.S, "toarray") else np.asarray(U.S)
-    return np.argmax(S, axis=1).reshape(N, nu)
+    index = np.argmax(S, axis=1).reshape(N, nu)
+    index[Nu:] = index[Nu - 1]
+    return index

@@ -59,6 +59,7 @@ class Problem:
     u_ref: FloatArray
     x_ref: FloatArray
     constraints: ResolvedConstraints
+    tail_gain: FloatArray | None = None  # u_k = K x_k for k >= Nu (None: u_k = u_{Nu-1}, moves held)
 
 
 class Expression:
@@ -234,9 +235,21 @@ def transcribe(problem: Problem, formulation: str) -> tuple[ParametricQP, Parame
     zero_S = mat(np.zeros((nx, nz)))
     X = [Expression(zero_S, T0, np.zeros(nx))]
     b = QPBuilder(nz, nth, sparse)
+    K = problem.tail_gain if Nu < N else None
+    tail: list[Expression] = []  # u_k = K x_k for k = Nu..N-1
     for k in range(1, N + 1):
         prev = X[-1]
         Tv = Bv @ v_sel(k - 1) if nv else 0.0
+        if K is not None and k - 1 >= Nu:
+            u = Expression(mat(K) @ prev.S, K @ prev.T, K @ prev.c)
+            tail.append(u)
+            if sparse:
+                X.append(Expression(select((k - 1) * nx, nx), np.zeros((nx, nth)), np.zeros(nx)))
+                b.equal(Expression(X[-1].S - mat(A) @ prev.S - mat(B) @ u.S, -(A @ prev.T) - Tv - B @ u.T,
+                                   -(B @ u.c)))
+            else:
+                X.append(Expression(A @ prev.S + B @ u.S, A @ prev.T + Tv + B @ u.T, A @ prev.c + B @ u.c))
+            continue
         if sparse:
             X.append(Expression(select((k - 1) * nx, nx), np.zeros((nx, nth)), np.zeros(nx)))
             # x_k - A x_{k-1} - B u_{k-1} - Bv v_{k-1} = 0   (x_0 is theta-affine)
@@ -247,9 +260,9 @@ def transcribe(problem: Problem, formulation: str) -> tuple[ParametricQP, Parame
             X.append(Expression(A @ prev.S + B @ u_sel(k - 1), A @ prev.T + Tv, np.zeros(nx)))
     Y = [Expression(mat(C) @ x.S, C @ x.T + (Dv @ v_sel(k) if nv else 0.0), np.zeros(ny))
          for k, x in enumerate(X)]
-    U = [Expression(u_sel(k), np.zeros((nu, nth)), np.zeros(nu)) for k in range(N)]
+    U = [Expression(u_sel(k), np.zeros((nu, nth)), np.zeros(nu)) for k in range(N - len(tail))] + tail
     dU = [Expression(U[0].S, -theta_rows(lay.u_prev, 0, nu), np.zeros(nu))]
-    dU += [Expression(U[k].S - U[k - 1].S, np.zeros((nu, nth)), np.zeros(nu)) for k in range(1, N)]
+    dU += [Expression(U[k].S - U[k - 1].S, U[k].T - U[k - 1].T, U[k].c - U[k - 1].c) for k in range(1, N)]
 
     def stack(items: list[Expression]) -> Expression:
         vstack = sp.vstack if sparse else np.vstack
@@ -278,18 +291,19 @@ def transcribe(problem: Problem, formulation: str) -> tuple[ParametricQP, Parame
         lo, hi = cons.bounds[name]
         return np.tile(lo, (N, 1)), np.tile(hi, (N, 1))
 
-    du_lo, du_hi = per_stage("du")  # du_k = 0 for k >= Nu (moves held), inside every stage's bounds
-    b.bound(stack(dU[:Nu]), du_lo[:Nu].reshape(-1), du_hi[:Nu].reshape(-1))
+    moved = N if K is not None else Nu  # held moves: du_k = 0 for k >= Nu, inside every stage's bounds
+    du_lo, du_hi = per_stage("du")
+    b.bound(stack(dU[:moved]), du_lo[:moved].reshape(-1), du_hi[:moved].reshape(-1))
     for name, items, stages in (("y", Y[1:], N), ("x", X[1:], N)):
         lo, hi = per_stage(name)
         relax = cons.soft.get(name)
         eps_lo = np.tile(relax[0], stages) if relax else None
         eps_hi = np.tile(relax[1], stages) if relax else None
         b.bound(stack(items), lo.reshape(-1), hi.reshape(-1), eps_lo, eps_hi)
-    poly_items = {"u": U[:Nu], "du": dU[:Nu], "y": Y[1:], "x": X[1:]}
+    poly_items = {"u": U[:moved], "du": dU[:moved], "y": Y[1:], "x": X[1:]}
     for name, poly in cons.polytopes.items():
         mask = cons.polytope_stages.get(name, np.ones(N, dtype=bool))
-        if name == "u":  # u_k = u_{Nu-1} for k >= Nu: a constrained stage there constrains the held move
+        if name == "u" and K is None:  # u_k = u_{Nu-1} for k >= Nu: a constrained stage there constrains the held move
             mask = np.append(mask[:Nu - 1], mask[Nu - 1:].any())
         for e, on in zip(poly_items[name], mask):
             if not on:
@@ -301,9 +315,13 @@ def transcribe(problem: Problem, formulation: str) -> tuple[ParametricQP, Parame
         Af, bf = cons.terminal_set.A, cons.terminal_set.b
         b.bound(Expression(mat(Af) @ xN.S, Af @ xN.T, Af @ xN.c), np.full(bf.shape[0], -np.inf), np.array(bf))
 
-    u_lo, u_hi = per_stage("u")  # the held move u_{Nu-1} is applied at k = Nu-1..N-1: all their bounds
-    u_lo = np.vstack([u_lo[:Nu - 1], u_lo[Nu - 1:].max(axis=0)]).reshape(-1)
-    u_hi = np.vstack([u_hi[:Nu - 1], u_hi[Nu - 1:].min(axis=0)]).reshape(-1)
+    u_lo, u_hi = per_stage("u")
+    if K is not None:  # the tail's inputs K x_k are rows; the free moves are simple bounds
+        b.bound(stack(U[Nu:]), u_lo[Nu:].reshape(-1), u_hi[Nu:].reshape(-1))
+        u_lo, u_hi = u_lo[:Nu].reshape(-1), u_hi[:Nu].reshape(-1)
+    else:  # the held move u_{Nu-1} is applied at k = Nu-1..N-1: all their bounds
+        u_lo = np.vstack([u_lo[:Nu - 1], u_lo[Nu - 1:].max(axis=0)]).reshape(-1)
+        u_hi = np.vstack([u_hi[:Nu - 1], u_hi[Nu - 1:].min(axis=0)]).reshape(-1)
     lb = np.concatenate([np.full(n_state_vars, -np.inf), u_lo, np.zeros(int(soft))])
     ub = np.concatenate([np.full(n_state_vars, np.inf), u_hi, np.full(int(soft), np.inf)])
     qp = b.finish(lb, ub)

@@ -38,9 +38,11 @@ def notes_staged_mpc(formulation: str = "condensed") -> rc.LinearMPC:
 
 def reference_moves(A: np.ndarray, B: np.ndarray, C: np.ndarray, N: int, Nu: int, x0: Any, *, Qy: float,
                     Ru: float, Rdu: float, P: np.ndarray, bounds: dict[str, tuple[np.ndarray, np.ndarray]],
-                    r: Any = None, u_prev: Any = None, soft_y: float | None = None) -> np.ndarray | None:
+                    r: Any = None, u_prev: Any = None, soft_y: float | None = None,
+                    K: np.ndarray | None = None) -> np.ndarray | None:
     """DESIGN.md's problem in cvxpy; ``bounds[name] = (lo, hi)`` of shape (N, n), row i for stage i (u, du) or
-    i + 1 (y, x), infinite where free. Returns U (N, nu), or None when infeasible."""
+    i + 1 (y, x), infinite where free; ``K``: u_k = K x_k for k >= Nu (else u_k = u_{Nu-1}). Returns U (N, nu),
+    or None when infeasible."""
     nx, nu = B.shape
     ny = C.shape[0]
     X, U = cp.Variable((N + 1, nx)), cp.Variable((N, nu))
@@ -49,7 +51,7 @@ def reference_moves(A: np.ndarray, B: np.ndarray, C: np.ndarray, N: int, Nu: int
     up = np.zeros(nu) if u_prev is None else np.asarray(u_prev, float)
     cons = [X[0] == np.asarray(x0, float)]
     cons += [X[k + 1] == A @ X[k] + B @ U[k] for k in range(N)]
-    cons += [U[k] == U[Nu - 1] for k in range(Nu, N)]
+    cons += [U[k] == (U[Nu - 1] if K is None else K @ X[k]) for k in range(Nu, N)]
     cost = 0
     for k in range(N):
         du = U[k] - (up if k == 0 else U[k - 1])
@@ -283,3 +285,78 @@ def test_generated_c_of_a_per_stage_problem_equals_python():
     compiled = rc.compile(mpc)
     for x in ([0.5, -2.0], [1.0, -1.5], [2.0, -0.2], [-1.0, -1.8]):
         np.testing.assert_allclose(compiled.solve(x).U, mpc.solve(x).U, atol=TOL)
+
+
+# ------------------------------------------------------------------------------------------------ the LQR tail
+def lqr_rollout(A: np.ndarray, B: np.ndarray, K: np.ndarray, x: Any, N: int) -> tuple[np.ndarray, np.ndarray]:
+    X, U = [np.asarray(x, float)], []
+    for _ in range(N):
+        U.append(K @ X[-1])
+        X.append(A @ X[-1] + B @ U[-1])
+    return np.array(U), np.array(X)
+
+
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+@pytest.mark.parametrize("Nu", [1, 2, 5])
+def test_lqr_tail_with_the_lqr_terminal_weight_is_the_lqr_plan(formulation, Nu):
+    """Closed form: unconstrained, with P the DARE's cost-to-go, the free moves are the LQR's too, so the whole
+    plan is u_k = K x_k; with tail='hold' and Nu < N it is not."""
+    model = rc.LinearSystem(A2, B2, C2, dt=1.0)
+    weights = rc.Weights(y=1.0, u=0.1, terminal="lqr")
+    K, _ = rc.dlqr(A2, B2, C2.T @ C2, np.array([[0.1]]))
+    mpc = rc.LinearMPC(model, 6, control_horizon=Nu, weights=weights, tail="lqr", formulation=formulation)
+    np.testing.assert_allclose(mpc.tail_gain, K, atol=1e-12)
+    held = rc.LinearMPC(model, 6, control_horizon=Nu, weights=weights, formulation=formulation)
+    for x in ([1.0, -0.5], [-2.0, 0.3]):
+        U, X = lqr_rollout(A2, B2, K, x, 6)
+        sol = mpc.solve(x)
+        np.testing.assert_allclose(sol.U, U, atol=1e-9)  # a linear solve: round-off only
+        np.testing.assert_allclose(sol.X, X, atol=1e-9)
+        if Nu < 6:
+            assert np.abs(held.solve(x).U - U).max() > 1e-3
+
+
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+@pytest.mark.parametrize("seed", range(3))
+def test_lqr_tail_with_constraints_matches_cvxpy(formulation, seed):
+    c = _random_case(seed)
+    model = rc.LinearSystem(c["A"], c["B"], c["C"], dt=1.0)
+    P = np.eye(3)
+    mpc = rc.LinearMPC(model, c["N"], control_horizon=2, formulation=formulation, tail="lqr",
+                       weights=rc.Weights(y=1.0, u=0.1, du=0.05, terminal=P),
+                       constraints=rc.Constraints(u=c["u"], du=c["du"], y=c["y"], x=c["x"]))
+    K = rc.dlqr(c["A"], c["B"], c["C"].T @ c["C"], 0.1 * np.eye(2))[0]
+    np.testing.assert_allclose(mpc.tail_gain, K, atol=1e-10)
+    bounds = {k: c[k] for k in ("u", "du", "y", "x")}
+    checked = 0
+    for _ in range(6):
+        x = 0.5 * c["rng"].normal(size=3)
+        r, u_prev = c["rng"].normal(size=2), 0.3 * c["rng"].normal(size=2)
+        want = reference_moves(c["A"], c["B"], c["C"], c["N"], 2, x, Qy=1.0, Ru=0.1, Rdu=0.05, P=P,
+                               bounds=bounds, r=r, u_prev=u_prev, K=K)
+        sol = mpc.solve(x, r=r, u_prev=u_prev)
+        if want is None:
+            assert not sol.ok
+            continue
+        np.testing.assert_allclose(sol.U, want, atol=TOL)
+        X = sol.X
+        np.testing.assert_allclose(sol.U[2:], X[2:-1] @ K.T, atol=1e-9)  # the tail is the feedback
+        checked += 1
+    assert checked >= 2
+
+
+def test_lqr_tail_bad_input_and_refusals():
+    model = rc.LinearSystem(A2, B2, C2, dt=1.0)
+    with pytest.raises(InvalidParameterError, match=r"tail"):
+        rc.LinearMPC(model, 3, tail="linear")
+    with pytest.raises(InvalidParameterError, match=r"tail='lqr' of LinearMPC needs Weights\.u"):
+        rc.LinearMPC(model, 3, weights=rc.Weights(y=1.0), tail="lqr")
+    mpc = rc.LinearMPC(model, 3, control_horizon=1, weights=rc.Weights(x=C2.T @ C2, u=0.1), tail="lqr",
+                       constraints=rc.Constraints(u=(-1, 1)))
+    assert rc.LinearMPC(model, 3, weights=rc.Weights(y=1.0, u=0.1)).tail_gain is None
+    with pytest.raises(InvalidParameterError, match=r"export: with tail='lqr'"):
+        mpc.export()
+    with pytest.raises(InvalidParameterError, match=r"must have tail='hold'"):
+        rc.ExplicitMPC(mpc, region=rc.Box([-3.0, -3.0], [3.0, 3.0]))
+    with pytest.raises(InvalidParameterError, match=r"must have tail='hold'"):
+        rc.mpc.PartialEnumerationMPC(mpc, region=rc.Box([-3.0, -3.0], [3.0, 3.0]))

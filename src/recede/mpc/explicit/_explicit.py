@@ -164,6 +164,9 @@ class ExplicitMPC(Controller):
                  progress: bool | Callable[[int, int], None] | None = None) -> None:
         if not isinstance(mpc, LinearMPC):
             raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got {describe(mpc)}.")
+        if mpc.tail_gain is not None:
+            raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must have tail='hold': the law is read from "
+                                        "the QP's variables, and tail='lqr' inputs are not among them.")
         if mpc.formulation != "condensed":
             raise InvalidParameterError(f"The 'mpc' of {_OWNER} must use formulation='condensed'; got "
                                         f"{mpc.formulation!r}. Use mpc.replace(formulation='condensed').")

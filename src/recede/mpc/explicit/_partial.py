@@ -90,6 +90,9 @@ class PartialEnumerationMPC(Controller):
         if not isinstance(mpc, LinearMPC) or mpc.formulation != "condensed":
             raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a condensed LinearMPC; got "
                                         f"{describe(mpc)}.")
+        if mpc.tail_gain is not None:
+            raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must have tail='hold': the law is read from "
+                                        "the QP's variables, and tail='lqr' inputs are not among them.")
         size = as_int(max_regions, "max_regions", owner=_OWNER, minimum=1)
         bound = parameter_bound(mpc, region, parameter_region, _OWNER)
         solver = _Solver(mpc.qp, bound, 1e-8)

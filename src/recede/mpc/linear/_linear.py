@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
 from ..._validate import as_choice
-from ...errors import RecedeWarning
+from ...errors import InvalidParameterError, RecedeWarning
 from ...qp import BACKENDS, ParametricQP, QPBackend, Status, make_backend
 from ...sets import Polytope
 from ...systems import LinearSystem
@@ -39,7 +39,8 @@ class LinearMPC(DesignedController):
     horizon : int
         Prediction horizon N >= 1.
     control_horizon : int, optional
-        Number of free moves Nu (1 <= Nu <= N; default N); ``u_k = u_{Nu-1}`` for k >= Nu.
+        Number of free moves Nu (1 <= Nu <= N; default N); ``u_k = u_{Nu-1}`` for k >= Nu, or
+        ``u_k = K x_k`` with ``tail="lqr"``.
     weights : Weights, optional
         Cost weights; omitted terms are absent.
     constraints : Constraints, optional
@@ -61,6 +62,12 @@ class LinearMPC(DesignedController):
         plans from the predicted ``x(t+d)``; references and previews then start at ``t+d``.
     u_ref, x_ref : array_like, optional
         Targets of the input weight and of the terminal weight (default zeros).
+    tail : {"hold", "lqr"}, default "hold"
+        The inputs after the control horizon: held (``u_k = u_{Nu-1}``), or the LQR feedback
+        ``u_k = K x_k`` (k = Nu..N-1) with ``K`` (``tail_gain``) the LQR gain of ``(A, B, Qx + C' Qy C, Ru)``
+        (``Rdu`` is not in it; ``u = K x``, sign inside K; K acts on x_k itself, not on a tracking error).
+        Their bounds become rows of the QP, their increments are constrained at every stage. Such a
+        controller has no ``export`` (its plan is not a selection of the QP's variables).
     solver_options : mapping, optional
         Settings passed to the backend (DAQP ``settings`` keys or OSQP ``setup`` keywords).
 
@@ -91,11 +98,12 @@ class LinearMPC(DesignedController):
         u_ref: Any = None,
         x_ref: Any = None,
         solver_options: Mapping[str, Any] | None = None,
+        tail: str = "hold",
     ) -> None:
         formulation = as_choice(formulation, "formulation", owner=_OWNER, choices=("auto", "condensed", "sparse"))
         as_choice(solver, "solver", owner=_OWNER, choices=BACKENDS)
         base = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, input_delay, u_ref,
-                              x_ref, per_stage=True)
+                              x_ref, per_stage=True, tail=tail)
         problem = base.problem
         transcription = transcribe(problem, "sparse" if formulation == "sparse" else "condensed")
         if formulation != "sparse":
@@ -109,6 +117,11 @@ class LinearMPC(DesignedController):
         design = LinearDesign.transcribed(_OWNER, base, formulation, transcription)
         self._set(design=design, solver=solver, _backend=make_backend(design.qp, solver, solver_options, owner=_OWNER))
 
+    @property
+    def tail_gain(self) -> FloatArray | None:
+        """K of the tail ``u_k = K x_k`` (k >= Nu) with ``tail="lqr"`` (shape (nu, nx)), else None."""
+        return self.design.base.problem.tail_gain
+
     # -- the per-step path -----------------------------------------------------------------------
     def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
         design = self.design
@@ -118,7 +131,8 @@ class LinearMPC(DesignedController):
         if status is not Status.OPTIMAL and status is not Status.INACCURATE:
             return Step(status, None, None, None, theta, res.message, res.iterations, res.solve_time)
         z = res.z
-        U = z[design.u_index]
+        U = z[design.u_index] if design.base.problem.tail_gain is None else \
+            design.expressions["U"].evaluate(z, theta).reshape(design.horizon, -1)
         U.flags.writeable = False  # shared by the Solution and the stored plan
         if not detail:
             return Step.brief(status, U[0].copy(), U, U, theta, res.message)
@@ -140,6 +154,11 @@ class LinearMPC(DesignedController):
         X/Y of a QP point or of an input plan: ``prediction.of(z, theta, U)``), ``control_horizon`` (Nu) and
         ``slack`` (the index in z of the soft-constraint slack, None without soft constraints)."""
         d = self.design
+        if self.tail_gain is not None:
+            raise InvalidParameterError(
+                f"{_OWNER}.export: with tail='lqr' the planned inputs after the control horizon are K x_k, not "
+                "entries of the QP's variables, so the export (u_index) cannot state the plan; code generation, "
+                "explicit MPC and the analyses need tail='hold'.")
         slack = d.qp.n_variables - 1 if d.resolved.soft else None
         return Export(d.qp, d.layout, d.u_index, d.expressions, d.model, d.horizon, d.input_delay, d.formulation,
                       self.solver, {"parameters": self.parameters, "controller": self, "prediction": d.prediction,
