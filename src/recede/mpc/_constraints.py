@@ -20,7 +20,7 @@ __all__ = ["Constraints", "ResolvedConstraints", "SoftSpec"]
 
 _FIELDS = ("u", "du", "y", "x")
 _SOFTABLE = ("y", "x")
-_FIRST_STAGE = {"u": 0, "du": 0, "y": 1, "x": 1}  # stage index of row 0 of a per-stage field
+_FIRST_STAGE = {"u": 0, "du": 0, "y": 1, "x": 1, "e": 1}  # stage index of row 0 of a per-stage field
 
 
 def _is_staged(value: Any) -> bool:
@@ -74,8 +74,8 @@ def _check_stages(stages: Any) -> dict[str, tuple[int, ...]]:
             f"Constraints.stages must be a mapping such as {{'x': [1]}}; got {describe(stages)}.")
     out: dict[str, tuple[int, ...]] = {}
     for key, idx in stages.items():
-        if key not in _FIELDS:
-            raise InvalidParameterError(f"Constraints.stages keys must be among {_FIELDS}; got {key!r}.")
+        if key not in _FIRST_STAGE:
+            raise InvalidParameterError(f"Constraints.stages keys must be among {tuple(_FIRST_STAGE)}; got {key!r}.")
         arr = np.atleast_1d(np.asarray(idx))
         if arr.ndim != 1 or arr.size == 0 or not np.issubdtype(arr.dtype, np.integer):
             raise InvalidParameterError(
@@ -194,6 +194,10 @@ class Constraints(Frozen):
         (``G z <= g``). ``u`` and ``du`` hold for k = 0..N-1; ``y`` and ``x`` for k = 1..N.
         Per-stage bounds: ``lo`` and/or ``hi`` (or ``c``) of shape (N, n), row i for stage
         k = i (``u``, ``du``) or k = i + 1 (``y``, ``x``); only LinearMPC takes them.
+    e : optional
+        Tracking-error bounds ``lo <= y_k - r_k <= hi`` (k = 1..N; r_k the reference the solve is
+        given), in the forms of ``y`` except a Polytope; per stage and ``stages`` as for ``y``. Only
+        LinearMPC takes it; ``constraint_specs`` does not list it (it depends on the reference).
     stages : mapping, optional
         ``{"x": [1]}`` restricts a field to the listed stages, in its own convention (k = 0..N-1
         for ``u``, ``du``; k = 1..N for ``y``, ``x``); other stages are left unconstrained. Only
@@ -210,7 +214,7 @@ class Constraints(Frozen):
         constraints, computed by the controller at construction.
     """
 
-    __slots__ = ("_u", "_du", "_y", "_x", "_soft", "_terminal_set", "_stages")
+    __slots__ = ("_u", "_du", "_y", "_x", "_soft", "_terminal_set", "_stages", "_e")
     _u: Any
     _du: Any
     _y: Any
@@ -218,6 +222,7 @@ class Constraints(Frozen):
     _soft: dict[str, SoftSpec]
     _terminal_set: Polytope | str | None
     _stages: dict[str, tuple[int, ...]]
+    _e: Any
     _immutable = "Constraints is immutable; use constraints.replace(...)."
 
     def __init__(
@@ -229,11 +234,17 @@ class Constraints(Frozen):
         soft: Any = None,
         terminal_set: Any = None,
         stages: Any = None,
+        e: Any = None,
     ) -> None:
         for name, value in zip(_FIELDS, (u, du, y, x)):
             object.__setattr__(self, f"_{name}", _check_form(value, name))
         object.__setattr__(self, "_soft", _check_soft(soft))
         object.__setattr__(self, "_terminal_set", _check_terminal(terminal_set))
+        if isinstance(e, Polytope) and not isinstance(e, Box):
+            raise InvalidParameterError(
+                "Constraints.e (tracking-error bounds) must be a pair (lo, hi), a scalar or array c or a Box; "
+                "got a Polytope.")
+        object.__setattr__(self, "_e", _check_form(e, "e"))
         object.__setattr__(self, "_stages", _check_stages(stages))
         for key in self._stages:
             if getattr(self, f"_{key}") is None:
@@ -249,6 +260,7 @@ class Constraints(Frozen):
     du = property(lambda self: self._du, doc="Input-increment constraint as given.")
     y = property(lambda self: self._y, doc="Output constraint as given.")
     x = property(lambda self: self._x, doc="State constraint as given.")
+    e = property(lambda self: self._e, doc="Tracking-error constraint as given.")
     soft = property(lambda self: dict(self._soft), doc="Softened fields: name -> SoftSpec.")
     terminal_set = property(lambda self: self._terminal_set, doc="Terminal set, or None.")
     stages = property(lambda self: dict(self._stages), doc="Stage-restricted fields: name -> stage indices.")
@@ -256,7 +268,7 @@ class Constraints(Frozen):
     @property
     def staged(self) -> tuple[str, ...]:
         """The fields that vary over the stages (per-stage bounds or a ``stages`` restriction)."""
-        return tuple(n for n in _FIELDS if n in self._stages or _is_staged(getattr(self, f"_{n}")))
+        return tuple(n for n in _FIRST_STAGE if n in self._stages or _is_staged(getattr(self, f"_{n}")))
 
     def resolve(self, sizes: Mapping[str, int], owner: str, horizon: int | None = None) -> ResolvedConstraints:
         """Resolve every field against the sizes ``{"u": nu, "du": nu, "y": ny, "x": nx}``.
@@ -270,13 +282,17 @@ class Constraints(Frozen):
                 f"{owner} does not take per-stage constraints; got Constraints with {', '.join(staged)} varying "
                 "over the stages ((N, n) bounds or Constraints.stages). Give (n,) bounds for every stage, "
                 "or use LinearMPC.")
+        if self._e is not None and horizon is None:
+            raise InvalidParameterError(
+                f"{owner} does not take tracking-error constraints (Constraints.e); use LinearMPC or bound y.")
         bounds: dict[str, tuple[FloatArray, FloatArray]] = {}
         polytopes: dict[str, Polytope] = {}
+        tracking: tuple[FloatArray, FloatArray] | None = None
         stage_bounds: dict[str, tuple[FloatArray, FloatArray]] = {}
         active: dict[str, NDArray[np.bool_]] = {}
-        for name in _FIELDS:
-            value, size = getattr(self, f"_{name}"), sizes[name]
-            label = {"u": "nu", "du": "nu", "y": "ny", "x": "nx"}[name]
+        for name in _FIELDS + ("e",):
+            value, size = getattr(self, f"_{name}"), sizes.get(name, sizes["y"])
+            label = {"u": "nu", "du": "nu", "y": "ny", "x": "nx", "e": "ny"}[name]
             lo, hi = np.full(size, -np.inf), np.full(size, np.inf)
             if name in staged:
                 assert horizon is not None
@@ -308,11 +324,17 @@ class Constraints(Frozen):
                 polytopes[name] = value
             elif value is not None:
                 lo, hi = as_bounds(value, f"Constraints.{name}", size=size, label=label)
-            if name in staged and name not in polytopes:
+            if name == "e" and value is None:
+                continue
+            if (name in staged or name == "e") and name not in polytopes:  # e is always held per stage
+                assert horizon is not None
                 if not _is_staged(value):
-                    assert horizon is not None
                     lo2, hi2 = np.tile(lo, (horizon, 1)), np.tile(hi, (horizon, 1))
-                lo2[~active[name]], hi2[~active[name]] = -np.inf, np.inf
+                if name in active:
+                    lo2[~active[name]], hi2[~active[name]] = -np.inf, np.inf
+                if name == "e":
+                    tracking = (lo2, hi2)
+                    continue
                 stage_bounds[name] = (lo2, hi2)
                 lo, hi = lo2.min(axis=0), hi2.max(axis=0)  # the loosest over the stages
             bounds[name] = (lo, hi)
@@ -337,7 +359,7 @@ class Constraints(Frozen):
                 f"horizon; got lo={lo_du.tolist()}, hi={hi_du.tolist()}."
             )
         return ResolvedConstraints(bounds, polytopes, soft, rho, terminal, stage_bounds,
-                                   {n: m for n, m in active.items() if n in polytopes})
+                                   {n: m for n, m in active.items() if n in polytopes}, tracking)
 
     def _active(self, name: str, horizon: int, owner: str) -> NDArray[np.bool_]:
         """Rows (stages) of ``name`` that are constrained: all, or those of ``stages``."""
@@ -354,7 +376,7 @@ class Constraints(Frozen):
         return mask
 
     def __repr__(self) -> str:
-        given = [name for name in _FIELDS if getattr(self, f"_{name}") is not None]
+        given = [name for name in _FIELDS + ("e",) if getattr(self, f"_{name}") is not None]
         extra = (["soft=" + ",".join(self._soft)] if self._soft else []) + (
             ["terminal_set"] if self._terminal_set is not None else []) + (
             ["stages=" + ",".join(self._stages)] if self._stages else [])
@@ -377,6 +399,7 @@ class ResolvedConstraints:
     terminal_set: Polytope | None
     stage_bounds: dict[str, tuple[FloatArray, FloatArray]] = field(default_factory=dict)
     polytope_stages: dict[str, NDArray[np.bool_]] = field(default_factory=dict)
+    tracking: tuple[FloatArray, FloatArray] | None = None  # (N, ny) bounds on y_k - r_k, k = 1..N
 
     @property
     def staged(self) -> bool:

@@ -103,6 +103,11 @@ def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, w
                 f"Constraints.terminal_set='mpi' needs constraints that hold at every stage (the LQR closed loop "
                 f"continues them beyond N); got {', '.join(constraints.staged)} varying over the stages in "
                 f"{owner}. Pass a terminal set (a Polytope or (A, b)) instead.")
+        if resolved.tracking is not None:
+            raise InvalidParameterError(
+                f"Constraints.terminal_set='mpi' is built from the constraints on u, y and x; the tracking-error "
+                f"constraint Constraints.e depends on the reference, which it cannot carry beyond N ({owner}). "
+                "Pass a terminal set (a Polytope or (A, b)) instead.")
         if Nu < N:
             warnings.warn("terminal_set='mpi' with control_horizon < horizon: the shifted plan is not "
                           "in the blocked move set, so recursive feasibility is not guaranteed.",

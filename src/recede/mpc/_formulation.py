@@ -87,7 +87,7 @@ def layout_for(problem: Problem) -> ParameterLayout:
     n_x = nx + problem.input_delay * nu
     pos = n_x
     r = u_prev = v = None
-    if _uses(problem.Qy):
+    if _uses(problem.Qy) or cons.tracking is not None:
         r = slice(pos, pos + problem.horizon * ny)
         pos = r.stop
     du_lo, du_hi = cons.stage_bounds.get("du", cons.bounds["du"])
@@ -300,6 +300,10 @@ def transcribe(problem: Problem, formulation: str) -> tuple[ParametricQP, Parame
         eps_lo = np.tile(relax[0], stages) if relax else None
         eps_hi = np.tile(relax[1], stages) if relax else None
         b.bound(stack(items), lo.reshape(-1), hi.reshape(-1), eps_lo, eps_hi)
+    if cons.tracking is not None:  # lo <= y_k - r_k <= hi, k = 1..N
+        e_lo, e_hi = cons.tracking
+        b.bound(Expression(Ystack.S, Ystack.T - theta_rows(lay.r, 0, N * ny), Ystack.c), e_lo.reshape(-1),
+                e_hi.reshape(-1))
     poly_items = {"u": U[:moved], "du": dU[:moved], "y": Y[1:], "x": X[1:]}
     for name, poly in cons.polytopes.items():
         mask = cons.polytope_stages.get(name, np.ones(N, dtype=bool))

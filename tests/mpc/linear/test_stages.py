@@ -360,3 +360,88 @@ def test_lqr_tail_bad_input_and_refusals():
         rc.ExplicitMPC(mpc, region=rc.Box([-3.0, -3.0], [3.0, 3.0]))
     with pytest.raises(InvalidParameterError, match=r"must have tail='hold'"):
         rc.mpc.PartialEnumerationMPC(mpc, region=rc.Box([-3.0, -3.0], [3.0, 3.0]))
+
+
+# ------------------------------------------------------------------------------------ tracking-error bounds
+def reference_tracking(A, B, C, N, x0, r_rows, e_lo, e_hi, *, Qy, Ru, P, u_bound):
+    """cvxpy: DESIGN.md's problem plus e_lo[k-1] <= y_k - r_k <= e_hi[k-1] (r_rows: (N, ny), row k-1 for y_k)."""
+    nx, nu = B.shape
+    X, U = cp.Variable((N + 1, nx)), cp.Variable((N, nu))
+    cons = [X[0] == np.asarray(x0, float), cp.abs(U) <= u_bound]
+    cost = 0
+    for k in range(N):
+        cons.append(X[k + 1] == A @ X[k] + B @ U[k])
+        err = C @ X[k + 1] - r_rows[k]
+        cost += Qy * cp.sum_squares(err) + Ru * cp.sum_squares(U[k])
+        for i in np.flatnonzero(np.isfinite(e_lo[k])):
+            cons.append(err[i] >= e_lo[k][i])
+        for i in np.flatnonzero(np.isfinite(e_hi[k])):
+            cons.append(err[i] <= e_hi[k][i])
+    cost += cp.quad_form(X[N], P)
+    prob = cp.Problem(cp.Minimize(cost), cons)
+    prob.solve(solver="CLARABEL", tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
+    return np.array(U.value) if prob.status == "optimal" else None
+
+
+@pytest.mark.parametrize("formulation", FORMULATIONS)
+def test_tracking_error_bounds_match_cvxpy(formulation):
+    model = rc.LinearSystem(A2, B2, C2, dt=1.0)
+    N, P = 4, np.eye(2)
+    e = (np.array([[-np.inf], [-0.8], [-0.5], [-0.3]]), np.array([[np.inf], [0.8], [0.5], [0.3]]))
+    mpc = rc.LinearMPC(model, N, formulation=formulation, weights=rc.Weights(y=0.1, u=0.1, terminal=P),
+                       constraints=rc.Constraints(u=(-1, 1), e=e))
+    rng = np.random.default_rng(3)
+    binding = 0
+    for _ in range(8):
+        x = rng.uniform(-1, 1, size=2)
+        r = np.cumsum(rng.uniform(-0.3, 0.3, size=(N, 1)), axis=0) + x[0]  # a preview row per stage
+        want = reference_tracking(A2, B2, C2, N, x, r, e[0], e[1], Qy=0.1, Ru=0.1, P=P, u_bound=1.0)
+        sol = mpc.solve(x, r=r)
+        if want is None:
+            assert not sol.ok
+            continue
+        np.testing.assert_allclose(sol.U, want, atol=TOL)
+        err = sol.Y[1:, 0] - r[:, 0]
+        assert np.all(np.abs(err[1:]) <= e[1][1:, 0] + TOL)
+        binding += bool(np.any(np.abs(np.abs(err[1:]) - e[1][1:, 0]) <= 1e-6))
+    assert binding >= 1  # some bound binds: the rows matter
+    # without an output weight the reference still enters theta (the rows need it)
+    bare = rc.LinearMPC(model, N, formulation=formulation, weights=rc.Weights(u=0.1, terminal=P),
+                        constraints=rc.Constraints(u=(-1, 1), e=0.5, stages={"e": [N]}))
+    assert bare.layout.r is not None
+    sol = bare.solve([0.0, 0.0], r=[1.0])
+    assert sol.ok and abs(sol.Y[N, 0] - 1.0) <= 0.5 + TOL
+    want = reference_tracking(A2, B2, C2, N, [0.0, 0.0], np.ones((N, 1)),
+                              np.array([[-np.inf]] * (N - 1) + [[-0.5]]), np.array([[np.inf]] * (N - 1) + [[0.5]]),
+                              Qy=0.0, Ru=0.1, P=P, u_bound=1.0)
+    np.testing.assert_allclose(sol.U, want, atol=TOL)
+
+
+def test_tracking_error_bad_input_and_refusals():
+    model = rc.LinearSystem(A2, B2, C2, dt=1.0)
+    with pytest.raises(InvalidParameterError, match=r"Constraints\.e .*got a Polytope"):
+        rc.Constraints(e=rc.Polytope(np.array([[1.0]]), np.array([1.0])))
+    with pytest.raises(DimensionError, match=r"Constraints\.e"):
+        rc.LinearMPC(model, 2, weights=rc.Weights(y=1.0, u=0.1), constraints=rc.Constraints(e=np.array([1.0, 2.0])))
+    with pytest.raises(DimensionError, match=r"Constraints\.e has per-stage bounds of shape \(3, 1\)"):
+        rc.LinearMPC(model, 2, weights=rc.Weights(y=1.0, u=0.1), constraints=rc.Constraints(e=np.ones((3, 1))))
+    with pytest.raises(InvalidParameterError, match=r"Constraints\.stages\['e'\] indices must be at most 2"):
+        rc.LinearMPC(model, 2, weights=rc.Weights(y=1.0, u=0.1), constraints=rc.Constraints(e=1.0, stages={"e": [3]}))
+    with pytest.raises(InvalidParameterError, match=r"LPMPC does not take tracking-error constraints"):
+        rc.LPMPC(model, 2, constraints=rc.Constraints(e=1.0))
+    with pytest.raises(InvalidParameterError, match=r"tracking-error constraint Constraints\.e depends on"):
+        rc.LinearMPC(model, 2, weights=rc.Weights(y=1.0, u=0.1, terminal="lqr"),
+                     constraints=rc.Constraints(u=1.0, e=1.0, terminal_set="mpi"))
+    mpc = rc.LinearMPC(model, 2, weights=rc.Weights(y=1.0, u=0.1), constraints=rc.Constraints(e=1.0))
+    with pytest.raises(InvalidParameterError, match=r"does not carry over"):
+        rc.mpc.scaled_mpc(mpc)
+    assert [s.signal for s in mpc.constraint_specs()] == []  # e is not among the signals' specs
+
+
+@pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")
+def test_generated_c_with_tracking_error_bounds_equals_python():
+    mpc = rc.LinearMPC(rc.LinearSystem(A2, B2, C2, dt=1.0), 4, weights=rc.Weights(y=0.1, u=0.1, terminal=np.eye(2)),
+                       constraints=rc.Constraints(u=(-1, 1), e=0.4, stages={"e": [2, 3, 4]}))
+    compiled = rc.compile(mpc)
+    for x, r in (([0.5, -0.2], 0.0), ([-0.3, 0.4], 0.5), ([0.1, 0.0], [[0.2], [0.4], [0.6], [0.8]])):
+        np.testing.assert_allclose(compiled.solve(x, r=r).U, mpc.solve(x, r=r).U, atol=TOL)

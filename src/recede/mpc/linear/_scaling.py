@@ -123,6 +123,10 @@ class ScaledMPC(Controller):
         if not isinstance(mpc, LinearMPC):
             raise InvalidParameterError(f"The 'mpc' parameter of {_OWNER} must be a LinearMPC; got {describe(mpc)}.")
         model, res = mpc.model, mpc._resolved
+        if res.tracking is not None:
+            raise InvalidParameterError(
+                f"{_OWNER} rescales the constraints on u, du, y and x; the 'mpc' has a tracking-error constraint "
+                "(Constraints.e), which it does not carry over.")
         if res.staged:
             raise InvalidParameterError(
                 f"{_OWNER} rescales constraints that hold at every stage; the 'mpc' has "
