@@ -259,6 +259,13 @@ class DesignedController(Controller):
         resolved = self.design.resolved
         lo, hi = resolved.bounds["u"]
         du_lo, du_hi = resolved.bounds["du"]
+        if "u" in resolved.stage_bounds:  # u_0's own bounds (with Nu = 1 and held moves: those of every stage)
+            rows = self.design.horizon if self.control_horizon == 1 and self.design.base.problem.tail_gain is None \
+                else 1
+            lo, hi = (resolved.stage_bounds["u"][0][:rows].max(axis=0),
+                      resolved.stage_bounds["u"][1][:rows].min(axis=0))
+        if "du" in resolved.stage_bounds:
+            du_lo, du_hi = resolved.stage_bounds["du"][0][0], resolved.stage_bounds["du"][1][0]
         previous = self.design.parameters.u_prev_of(failed.context, u_prev)
         return np.clip(np.clip(previous, previous + du_lo, previous + du_hi), lo, hi)
 

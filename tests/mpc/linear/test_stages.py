@@ -445,3 +445,15 @@ def test_generated_c_with_tracking_error_bounds_equals_python():
     compiled = rc.compile(mpc)
     for x, r in (([0.5, -0.2], 0.0), ([-0.3, 0.4], 0.5), ([0.1, 0.0], [[0.2], [0.4], [0.6], [0.8]])):
         np.testing.assert_allclose(compiled.solve(x, r=r).U, mpc.solve(x, r=r).U, atol=TOL)
+
+
+def test_fallback_holds_u_prev_within_the_first_stage_bounds():
+    # x1 >= 10 at k = 1 cannot hold from x = 0 with |u| <= 1: the solve fails, the fallback holds u_prev
+    # projected onto u_0's bounds (stage 0: |u| <= 0.1), not onto the loosest bounds over the stages
+    model = rc.LinearSystem(A2, B2, C2, dt=1.0)
+    u_lo = np.array([[-0.1], [-1.0], [-1.0]])
+    mpc = rc.LinearMPC(model, 3, weights=notes_weights(), on_failure="fallback",
+                       constraints=rc.Constraints(u=(u_lo, -u_lo), x=((10.0, -np.inf), None), stages={"x": [1]}))
+    sol = mpc.solve([0.0, 0.0], u_prev=[0.5])
+    assert sol.status is rc.Status.FALLBACK
+    np.testing.assert_allclose(sol.u, [0.1], atol=0)
