@@ -18,7 +18,8 @@ from numpy.typing import NDArray
 
 from .._frozen import view
 from .._controller import ConstraintSpec, Controller, CostTerms, Step
-from .._validate import as_int, as_vector, describe
+from .._validate import as_choice, as_int, as_vector, describe
+from ..control import dlqr
 from ..errors import InvalidParameterError, RecedeWarning
 from ..qp import ParametricQP
 from ..sets import Polytope
@@ -63,8 +64,13 @@ class Design:
 
 
 def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, weights: Any, constraints: Any,
-                   input_delay: Any, u_ref: Any, x_ref: Any, *, lqr_terminal: bool = True) -> Design:
-    """Check every design argument and resolve weights, constraints and terminal ingredients."""
+                   input_delay: Any, u_ref: Any, x_ref: Any, *, lqr_terminal: bool = True,
+                   per_stage: bool = False, tail: Any = "hold") -> Design:
+    """Check every design argument and resolve weights, constraints and terminal ingredients.
+
+    ``per_stage``: the owner transcribes per-stage constraints (otherwise they are refused). ``tail``:
+    ``"hold"`` (u_k = u_{Nu-1} for k >= Nu) or ``"lqr"`` (u_k = K x_k, K the LQR gain of (A, B, Qt, Ru)).
+    """
     model = as_linear_system(model, "model", owner)
     if np.any(model.D != 0):
         raise InvalidParameterError(
@@ -90,16 +96,35 @@ def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, w
         P = P_given
     u_ref_ = np.zeros(nu) if u_ref is None else as_vector(u_ref, "u_ref", owner=owner, size=nu, label="nu")
     x_ref_ = np.zeros(nx) if x_ref is None else as_vector(x_ref, "x_ref", owner=owner, size=nx, label="nx")
-    resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, owner)
+    resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, owner, N if per_stage else None)
     if isinstance(constraints.terminal_set, str):  # "mpi"
+        if resolved.staged:
+            raise InvalidParameterError(
+                f"Constraints.terminal_set='mpi' needs constraints that hold at every stage (the LQR closed loop "
+                f"continues them beyond N); got {', '.join(constraints.staged)} varying over the stages in "
+                f"{owner}. Pass a terminal set (a Polytope or (A, b)) instead.")
+        if resolved.tracking is not None:
+            raise InvalidParameterError(
+                f"Constraints.terminal_set='mpi' is built from the constraints on u, y and x; the tracking-error "
+                f"constraint Constraints.e depends on the reference, which it cannot carry beyond N ({owner}). "
+                "Pass a terminal set (a Polytope or (A, b)) instead.")
         if Nu < N:
             warnings.warn("terminal_set='mpi' with control_horizon < horizon: the shifted plan is not "
                           "in the blocked move set, so recursive feasibility is not guaranteed.",
                           RecedeWarning, stacklevel=4)
         terminal_set, _ = mpi_terminal_set(model.A, model.B, model.C, Qt, Ru, resolved)
         resolved = dataclasses.replace(resolved, terminal_set=terminal_set)
+    tail = as_choice(tail, "tail", owner=owner, choices=("hold", "lqr"))
+    K = None
+    if tail == "lqr":
+        low = float(np.linalg.eigvalsh(Ru).min())
+        if low <= 1e-12 * max(1.0, float(np.abs(Ru).max())):
+            raise InvalidParameterError(f"tail='lqr' of {owner} needs Weights.u (Ru) symmetric positive definite "
+                                        f"(the LQR gain solves a DARE); got min eigenvalue {low:.3g}.")
+        K = dlqr(model.A, model.B, Qt, Ru)[0]
+        K.flags.writeable = False
     problem = Problem(model.A, model.B, model.C, model.Bv, model.Dv, N, Nu, delay, Qy, Qx, Ru, Rdu, P,
-                      u_ref_, x_ref_, resolved)
+                      u_ref_, x_ref_, resolved, K)
     return Design(model, N, Nu, weights, constraints, delay, problem)
 
 
@@ -128,7 +153,7 @@ class LinearDesign:
         """The design with its problem transcribed (or with a transcription already made)."""
         qp, layout, expr = transcription if transcription is not None else transcribe(base.problem, formulation)
         model, N = base.model, base.horizon
-        u_index = _u_index(expr["U"], N, model.nu)
+        u_index = _u_index(expr["U"], N, model.nu, base.control_horizon)
         for arr in (u_index, base.problem.u_ref, base.problem.x_ref, base.problem.Qy, base.problem.Qx,
                     base.problem.Ru, base.problem.Rdu, base.problem.P):
             arr.flags.writeable = False
@@ -234,6 +259,13 @@ class DesignedController(Controller):
         resolved = self.design.resolved
         lo, hi = resolved.bounds["u"]
         du_lo, du_hi = resolved.bounds["du"]
+        if "u" in resolved.stage_bounds:  # u_0's own bounds (with Nu = 1 and held moves: those of every stage)
+            rows = self.design.horizon if self.control_horizon == 1 and self.design.base.problem.tail_gain is None \
+                else 1
+            lo, hi = (resolved.stage_bounds["u"][0][:rows].max(axis=0),
+                      resolved.stage_bounds["u"][1][:rows].min(axis=0))
+        if "du" in resolved.stage_bounds:
+            du_lo, du_hi = resolved.stage_bounds["du"][0][0], resolved.stage_bounds["du"][1][0]
         previous = self.design.parameters.u_prev_of(failed.context, u_prev)
         return np.clip(np.clip(previous, previous + du_lo, previous + du_hi), lo, hi)
 
@@ -245,7 +277,10 @@ class DesignedController(Controller):
         return self.design.constraint_specs()
 
 
-def _u_index(U: Any, N: int, nu: int) -> NDArray[np.intp]:
-    """Indices into z of the planned inputs u_0..u_{N-1} (each row of U's S picks one entry of z)."""
+def _u_index(U: Any, N: int, nu: int, Nu: int) -> NDArray[np.intp]:
+    """Indices into z of the planned inputs u_0..u_{N-1} (each row of U's S picks one entry of z; with an LQR
+    tail, rows k >= Nu are not entries of z and repeat the indices of u_{Nu-1})."""
     S = U.S.toarray() if hasattr(U.S, "toarray") else np.asarray(U.S)
-    return np.argmax(S, axis=1).reshape(N, nu)
+    index = np.argmax(S, axis=1).reshape(N, nu)
+    index[Nu:] = index[Nu - 1]
+    return index
