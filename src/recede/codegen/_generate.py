@@ -33,8 +33,7 @@ from ..errors import InvalidParameterError
 from ._c_text import c_array, fill_template, header_head, size_macros, status_enum, version
 from ._move_c import MOVE_STEP_TEMPLATE
 from ._nominal_c import NOMINAL_TEMPLATE
-from ._observer_c import OBSERVER_TEMPLATE
-from ._predictor_c import PREDICTOR_TEMPLATE
+from ._observer_c import OBSERVER_TEMPLATE, PREDICTOR_TEMPLATE
 from ._solver_c import SOLVER_CORE, SOLVER_TEMPLATE
 from ._source import Source, read_source
 

@@ -2,7 +2,7 @@
 
 ``generate_c`` appends it to the QP solver (``SOLVER_CORE``) in place of the first-planned-input step, for an export with
 ``extra["move"]`` (a tube MPC's ``u = ubar_0 + K (x - xbar_0)``, say), and replaces only the symbol stem ``rcg`` /
-``RCG``. With an observer before the QP (``_predictor_c``) the map is applied at its estimate. The map's matrices
+``RCG``. With an observer before the QP (``_observer_c``) the map is applied at its estimate. The map's matrices
 ``move_S``, ``move_T``, ``move_c`` live in ``rcg_data.c``.
 """
 

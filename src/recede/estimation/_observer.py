@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._frozen import Frozen, view
-from .._validate import as_matrix, as_vector, check_measured, checked_keywords, describe, format_mode
+from .._validate import as_matrix, as_vector, check_measured, checked_keywords, describe
 from ..errors import DimensionError, InvalidParameterError
 from ..systems import LinearSystem, as_linear_system
 
