@@ -338,7 +338,8 @@ def test_alternative_constructors_keep_what_they_built():
         integrators.replace(names=("a",))  # built past the constructor, with its own channel words
     continuous = INSTANCES["LinearSystem.from_continuous"]
     slower = continuous.replace(dt=0.2)  # its discretised matrices, read back, with another dt
-    np.testing.assert_array_equal(slower.A, continuous.A) and np.testing.assert_array_equal(slower.B, continuous.B)
+    np.testing.assert_array_equal(slower.A, continuous.A)  # (two statements: the first returns None)
+    np.testing.assert_array_equal(slower.B, continuous.B)
     assert slower.dt == 0.2
     box = INSTANCES["Box"]
     assert box.replace(hi=[3.0, 3.0]).hi.tolist() == [3.0, 3.0] and copy.copy(box) is box

@@ -26,7 +26,8 @@ def test_each_sample_observes_then_decides_with_the_previous_move_then_advances(
     assert_array_equal(np.concatenate(states), [0.0, 6.0, 13.0, 21.0])
     assert_array_equal(np.concatenate(moves), [6.0, 7.0, 8.0])
     assert [c[:2] for c in calls] == [(k, t) for t in range(3) for k in ("observe", "decide", "advance")]
-    assert_array_equal(calls[1][2], [0.0]) and assert_array_equal(calls[1][3], [5.0])
+    assert_array_equal(calls[1][2], [0.0])  # (two statements: the first returns None)
+    assert_array_equal(calls[1][3], [5.0])
     assert_array_equal(calls[4][2], [60.0])  # what the controller sees is observe's result
 
 

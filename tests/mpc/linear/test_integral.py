@@ -184,8 +184,10 @@ def test_interface_immutable_repr_replace_and_plant_sized_views():
     ctrl = IntegralMPC(model, 10, weights=weights.replace(x=[0.1, 0.2]), constraints=rc.Constraints(x=(-5, 5)))
     assert (ctrl.nx, ctrl.nu, ctrl.ny, ctrl.nv, ctrl.horizon, ctrl.dt) == (2, 1, 1, 0, 10, 0.5)
     assert ctrl.measures_outputs is True and ctrl.estimate is None
-    assert_allclose(ctrl.Qx, np.diag([0.1, 0.2])) and assert_allclose(ctrl.mpc.Qx, np.diag([0.1, 0.2, 0.1]))
-    assert_allclose(ctrl.bounds["x"][1], [5, 5]) and ctrl.mpc.bounds["x"][1][2] == np.inf
+    assert_allclose(ctrl.Qx, np.diag([0.1, 0.2]))  # (each its own statement: assert_allclose returns None)
+    assert_allclose(ctrl.mpc.Qx, np.diag([0.1, 0.2, 0.1]))
+    assert_allclose(ctrl.bounds["x"][1], [5, 5])
+    assert ctrl.mpc.bounds["x"][1][2] == np.inf
     assert "IntegralMPC" in repr(ctrl) and "nq=1" in repr(ctrl)
     with pytest.raises(AttributeError):
         ctrl.horizon = 3

@@ -179,12 +179,15 @@ def test_state_weights_bounds_and_lqr_terminal_are_padded():
     assert_allclose(ctrl.mpc.Qx, np.diag([0.1, 0.2, 0.0]))
     assert_allclose(ctrl.Qx, np.diag([0.1, 0.2]))  # what simulate's metrics see: the plant's sizes
     lo, hi = ctrl.mpc.bounds["x"]
-    assert_allclose(lo, [-5, -5, -np.inf]) and assert_allclose(hi, [5, 5, np.inf])
+    assert_allclose(lo, [-5, -5, -np.inf])  # (each its own statement: assert_allclose returns None)
+    assert_allclose(hi, [5, 5, np.inf])
     lo, hi = ctrl.bounds["x"]
-    assert_allclose(lo, [-5, -5]) and assert_allclose(hi, [5, 5])
+    assert_allclose(lo, [-5, -5])
+    assert_allclose(hi, [5, 5])
     Qt = np.diag([0.1, 0.2]) + model.C.T @ model.C
     P = rc.dare(model.A, model.B, Qt, np.array([[0.01]])) - Qt
-    assert_allclose(ctrl.mpc.P[:2, :2], P, atol=1e-8) and not ctrl.mpc.P[2:].any()
+    assert_allclose(ctrl.mpc.P[:2, :2], P, atol=1e-8)
+    assert not ctrl.mpc.P[2:].any()
     assert ctrl.solve([0.5], r=[1.0]).ok
 
 
@@ -193,7 +196,8 @@ def test_interface_immutable_repr_and_replace():
     ctrl = rc.OffsetFreeMPC(model, 10, weights=weights)
     assert (ctrl.nx, ctrl.nu, ctrl.ny, ctrl.nv, ctrl.horizon, ctrl.dt) == (2, 1, 1, 0, 10, 0.5)
     assert ctrl.measures_outputs is True
-    assert_allclose(ctrl.Qy, [[1.0]]) and assert_allclose(ctrl.Rdu, [[0.04]])
+    assert_allclose(ctrl.Qy, [[1.0]])
+    assert_allclose(ctrl.Rdu, [[0.04]])
     assert "OffsetFreeMPC" in repr(ctrl) and "nxd=1" in repr(ctrl)
     with pytest.raises(AttributeError):
         ctrl.horizon = 3
