@@ -51,7 +51,11 @@ def test_gaussian_validates_and_samples_its_moments():
     np.testing.assert_allclose(draws.mean(axis=0), [1.0, -2.0], atol=0.01)
     np.testing.assert_allclose(np.cov(draws.T), S, atol=0.02)
     singular = rc.Gaussian([0.0, 0.0], [[0.0, 0.0], [0.0, 1.0]])  # disturbs the second state only
-    assert np.all(singular.sample(np.random.default_rng(1), 100)[:, 0] == 0.0)
+    # the first component is 0 up to eigh's round-off: LAPACK gives the eigenvectors of this covariance as
+    # e1, e2 to a few eps (not bit for bit on every build), and 100 standard normal draws stay below 6
+    draws = singular.sample(np.random.default_rng(1), 100)
+    assert np.abs(draws[:, 0]).max() <= 100 * np.finfo(float).eps * 6
+    assert 0.7 < draws[:, 1].std() < 1.3  # unit variance: the second state is disturbed
     again = pickle.loads(pickle.dumps(g))
     np.testing.assert_array_equal(again.covariance, g.covariance)
 
