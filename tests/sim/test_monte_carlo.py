@@ -14,6 +14,7 @@ from recede.sim import MonteCarloResult, monte_carlo, simulate
 from recede.sim._mc_runner import FAILED, FALLBACK, NOT_RUN, OK, dumps
 from recede.sim._metrics import closed_loop_cost
 from recede.sim._sampling import SetSampler
+from support.tolerances import DAQP_PRIMAL_TOL, SAFETY
 
 
 def plant():
@@ -38,7 +39,9 @@ def inside(S, points, tol=1e-12):
 
 
 def assert_same(a: MonteCarloResult, b: MonteCarloResult):
-    """Bit-for-bit equality of everything computed (not the timings)."""
+    """Bit-for-bit equality of everything computed (not the timings): the executors' contract. The same
+    chunks (they depend only on runs and chunk_size), hence the same warm starts, run by the same code on one
+    machine give the same bits wherever they run; another chunking does not (see :func:`assert_agree`)."""
     for name in ("status", "completed", "x_final", "cost", "x", "u", "y", "w"):
         left, right = getattr(a, name), getattr(b, name)
         if left is None:
@@ -49,6 +52,34 @@ def assert_same(a: MonteCarloResult, b: MonteCarloResult):
         assert_array_equal(a.violation_count[kind], b.violation_count[kind])
         assert_array_equal(a.violation_max[kind], b.violation_max[kind])
     assert a.failures == b.failures
+
+
+#: Runs whose DAQP warm start differs (another chunk_size, a controller rebuilt per run, a replay by simulate)
+#: agree to what DAQP was asked for, not bit for bit (monte_carlo's chunk_size docs): each move to
+#: SAFETY * DAQP_PRIMAL_TOL, the states and costs of these stable loops to that relative to their size.
+WARM_START_TOL = SAFETY * DAQP_PRIMAL_TOL
+
+
+def assert_agree(a: MonteCarloResult, b: MonteCarloResult):
+    """The same draws, statuses, failed runs and violation counts; trajectories, costs and violation sizes
+    to :data:`WARM_START_TOL` (NaN where a run stopped, in both)."""
+    for name in ("status", "completed", "w", "noise"):
+        left, right = getattr(a, name), getattr(b, name)
+        if left is None:
+            assert right is None
+        else:
+            assert_array_equal(left, right, strict=True)
+    for name in ("x_final", "cost", "x", "u", "y"):
+        left, right = getattr(a, name), getattr(b, name)
+        if left is None:
+            assert right is None
+        else:
+            scale = max(1.0, float(np.nanmax(np.abs(left))))
+            assert_allclose(right, left, rtol=0, atol=WARM_START_TOL * scale, equal_nan=True, err_msg=name)
+    for kind in a.violation_count:
+        assert_array_equal(a.violation_count[kind], b.violation_count[kind])
+        assert_allclose(b.violation_max[kind], a.violation_max[kind], rtol=0, atol=WARM_START_TOL)
+    assert a.failures.keys() == b.failures.keys()
 
 
 # -- sampling -----------------------------------------------------------------------------------------
@@ -111,7 +142,8 @@ def test_run_i_uses_child_i_of_the_seed_sequence():
     for i in (0, 3, 6):
         u = np.random.default_rng(children[i]).random((15, 2))
         assert_array_equal(res.w[i], W.lo + (W.hi - W.lo) * u)
-    # the same run gets the same stream whatever the batch size
+    # the same run gets the same stream whatever the batch size (and runs 0..6 share one chunk in both
+    # batches, chunk_size 10: the same warm starts, so the same states bit for bit)
     more = monte_carlo(plant(), nominal_mpc(), X0S, 15, disturbance=W, runs=10, seed=42, keep="all")
     assert_array_equal(more.w[:7], res.w)
     assert_array_equal(more.x[:7], res.x)
@@ -126,10 +158,10 @@ def test_same_seed_same_result_other_seed_other_result_and_chunking_does_not_mat
     assert_same(a, b)
     c = monte_carlo(plant(), nominal_mpc(), X0S, 30, seed=2, **kw)
     assert not np.array_equal(a.w, c.w)
-    # observed (not guaranteed: DAQP warm-starts across runs of a chunk): chunking and the reset
-    # strategy do not change a bit here
-    assert_same(a, monte_carlo(plant(), nominal_mpc(), X0S, 30, seed=1, chunk_size=5, **kw))
-    assert_same(a, monte_carlo(plant(), nominal_mpc(), X0S, 30, seed=1, reset="replace", **kw))
+    # DAQP warm-starts across the runs of a chunk: another chunking or a controller rebuilt per run changes
+    # the warm start, and with it the result within DAQP's tolerance (not bit for bit on every machine)
+    assert_agree(a, monte_carlo(plant(), nominal_mpc(), X0S, 30, seed=1, chunk_size=5, **kw))
+    assert_agree(a, monte_carlo(plant(), nominal_mpc(), X0S, 30, seed=1, reset="replace", **kw))
     assert a.reset == "state" and a.chunk_size == 10
 
 
@@ -258,8 +290,9 @@ def test_a_run_replays_exactly_through_simulate_with_noise():
     for i in range(res.runs):
         noise = np.vstack([res.noise[i], np.zeros((1, 2))])
         sim = simulate(plant(), mpc.replace(), res.x[i, 0], 25, w=res.w[i], noise=noise)
-        assert_allclose(sim.x, res.x[i], rtol=0, atol=1e-12)
-        assert_allclose(sim.u, res.u[i], rtol=0, atol=1e-12)
+        # a fresh controller: run i > 0 of the chunk started from the warm start run i - 1 left
+        assert_allclose(sim.x, res.x[i], rtol=0, atol=WARM_START_TOL * max(1.0, np.abs(res.x[i]).max()))
+        assert_allclose(sim.u, res.u[i], rtol=0, atol=WARM_START_TOL)
 
 
 def test_output_feedback_controller_gets_noisy_outputs():
@@ -270,9 +303,9 @@ def test_output_feedback_controller_gets_noisy_outputs():
     a = monte_carlo(model, ctrl, X0S, 20, **kw)
     assert a.reset == "state" and a.noise.shape == (8, 20, 1)
     assert np.all(np.abs(a.noise) <= 0.01)
-    assert_same(a, monte_carlo(model, ctrl, X0S, 20, reset="replace", **kw))
+    assert_agree(a, monte_carlo(model, ctrl, X0S, 20, reset="replace", **kw))  # a cold DAQP per run
     sim = simulate(model, ctrl.replace(), a.x[2, 0], 20, w=a.w[2], noise=np.vstack([a.noise[2], [[0.0]]]))
-    assert_allclose(sim.x, a.x[2], atol=1e-12)
+    assert_allclose(sim.x, a.x[2], rtol=0, atol=WARM_START_TOL * max(1.0, np.abs(a.x[2]).max()))
     assert_allclose(a.y, a.x @ model.C.T)  # recorded outputs are the true ones
 
 
