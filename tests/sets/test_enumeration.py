@@ -289,6 +289,11 @@ def _random_polytope(n: int, m: int, seed: int, shift: float = 0.0):
     return A, 0.5 + rng.random(m) + A @ c, c
 
 
+#: What two routes to the pyramid's slacks (one product, or the code's blocks of rows) may differ by: 100x the
+#: round-off bound of ``b - a' w`` in 3-D (6 operations on numbers below |b| + |a| |w| <= 8, unit rows).
+ROUND_OFF = 100 * 8 * 6 * np.finfo(float).eps
+
+
 def _brute_tight(A, b, V, tol):
     return b[None, :] - V @ A.T <= tol
 
@@ -346,12 +351,16 @@ def test_tight_matrix_against_the_brute_force_slack_in_blocks(monkeypatch, chunk
     A, b, V, _ = _pyramid()
     W = np.vstack([V, V + 2e-3 * np.random.default_rng(5).uniform(-1, 1, size=V.shape), V.mean(axis=0)])
     T, least = en.tight_matrix(A, b, W, 1e-3)
-    slack = b[None, :] - W @ A.T
+    slack = b[None, :] - W @ A.T  # in one product: the code's blocks may round their last bits otherwise
+    assert np.abs(slack - 1e-3).min() > 1e3 * ROUND_OFF          # no slack at the threshold: T is exact
     assert not issparse(T) and np.array_equal(T, slack <= 1e-3)
-    assert np.allclose(least, slack.min(axis=1), rtol=0, atol=1e-14)
+    assert np.allclose(least, slack.min(axis=1), rtol=0, atol=ROUND_OFF)
     assert T[:5].sum(axis=1).tolist() == [3, 3, 3, 3, 4] and not T[-1].any()
-    Tk, least_k = en.tight_matrix(A, b, W, 0.0)                  # no tolerance: only exactly tight rows
-    assert np.array_equal(Tk, slack <= 0.0) and np.array_equal(least_k, least)
+    Tk, least_k = en.tight_matrix(A, b, W, 0.0)                  # no tolerance: only rows of slack <= 0
+    # the vertices' tight rows have slack 0 to round-off, of either sign: elsewhere Tk is the slack test's
+    clear = np.abs(slack) > ROUND_OFF
+    assert np.array_equal(Tk[clear], slack[clear] <= 0.0) and not (Tk & ~T).any()
+    assert np.array_equal(least_k, least)                        # the same call's slack, whatever the tol
 
 
 def test_tight_matrix_without_rows_or_without_vertices():
@@ -370,7 +379,7 @@ def test_least_slack_against_the_brute_force_in_blocks(monkeypatch):
             monkeypatch.setattr(en, "_CHUNK", chunk)
         W = np.vstack([V, V.mean(axis=0), V + 0.1]) + 0.01 * i
         ref = (b[None, :] - W @ A.T).min(axis=1)
-        assert np.allclose(en.least_slack(A, b, W), ref, rtol=0, atol=1e-14)
+        assert np.allclose(en.least_slack(A, b, W), ref, rtol=0, atol=ROUND_OFF)
 
 
 # ---------------------------------------------------------------------------------------- facet_mask
@@ -731,6 +740,8 @@ def test_vertex_enumeration_of_well_posed_sets_comes_from_qhull_with_the_exact_i
         assert issparse(T) == (dense_limit == 0) and T.dtype == bool  # a boolean incidence, dense or sparse
         T = T.toarray() if issparse(T) else T
         assert T.shape == (ref.shape[0], A.shape[0])
+        slack = b[None, :] - found.vertices @ A.T  # compared exactly below: no slack near the threshold
+        assert not ((slack > 1e-10 * scale) & (slack < 1e-8 * scale)).any()
         assert np.array_equal(T, _brute_tight(A, b, found.vertices, 1e-9 * scale))
         facets = [np.linalg.matrix_rank(P[1:] - P[0], tol=1e-9 * scale) == A.shape[1] - 1 if len(P) else False
                   for P in (found.vertices[T[:, i]] for i in range(A.shape[0]))]

@@ -67,7 +67,13 @@ def dense(T) -> np.ndarray:
 
 
 def brute_incidence(A: np.ndarray, b: np.ndarray, V: np.ndarray, size: float) -> np.ndarray:
-    return b[None, :] - V @ A.T <= 1e-9 * size
+    """The slack test at 1e-9 * size, compared exactly with the code's incidence (at 1e-9 of the size about its
+    centre, from its own products): so no slack may lie within a factor 10 of the threshold, where the two
+    thresholds (their sizes differ by the centre's shift) or the products' round-off could decide."""
+    slack = b[None, :] - V @ A.T
+    near = (slack > 1e-10 * size) & (slack < 1e-8 * size)
+    assert not near.any(), f"slacks {slack[near]} near the threshold {1e-9 * size:.3g}: the incidence rests on it"
+    return slack <= 1e-9 * size
 
 
 def inside_point(A: np.ndarray, b: np.ndarray) -> np.ndarray:
