@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 import pytest
 from support.robust_cases import case
+from support.tolerances import HIGHS_FEAS_TOL, SAFETY
 
 import recede as rc
 from recede.errors import DimensionError, InvalidParameterError
@@ -402,7 +403,8 @@ def test_constraint_sets_from_bounds_and_polytopes() -> None:
     X, U = _constraint_sets(cons, C, "M")
     for d, want in (([1, 0], 2.0), ([0, -1], 3.0), ([1, 1], 1.5), ([-1, -1], 1.5)):  # y = x1 + x2 rows mapped
         assert float(X.support(np.array(d, float))) == pytest.approx(want, abs=1e-9)
-    assert float(U.support(np.array([1.0]))) == pytest.approx(0.5) and float(U.support(np.array([-1.0]))) == 0.7
+    assert float(U.support(np.array([1.0]))) == pytest.approx(0.5)  # an LP's optimum: to HiGHS's tolerance
+    assert float(U.support(np.array([-1.0]))) == pytest.approx(0.7, abs=SAFETY * HIGHS_FEAS_TOL)
     bare, Ub = _constraint_sets(rc.Constraints(u=(-0.5, 0.5)).resolve(sizes, "M"), C, "M")  # no state rows
     assert bare.n_constraints == 0 and bare.dim == 2
     assert float(Ub.support(np.array([1.0]))) == pytest.approx(0.5)

@@ -52,6 +52,7 @@ from scipy.optimize import linprog  # noqa: E402
 from scipy.spatial import ConvexHull  # noqa: E402
 
 from recede.errors import InfeasibleError, RecedeError  # noqa: E402
+from support.tolerances import HIGHS_FEAS_TOL, SAFETY  # noqa: E402
 
 FAST = settings(derandomize=True, max_examples=50, deadline=None)
 SEEDS = st.integers(0, 2**31 - 1)
@@ -186,8 +187,8 @@ def test_other_highs_users_do_not_break_the_shared_solver():
 def test_support_unbounded_and_empty_match_linprog():
     half = rc.Polytope([[1.0, 0.0]], [1.0])
     empty = rc.Polytope([[1.0, 0.0], [-1.0, 0.0]], [0.0, -1.0])
-    for d in ([1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.5, 0.0]):
-        assert half.support(d) == linprog_support(half.A, half.b, d)
+    for d in ([1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.5, 0.0]):  # +-inf exactly, a finite value to the LPs' tol
+        assert half.support(d) == pytest.approx(linprog_support(half.A, half.b, d), abs=SAFETY * HIGHS_FEAS_TOL)
         assert empty.support(d) == -np.inf == linprog_support(empty.A, empty.b, d)
     whole = rc.Polytope(np.zeros((0, 2)), [])
     np.testing.assert_array_equal(whole.support(np.array([[0.0, 0.0], [1.0, 0.0]])), [0.0, np.inf])
