@@ -246,7 +246,7 @@ def test_evaluate_is_the_law_at_theta_and_checks_on_failure():
     X = np.random.default_rng(11).uniform(-10, 10, (2000, 2))
     fast = np.array([empc.evaluate(mpc.parameters(x)) for x in X])
     np.testing.assert_allclose(fast, moves(tight(mpc), X), atol=TIGHT_AGREEMENT)
-    np.testing.assert_array_equal(fast, moves(empc, X))
+    np.testing.assert_array_equal(fast, moves(empc, X))  # __call__: the same law at the same theta, bit for bit
     with pytest.raises(InfeasibleError, match="outside every region"):
         empc.evaluate(np.array([10.5, 0.0]))  # outside the box the law was computed on
     with pytest.raises(DimensionError, match=r"shape \(2,\)"):

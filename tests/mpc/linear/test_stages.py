@@ -202,7 +202,7 @@ def test_uniform_bounds_given_per_stage_give_the_same_qp():
             va, vb = getattr(a, name), getattr(b, name)
             va = va.toarray() if hasattr(va, "toarray") else va
             vb = vb.toarray() if hasattr(vb, "toarray") else vb
-            np.testing.assert_array_equal(va, vb)
+            np.testing.assert_array_equal(va, vb)  # the same rows built from the same numbers: bit for bit
 
 
 def test_stage_restricted_polytope():
