@@ -100,7 +100,9 @@ def test_triangulation_covers_the_set_and_samples_are_uniform():
 def test_lower_dimensional_sets_are_sampled_in_their_affine_hull():
     segment = rc.Polytope.from_vertices([[0.0, -0.1], [0.0, 0.3]])
     points = SetSampler(segment, "disturbance", "test", 2).uniform(np.random.default_rng(0), 5000)
-    assert_array_equal(points[:, 0], 0.0)
+    # on the line x1 = 0 to round-off: the hull's basis is an SVD's (LAPACK), e2 to a few eps but not bit for
+    # bit on every build, times |local coordinates| <= 0.2
+    assert np.abs(points[:, 0]).max() <= 100 * np.finfo(float).eps * 0.2
     assert points[:, 1].min() >= -0.1 and points[:, 1].max() <= 0.3
     assert points[:, 1].mean() == pytest.approx(0.1, abs=0.01)
     flat = rc.Box([0.0, -0.1], [0.0, 0.1])
