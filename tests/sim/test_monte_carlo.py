@@ -451,9 +451,9 @@ def test_reference_reaches_the_controller_and_the_cost():
     r = np.array([[0.0]] * 5 + [[1.0]] * 20)
     res = monte_carlo(plant(), mpc, [[0.0, 0.0]], 20, disturbance=rc.Box([-0.01, -0.01], [0.01, 0.01]), runs=3,
                       r=r, keep="all")
-    sim = simulate(plant(), mpc.replace(), [0.0, 0.0], 20, r=r, w=res.w[1])
-    assert_allclose(sim.x, res.x[1], atol=1e-12)
-    assert res.cost[1] == pytest.approx(sim.metrics()["cost"]["total"], rel=1e-10)
+    sim = simulate(plant(), mpc.replace(), [0.0, 0.0], 20, r=r, w=res.w[1])  # cold, where run 1 was warm
+    assert_allclose(sim.x, res.x[1], rtol=0, atol=WARM_START_TOL * max(1.0, np.abs(res.x[1]).max()))
+    assert res.cost[1] == pytest.approx(sim.metrics()["cost"]["total"], rel=WARM_START_TOL)
     assert res.y[1, -1, 0] == pytest.approx(1.0, abs=0.1)
     with pytest.raises(DimensionError, match="r of monte_carlo"):
         monte_carlo(plant(), mpc, [[0.0, 0.0]], 20, r=np.zeros((4, 2)))
