@@ -173,7 +173,8 @@ def test_verify_accepts_the_polished_set_and_rejects_a_missing_or_moved_vertex()
     with pytest.raises(en.EnumerationError, match="edge"):
         en.verify(A, s, V[keep], T[keep], moved[keep])
     W = V.copy()
-    W[5] += 1e-6 * np.abs(V).max() * np.ones(6)        # one vertex pushed out of the set
+    row = int(np.argmin(s - A @ V[5]))                 # a row tight at vertex 5 (Qhull's order: any vertex)
+    W[5] += 1e-6 * np.abs(V).max() * A[row]            # pushed out along that (unit) row: violates it by 1e-6
     with pytest.raises(en.EnumerationError, match="violates"):
         en.verify(A, s, W, T, np.ones(V.shape[0], dtype=bool))
 
