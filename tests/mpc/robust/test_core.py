@@ -1,0 +1,124 @@
+"""RobustCore, the part every robust controller holds: its fallback replay, its export, its views and specs.
+
+The fallback is checked age by age against the plan it replays (the shifted nominal plan, the planned feedback,
+``K x`` beyond the horizon), on a feedback plan (TubeMPC) and an open-loop one (RobustMPC).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from support.robust_cases import case
+
+import recede as rc
+from recede.errors import InfeasibleError
+from recede.mpc._robust_core import VIEW_NAMES, robust_views
+
+FAR = np.array([40.0, 40.0])  # outside X of the notes' case: every solve there is infeasible
+EXACT = 1e-12  # the replay slices and copies the stored plan: only the feedback term is arithmetic
+
+
+def _notes(cls: type, **kw: object) -> tuple[rc.Controller, object]:
+    c = case("notes")
+    return cls(c.plant, c.W, c.horizon, on_failure="fallback", **c.kwargs(), **kw), c
+
+
+@pytest.mark.parametrize("cls", [rc.TubeMPC, rc.RobustMPC])
+def test_fallback_replays_the_plan_age_by_age(cls: type) -> None:
+    ctrl, c = _notes(cls)
+    first = ctrl.solve(c.x0)
+    assert first.ok
+    N, K = ctrl.horizon, ctrl.K
+    Xbar, Ubar = first.X, first.U
+    feedback = cls is rc.TubeMPC
+    failed = ctrl.replace(on_failure="raise").solve(FAR)
+    for age in range(1, N + 3):
+        sol = ctrl.solve(FAR)
+        assert sol.status is rc.Status.FALLBACK and sol.cause is rc.Status.INFEASIBLE
+        assert sol.message == f"{failed.message}; applied the plan made {age} step(s) ago with its feedback"
+        if age >= N:
+            u_ref = K @ FAR  # beyond the plan's horizon: the terminal feedback
+        elif feedback:
+            u_ref = Ubar[age] + K @ (FAR - Xbar[age])
+        else:
+            u_ref = Ubar[age]
+        np.testing.assert_allclose(sol.u, u_ref, rtol=0, atol=EXACT)
+        shift = min(age, N)
+        X_ref = np.vstack([Xbar[shift:], np.repeat(Xbar[-1:], shift, axis=0)])
+        shift_u = min(age, N - 1)
+        U_ref = np.vstack([Ubar[shift_u:], np.repeat(Ubar[-1:], shift_u, axis=0)])
+        assert sol.X.shape == (N + 1, ctrl.nx) and sol.U.shape == (N, ctrl.nu)
+        np.testing.assert_allclose(sol.X, X_ref, rtol=0, atol=EXACT)
+        np.testing.assert_allclose(sol.U, U_ref, rtol=0, atol=EXACT)
+        np.testing.assert_allclose(sol.Y, X_ref @ c.plant.C.T, rtol=0, atol=EXACT)
+        assert np.isnan(sol.cost) and sol.active_set == () and sol.slack == 0.0
+        assert isinstance(sol.iterations, int) and isinstance(sol.solve_time, float) and sol.solve_time >= 0.0
+
+
+def test_call_and_solve_fall_back_alike() -> None:
+    ctrl, c = _notes(rc.TubeMPC)
+    twin, _ = _notes(rc.TubeMPC)
+    ctrl.solve(c.x0)
+    twin(c.x0)
+    for _ in range(ctrl.horizon + 2):
+        np.testing.assert_allclose(twin(FAR), ctrl.solve(FAR).u, rtol=0, atol=EXACT)
+
+
+def test_fallback_without_a_plan_reports_the_failure() -> None:
+    ctrl, _ = _notes(rc.TubeMPC)
+    sol = ctrl.solve(FAR)
+    assert sol.status is rc.Status.INFEASIBLE and sol.cause is None
+    assert sol.message.endswith("; no earlier plan to fall back on")
+    assert np.isnan(sol.u).all()
+    fresh, _ = _notes(rc.TubeMPC)
+    with pytest.raises(InfeasibleError) as raised:
+        fresh(FAR)
+    assert "no earlier plan" not in str(raised.value)  # ctrl(x) keeps the solver's own message
+    assert sol.message.removesuffix("; no earlier plan to fall back on") in str(raised.value)
+
+
+def test_export_names_the_fallback_of_its_plan() -> None:
+    tube, _ = _notes(rc.TubeMPC)
+    tight, _ = _notes(rc.RobustMPC)
+    assert tube.export().extra["fallback"] == "feedback"
+    assert tight.export().extra["fallback"] == "open_loop"
+
+
+def test_predicted_outputs_of_a_plant_with_fewer_outputs_than_states() -> None:
+    c = case("notes")
+    plant = rc.LinearSystem(c.plant.A, c.plant.B, [[1.0, 0.0]], dt=1.0)
+    ctrl = rc.TubeMPC(plant, c.W, c.horizon, weights=rc.Weights(x=[1, 1], u=[10], terminal="lqr"),
+                      constraints=rc.Constraints(x=c.X, u=c.U))
+    sol = ctrl.solve(c.x0)
+    np.testing.assert_allclose(sol.Y, sol.X[:, :1], rtol=0, atol=EXACT)
+    export = ctrl.export()
+    z = np.concatenate([sol.X[0], sol.U.ravel()])
+    z = np.concatenate([z, np.zeros(export.qp.n_variables - z.size)])
+    Y = export.expressions["Y"].evaluate(z, c.x0).reshape(ctrl.horizon + 1, 1)
+    np.testing.assert_allclose(Y, sol.X[:, :1], rtol=0, atol=1e-9)
+
+
+def test_views_are_the_controllers_properties() -> None:
+    views = robust_views()
+    assert len(views) == len(VIEW_NAMES)
+    for name, view in zip(VIEW_NAMES, views):
+        assert isinstance(view, property) and getattr(rc.TubeMPC, name) is view
+
+
+def test_tube_specs_name_every_set() -> None:
+    ctrl, _ = _notes(rc.TubeMPC)
+    specs = ctrl.constraint_specs()
+    tightened = [s for s in specs if s.kind == "tightened"]
+    assert [s.signal for s in tightened] == ["x", "u"]
+    assert tightened[0].set is ctrl.tightened_state_set and tightened[1].set is ctrl.tightened_input_set
+    terminal = [s for s in specs if s.signal == "x_N"]
+    assert len(terminal) == 1 and terminal[0].kind == "hard" and terminal[0].set is ctrl.terminal_set
+
+
+def test_feasible_set_within_a_region_and_repr() -> None:
+    ctrl, _ = _notes(rc.TubeMPC)
+    region = rc.Box([-1.0, -1.0], [1.0, 1.0])
+    inside = ctrl.feasible_set(region=region)
+    assert inside <= region
+    assert not inside.contains(np.array([-4.0, 1.0]))  # feasible, but outside the region
+    assert "on_failure='fallback'" in repr(ctrl)
