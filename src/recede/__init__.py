@@ -3,8 +3,9 @@
 Systems     LinearSystem, NonlinearSystem, PWASystem, MLDSystem (DC models in ``recede.systems``)
 Control     dlqr, dare (MRAC, L1 adaptive control, controller matching in ``recede.control``)
 Sets        Polytope, Box (``recede.sets``)
-MPC         LinearMPC, ExplicitMPC, LPMPC (1- and inf-norm costs), OffsetFreeMPC (observer + disturbance model),
-            IntegralMPC (integrals of the measured outputs), Weights, Constraints, Solution, Status
+MPC         LinearMPC, ExplicitMPC, LPMPC (1-norm, inf-norm and convex PWA costs: NormWeights, PWACost),
+            OffsetFreeMPC (observer + disturbance model), IntegralMPC (integrals of the measured outputs), Weights,
+            Constraints, Solution, Status
 Robust MPC  TubeMPC, RobustMPC, ConstraintTighteningMPC, DisturbanceFeedbackMPC, OutputFeedbackTubeMPC
 Adaptive    AdaptiveRobustMPC (uncertainty cancellation), AdaptiveTighteningMPC (learned cost)
 Stochastic  StochasticMPC, ScenarioMPC, Gaussian, Empirical (disturbance laws)
@@ -32,8 +33,8 @@ _EXPORTS = {
     ".control": ("dare", "dlqr"),
     ".mpc": ("LPMPC", "AdaptiveRobustMPC", "AdaptiveTighteningMPC", "Constraints", "ConstraintTighteningMPC",
              "DCTubeMPC", "DisturbanceFeedbackMPC", "Empirical", "ExplicitMPC", "Gaussian", "HybridMPC",
-             "IntegralMPC", "LinearMPC", "NonlinearMPC", "OffsetFreeMPC", "OutputFeedbackTubeMPC", "RobustMPC",
-             "ScenarioMPC", "Solution", "Status", "StochasticMPC", "TubeMPC", "Weights"),
+             "IntegralMPC", "LinearMPC", "NonlinearMPC", "NormWeights", "OffsetFreeMPC", "OutputFeedbackTubeMPC",
+             "PWACost", "RobustMPC", "ScenarioMPC", "Solution", "Status", "StochasticMPC", "TubeMPC", "Weights"),
     ".sets": ("Box", "Polytope"),
     ".sim": ("SimulationResult", "monte_carlo", "simulate"),
     ".systems": ("LinearSystem", "MLDSystem", "NonlinearSystem", "PWASystem"),
@@ -47,16 +48,16 @@ if TYPE_CHECKING:  # the names as mypy and editors see them; at run time they lo
     from .control import dare, dlqr
     from .mpc import (LPMPC, AdaptiveRobustMPC, AdaptiveTighteningMPC, Constraints, ConstraintTighteningMPC,
                       DCTubeMPC, DisturbanceFeedbackMPC, Empirical, ExplicitMPC, Gaussian, HybridMPC,
-                      IntegralMPC, LinearMPC, NonlinearMPC, OffsetFreeMPC, OutputFeedbackTubeMPC, RobustMPC,
-                      ScenarioMPC, Solution, Status, StochasticMPC, TubeMPC, Weights)
+                      IntegralMPC, LinearMPC, NonlinearMPC, NormWeights, OffsetFreeMPC, OutputFeedbackTubeMPC,
+                      PWACost, RobustMPC, ScenarioMPC, Solution, Status, StochasticMPC, TubeMPC, Weights)
     from .sets import Box, Polytope
     from .sim import SimulationResult, monte_carlo, simulate
     from .systems import LinearSystem, MLDSystem, NonlinearSystem, PWASystem
 
 __all__ = [
     "LinearSystem", "NonlinearSystem", "PWASystem", "MLDSystem", "dlqr", "dare", "Polytope", "Box",
-    "LinearMPC", "ExplicitMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC", "Weights", "Constraints", "Solution",
-    "Status",
+    "LinearMPC", "ExplicitMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC", "Weights", "NormWeights", "PWACost",
+    "Constraints", "Solution", "Status",
     "TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "OutputFeedbackTubeMPC",
     "AdaptiveRobustMPC", "AdaptiveTighteningMPC", "StochasticMPC", "ScenarioMPC", "Gaussian", "Empirical",
     "NonlinearMPC", "DCTubeMPC", "HybridMPC",

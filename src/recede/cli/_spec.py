@@ -22,7 +22,8 @@ from ..examples import EXAMPLES
 from ..estimation import input_disturbance_model, output_disturbance_model
 from ..control import MRAC, L1AdaptiveController, StateFeedbackMRAC, match_controller
 from ..mpc import (LPMPC, Constraints, ConstraintTighteningMPC, DisturbanceFeedbackMPC, IntegralMPC, LinearMPC,
-                   OffsetFreeMPC, OutputFeedbackTubeMPC, RobustMPC, TubeMPC, Weights, scaled_mpc)
+                   NormWeights, OffsetFreeMPC, OutputFeedbackTubeMPC, PWACost, RobustMPC, TubeMPC, Weights,
+                   scaled_mpc)
 from ..sets import Box, Polytope
 from ..sim import SampledController, SetSampler
 from ..systems import LinearSystem
@@ -35,7 +36,7 @@ _TOP = ("title", "description", "plant", "controller", "controllers", "simulatio
 _PLANT = ("example", "options", "A", "B", "C", "D", "dt", "continuous", "num", "den", "names", "units")
 _CONTROLLER = ("name", "type", "horizon", "control_horizon", "weights", "constraints", "soft",
                "formulation", "solver", "norm", "on_failure", "actuator_limits", "u_ref", "disturbance",
-               "measured", "integral_weight", "observer", "K", "epsilon", "noise", "match_gain", "scaling")
+               "measured", "integral_weight", "observer", "K", "epsilon", "noise", "match_gain", "scaling", "costs")
 _ROBUST = ("TubeMPC", "RobustMPC", "ConstraintTighteningMPC", "DisturbanceFeedbackMPC", "OutputFeedbackTubeMPC")
 # Continuous-time adaptive designs, run by SampledController at the plant's dt; their keys are the
 # constructor's keyword arguments (plus the sampler's substeps and theta0).
@@ -49,7 +50,7 @@ _ONLY_FOR: dict[str, tuple[str, ...]] = {
     "epsilon": ("TubeMPC", "OutputFeedbackTubeMPC"), "noise": ("OutputFeedbackTubeMPC",),
     "control_horizon": ("LinearMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC"),
     "u_ref": ("LinearMPC", "LPMPC", "OffsetFreeMPC", "IntegralMPC"), "match_gain": ("LinearMPC",),
-    "scaling": ("LinearMPC",)}
+    "scaling": ("LinearMPC",), "costs": ("LPMPC",)}
 _SET = ("box", "lo", "hi", "A", "b")
 _WEIGHTS = ("y", "x", "u", "du", "terminal")
 _BOUNDED = ("u", "du", "y", "x")
@@ -177,6 +178,19 @@ def _weight(value: Any, path: str, size: int, label: str) -> Any:
                         f"{size}x{size} matrix", value)
         return _vector(value, path, size)
     return _number(value, path)
+
+
+def _pwa_costs(value: Any, path: str, sizes: Mapping[str, int]) -> dict[str, PWACost]:
+    """``{term = { F = [[...]], g = [...] }}``: LPMPC's convex PWA costs ``max_j (F_j e + g_j)`` per term."""
+    costs = {}
+    for key, item in _table(value, path, _WEIGHTS).items():
+        where = f"{path}.{key}"
+        entry = _table(item, where, ("F", "g"))
+        F = _matrix(_required(entry, "F", where, f"a matrix with {sizes[key]} columns (one row per affine piece)"),
+                    f"{where}.F", None, sizes[key])
+        g = _vector(entry["g"], f"{where}.g", F.shape[0], what="one per row of F") if "g" in entry else None
+        costs[key] = PWACost(F, g)
+    return costs
 
 
 def _bounds(value: Any, path: str, size: int, label: str) -> tuple[Any, Any]:
@@ -334,9 +348,18 @@ def _controller(value: Any, path: str, plant: LinearSystem) -> ControllerSpec:
     sizes = {"y": plant.ny, "x": plant.nx, "u": plant.nu, "du": plant.nu}
     weights = _table(table.get("weights", {}), f"{path}.weights", _WEIGHTS)
     parsed: dict[str, Any] = {}
+    inside_norm = kind == "LPMPC"  # an LP's weights act inside the norm: any (m, n) matrix (NormWeights)
     for key, item in weights.items():
         where = f"{path}.weights.{key}"
-        if key == "terminal" and item == "lqr":
+        if inside_norm:
+            n, label = (plant.nx, "nx") if key == "terminal" else (sizes[key], "ny" if key == "y" else (
+                "nx" if key == "x" else "nu"))
+            if item == "lqr":
+                raise SpecError(f"{where}: an LPMPC has no \"lqr\" terminal weight (a quadratic construction); "
+                                f"give a matrix with {label}={n} columns, used inside the norm.")
+            parsed[key] = (_matrix(item, where, None, n) if isinstance(item, list) and item
+                           and isinstance(item[0], list) else _weight(item, where, n, label))
+        elif key == "terminal" and item == "lqr":
             parsed[key] = "lqr"
         elif key == "terminal":
             if not isinstance(item, list):
@@ -370,6 +393,8 @@ def _controller(value: Any, path: str, plant: LinearSystem) -> ControllerSpec:
         options["norm"] = norm
     if "u_ref" in table:
         options["u_ref"] = _vector(table["u_ref"], f"{path}.u_ref", plant.nu)
+    if "costs" in table:
+        options["costs"] = _pwa_costs(table["costs"], f"{path}.costs", {**sizes, "terminal": plant.nx})
     if kind in _ROBUST:
         options.update(_robust_options(table, path, plant, kind))
     else:
@@ -409,8 +434,8 @@ def _controller(value: Any, path: str, plant: LinearSystem) -> ControllerSpec:
                     raise SpecError(f"{path}.match_gain: no Q, R, P reproduce this gain (residual "
                                     f"{match.residual:.3g}); it is not an LQR gain of the plant.")
                 parsed.update(x=match.Q, u=match.R, terminal=match.terminal)
-            controller = classes[kind](plant, horizon, weights=Weights(**parsed), constraints=constraints,
-                                       **options)
+            controller = classes[kind](plant, horizon, weights=NormWeights(**parsed) if inside_norm
+                                       else Weights(**parsed), constraints=constraints, **options)
             if "scaling" in table:
                 _text(table["scaling"], f"{path}.scaling", ("auto",))
                 controller = scaled_mpc(controller)
@@ -576,7 +601,11 @@ def build_spec(data: Mapping[str, Any]) -> Spec:
         feedback one; ``[simulation.disturbance] set = {...}, mode, seed`` draws the plant's w from a set.
         A LinearMPC takes ``match_gain`` (an nu x nx gain K, ``u = K x``: its weights become the matched
         Q, R, P of :func:`recede.control.match_controller`) and ``scaling = "auto"`` (solved in units
-        scaled by the bounds, :func:`recede.mpc.scaled_mpc`). ``type = "MRAC" | "StateFeedbackMRAC" |
+        scaled by the bounds, :func:`recede.mpc.scaled_mpc`). An LPMPC takes ``norm`` (``"inf"`` or 1),
+        weights used inside the norm (:class:`recede.mpc.NormWeights`: a matrix may have any number of
+        rows, e.g. ``y = [[1, -1]]``) and ``costs``, convex PWA stage costs per term
+        (``costs = { u = { F = [[1], [-1]], g = [0, -0.5] } }`` is ``max(u, -u - 0.5)``,
+        :class:`recede.mpc.PWACost`). ``type = "MRAC" | "StateFeedbackMRAC" |
         "L1AdaptiveController"`` takes that design's constructor arguments as keys (``a_m``, ``gamma``,
         ``A_m``, ...) and optional ``substeps`` and ``theta0``; it runs as a
         :class:`recede.sim.SampledController` at the plant's ``dt``, on a plant with one input and one output.

@@ -2,7 +2,7 @@
 
 Linear
 LinearMPC    DESIGN.md's linear MPC problem, condensed or sparse, on DAQP or OSQP
-LPMPC        the same problem with 1- or inf-norm costs, as an LP on HiGHS
+LPMPC        the same problem with 1- or inf-norm costs and convex PWA costs, as an LP on HiGHS
 OffsetFreeMPC offset-free output feedback: output integrators + steady-state Kalman filter + LinearMPC
 IntegralMPC  offset-free by error feedback: integrals of the measured outputs as states (Kwakernaak)
 ExplicitMPC  a LinearMPC's exact piecewise-affine law (multiparametric QP), with point location
@@ -37,6 +37,8 @@ closed_loop_poles, sensitivity, complementary_sensitivity, frequency_response, F
 scaled_mpc   the same LinearMPC solved in scaled units (ScaledMPC), taking and returning physical ones
 review       a design review: a list of Findings (also RecedeWarnings) about risky choices
 Weights      cost weights (y, x, u, du, terminal)
+NormWeights  LPMPC's weights inside the norms, any real (m, n) matrices
+PWACost      a convex piecewise-affine stage cost max_j (F_j e + g_j), for LPMPC's ``costs``
 Constraints  bounds, polytopes, soft constraints and the terminal set
 Solution     the frozen result of ``ctrl.solve(x)``
 Status       the outcome enum (re-exported from recede.qp)
@@ -51,6 +53,7 @@ __getattr__, __dir__ = attach(__name__, {
     "._constraints": ("Constraints",),
     "._solution": ("Solution",),
     "._weights": ("Weights",),
+    "._lp_costs": ("NormWeights", "PWACost"),
     ".analysis": ("CHECKS", "Finding", "FrequencyResponse", "LinearLaw", "closed_loop", "closed_loop_poles",
                   "complementary_sensitivity", "frequency_response", "linear_controller", "linear_law", "review",
                   "sensitivity"),
@@ -66,6 +69,7 @@ if TYPE_CHECKING:  # what mypy and editors see; at run time each name loads on f
     from ..qp import Status
     from ._constraints import Constraints
     from ._solution import Solution
+    from ._lp_costs import NormWeights, PWACost
     from ._weights import Weights
     from .analysis import (CHECKS, Finding, FrequencyResponse, LinearLaw, closed_loop, closed_loop_poles,
                            complementary_sensitivity, frequency_response, linear_controller, linear_law, review,
@@ -85,5 +89,5 @@ __all__ = [
     "NonlinearMPC", "NonlinearSolution", "DCTubeMPC", "DCTubeResult", "HybridMPC", "HybridSolution",
     "linear_law", "closed_loop", "LinearLaw", "linear_controller", "closed_loop_poles", "sensitivity",
     "complementary_sensitivity", "frequency_response", "FrequencyResponse", "review", "Finding", "CHECKS",
-    "scaled_mpc", "ScaledMPC", "Weights", "Constraints", "Solution", "Status",
+    "scaled_mpc", "ScaledMPC", "Weights", "NormWeights", "PWACost", "Constraints", "Solution", "Status",
 ]

@@ -1,7 +1,8 @@
-"""The epigraph form of 1- and inf-norm costs: rows ``G [z; t] <= b0 + B_theta theta`` with slacks t.
+"""The epigraph form of 1-norm, inf-norm and convex PWA costs: rows ``G [z; t] <= b0 + B_theta theta``, slacks t.
 
 Shared by LPMPC (linear/) and HybridMPC's MILP (nonlinear/): ``||W (S z + T theta + c)||_p`` for one stage
-becomes ``+-(W e) <= t`` with one slack (p = inf) or one per row (p = 1), and ``1' t`` enters the objective.
+becomes ``+-(W e) <= t`` with one slack (p = inf) or one per row (p = 1), and ``1' t`` enters the objective;
+a convex PWA cost ``max_j (F_j e + g_j)`` becomes ``F e + g <= t`` with one free slack (LPMPC only).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ class EpigraphBuilder:
     def __init__(self, nz: int, nth: int) -> None:
         self.nz, self.nth = nz, nth
         self.n_slack = 0
+        self.lower: list[float] = []  # per slack: 0 for a norm's (t >= |.| >= 0), -inf for a PWA cost's
         self.blocks: list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]] = []  # (Gz, Gt cols, b0, Bth)
 
     def row(self, Gz: FloatArray, b0: FloatArray, Bth: FloatArray) -> None:
@@ -39,9 +41,19 @@ class EpigraphBuilder:
         slack = np.ones((m, 1)) if p == "inf" else np.eye(m)
         start = self.n_slack
         self.n_slack += n_new
+        self.lower += [0.0] * n_new
         # +-(WS z + WT theta + Wc) <= t   <=>   +-WS z - t <= -+(WT theta + Wc)
         for sign in (1.0, -1.0):
             self.blocks.append((sign * WS, np.hstack([np.zeros((m, start)), -slack]), -sign * Wc, -sign * WT))
+
+    def pwa(self, S: FloatArray, T: FloatArray, c: FloatArray, F: FloatArray, g: FloatArray) -> None:
+        """Add ``max_j (F_j (S z + T theta + c) + g_j)`` for one stage to the objective, through one free slack."""
+        start = self.n_slack
+        self.n_slack += 1
+        self.lower.append(-np.inf)
+        m = F.shape[0]
+        # F S z + F T theta + F c + g <= t   <=>   F S z - t <= -(F T theta + F c + g)
+        self.blocks.append((F @ S, np.hstack([np.zeros((m, start)), -np.ones((m, 1))]), -(F @ c + g), -(F @ T)))
 
     def finish(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         n = self.nz + self.n_slack

@@ -42,14 +42,15 @@ def tracking_errors(
     """RMS, max-abs and steady-state tracking error ``y - r`` per output.
 
     The steady-state figures use the last 20 % of the samples; ``final`` is the signed error at
-    the last sample; ``weighted`` says whether the controller's ``Qy`` weighs the output at all
-    (a zero-weight output has no reference to track, so its "error" is just its value).
+    the last sample; ``weighted`` says whether the controller's ``Qy`` weighs the output at all, i.e. its
+    column is nonzero (for a PSD Qy, its diagonal entry is; an LP's Qy may be (m, ny)); a zero-weight output
+    has no reference to track, so its "error" is just its value.
     """
     error = y - r
     tail = error[-_tail(error.shape[0]) :]
     result: dict[str, dict[str, Any]] = {}
     for i, name in enumerate(names):
-        weighted = True if Qy is None or Qy.size == 0 else bool(Qy[i, i] > 0)
+        weighted = True if Qy is None or Qy.size == 0 else bool(np.any(Qy[:, i] != 0))  # (m, ny) inside a norm too
         result[name] = {
             "rms": float(np.sqrt(np.mean(error[:, i] ** 2))),
             "max_abs": float(np.max(np.abs(error[:, i]))),

@@ -257,8 +257,8 @@ class SimulationResult:
         fallback = np.array([s is Status.FALLBACK for s in self.status], dtype=bool)
         reference = self.r.copy()
         Qy = self._output_weight()
-        if Qy is not None and Qy.shape == (reference.shape[1],) * 2:
-            reference[:, np.diag(Qy) <= 0] = np.nan  # an unweighted output tracks nothing
+        if Qy is not None and Qy.ndim == 2 and Qy.shape[1] == reference.shape[1]:
+            reference[:, ~np.any(Qy != 0, axis=0)] = np.nan  # an unweighted output (zero column) tracks nothing
         du_units = {"du": units["u"]} if units and "u" in units else {}
         from ..plot import plot_trajectories  # matplotlib loads on the first plot
 

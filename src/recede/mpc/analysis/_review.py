@@ -93,8 +93,10 @@ def _subject(ctrl: Any) -> _Subject:
     if cost is not None and cost.kind in ("1-norm", "inf-norm") and isinstance(model, LinearSystem):
         return _Subject(model, int(model.nx), int(ctrl.horizon), int(ctrl.control_horizon), ctrl.constraint_specs(),
                         cost, None, "lp", bool(ctrl.measures_outputs))
+    why = (" Its cost_terms() is None: its cost is of none of DESIGN.md's forms (an LPMPC with PWA costs, say), "
+           "so there are no weights to review." if callable(getattr(ctrl, "cost_terms", None)) and cost is None and form is None else "")
     raise InvalidParameterError(
-        f"ctrl of {_OWNER} must be a LinearMPC, LPMPC, OffsetFreeMPC or IntegralMPC; got {describe(ctrl)}.")
+        f"ctrl of {_OWNER} must be a LinearMPC, LPMPC, OffsetFreeMPC or IntegralMPC; got {describe(ctrl)}.{why}")
 
 
 def _bounds(specs: tuple[ConstraintSpec, ...], signal: str, n: int) -> tuple[FloatArray, FloatArray]:
@@ -289,21 +291,28 @@ def _weights(subject: _Subject, limit: float) -> Finding | None:
     def add(W: FloatArray | None, kind: str, bound: str | None, names: tuple[str, ...]) -> None:
         if W is None:
             return  # an absent term
-        lo, hi = _bounds(specs, bound, W.shape[0]) if bound is not None else (np.full(W.shape[0], -np.inf),) * 2
-        for i in range(min(W.shape[0], len(names))):
-            value = float(W[i, i])
+        n = W.shape[1]  # the variables (an LP's W inside a norm may be (m, n))
+        lo, hi = _bounds(specs, bound, n) if bound is not None else (np.full(n, -np.inf),) * 2
+        diagonal = W.shape[0] == n and not np.any(W - np.diag(np.diag(W)))
+        for i in range(min(n, len(names))):
+            # the term's cost of one unit of variable i alone: W[i, i] in a quadratic form, ||W[:, i]||_p in a norm
+            # (|W[i, i]| when W is diagonal)
+            column = np.abs(W[:, i])
+            value = float(W[i, i]) if power == 2 else float(column.max() if cost.kind == "inf-norm" else column.sum())
             if value <= 0.0:
                 continue
             scale = 1.0
             if i < lo.shape[0] and np.isfinite(lo[i]) and np.isfinite(hi[i]) and hi[i] > lo[i]:
                 scale = 0.5 * float(hi[i] - lo[i])
-            entries.append((value * scale ** power, f"{kind}[{i},{i}] = {value:.3g} on {names[i]}"
+            what = f"{kind}[{i},{i}] = {value:.3g}" if power == 2 or diagonal else \
+                f"{kind}[:,{i}] (its {cost.kind} {value:.3g})"
+            entries.append((value * scale ** power, f"{what} on {names[i]}"
                             + (f" (range +-{scale:.3g})" if scale != 1.0 else "")))
 
     names, weights = subject.model.names, cost.weights
     Qx = weights.get("Qx")
     add(weights.get("Qy"), "Qy", "y", tuple(names["y"]))
-    add(None if Qx is None else Qx[:nx, :nx], "Qx", "x", tuple(names["x"]))
+    add(None if Qx is None else Qx[:, :nx], "Qx", "x", tuple(names["x"]))  # the plant's columns
     add(weights.get("Ru"), "Ru", "u", tuple(names["u"]))
     add(weights.get("Rdu"), "Rdu", "du", tuple(names["u"]))
     if subject.form == "integral" and subject.exported is not None:
@@ -369,8 +378,9 @@ def review(ctrl: Any, *, hessian_condition: float = 1e8, weight_ratio: float = 1
     - ``integral_action`` (IntegralMPC): ``[[A - I, B], [C_m, 0]]`` nearly rank deficient (its
       smallest singular value below ``detectability`` times its norm).
     - ``weight_scales``: the diagonal weights, each times the squared half-range of its variable
-      when both bounds are finite (the half-range itself for LPMPC, whose weights act inside a
-      norm), spanning more than ``weight_ratio``.
+      when both bounds are finite, spanning more than ``weight_ratio``; for LPMPC, whose weights
+      act inside a norm, the norm of each weight's column (its diagonal entry for a diagonal
+      weight) times the half-range itself.
     - ``hard_output_constraints``: hard output bounds (and hard state bounds when an observer
       estimates the state).
 

@@ -1,7 +1,7 @@
 """Linear MPC: DESIGN.md's problem and the controllers built on it.
 
 LinearMPC      the linear MPC problem, condensed or sparse, on DAQP or OSQP
-LPMPC          the same problem with 1- or inf-norm costs, one LP on HiGHS
+LPMPC          the same problem with 1-norm, inf-norm and convex PWA costs, one LP on HiGHS
 OffsetFreeMPC  offset-free output feedback: disturbance model, steady-state Kalman filter, LinearMPC
 IntegralMPC    offset-free by integrals of the measured outputs (Kwakernaak), optional observer
 ScaledMPC, scaled_mpc   the same LinearMPC solved in scaled units
