@@ -104,6 +104,47 @@ def test_lp_controllers_in_a_spec():
         build_spec(data)
 
 
+def test_lp_controllers_take_norm_weights_and_pwa_costs_in_a_spec():
+    import recede as rc
+
+    data = mutate("controller.type", "LPMPC")
+    data["controller"]["weights"] = {"y": [[1.0], [-0.5]], "du": 0.04}  # (2, ny=1): inside the norm
+    data["controller"]["costs"] = {"u": {"F": [[1.0], [-1.0], [0.0]], "g": [-0.1, -0.1, 0.0]}}
+    ctrl = build_spec(data).controllers["mpc"].controller
+    assert isinstance(ctrl.weights, rc.NormWeights) and ctrl.Qy.shape == (2, 1)
+    np.testing.assert_array_equal(ctrl.costs["u"].g, [-0.1, -0.1, 0.0])
+    same = rc.LPMPC(ctrl.model, 5, weights=rc.NormWeights(y=[[1.0], [-0.5]], du=0.04),
+                    costs={"u": rc.PWACost([[1.0], [-1.0], [0.0]], [-0.1, -0.1, 0.0])},
+                    constraints=rc.Constraints(u=(-2, 2)))
+    x = np.array([0.3, -0.2])
+    assert abs(ctrl.solve(x, r=[1.0]).cost - same.solve(x, r=[1.0]).cost) <= 1e-12 * 10
+    data["controller"]["weights"]["terminal"] = "lqr"
+    with pytest.raises(SpecError, match=r"^controller.weights.terminal: an LPMPC has no \"lqr\" terminal weight"):
+        build_spec(data)
+    del data["controller"]["weights"]["terminal"]
+    data["controller"]["weights"]["y"] = [[1.0, 2.0]]
+    with pytest.raises(SpecError, match=r"^controller.weights.y: expected a nx1 matrix; got 1x2"):
+        build_spec(data)
+    data["controller"]["weights"]["y"] = 1.0
+    data["controller"]["costs"] = {"u": {"F": [[1.0]], "g": [0.0, 1.0]}}
+    with pytest.raises(SpecError, match=r"^controller.costs.u.g: expected a list of 1 numbers \(one per row of F\)"):
+        build_spec(data)
+    data["controller"]["costs"] = {"u": {"g": [0.0]}}
+    with pytest.raises(SpecError, match=r"^controller.costs.u.F: missing required key"):
+        build_spec(data)
+    data["controller"]["costs"] = {"v": {"F": [[1.0]]}}
+    with pytest.raises(SpecError, match=r"^controller.costs.v: unknown key 'v'"):
+        build_spec(data)
+    data["controller"]["costs"] = {"u": {"F": [[1.0]]}}  # a linear cost on u, bounded by |u| <= 2
+    assert build_spec(data).controllers["mpc"].controller.solve(x, r=[1.0]).ok
+    data["controller"]["constraints"] = {}
+    with pytest.raises(SpecError, match=r"^controller: The 'costs' parameter of LPMPC makes the LP unbounded"):
+        build_spec(data)
+    linear = mutate("controller.costs", {"u": {"F": [[1.0]]}})
+    with pytest.raises(SpecError, match="only a LPMPC takes 'costs'"):
+        build_spec(linear)
+
+
 def test_infinity_strings_and_literals(tmp_path):
     results = run_spec(AFTI, tmp_path)
     assert results["mpc"].bounds["y"][0][0] == -np.inf

@@ -96,6 +96,10 @@ CONTROLLERS = {
                                   constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0))),
     "LPMPC-1": lambda: rc.LPMPC(double_integrator(), 5, norm=1, weights=rc.Weights(y=1.0, du=0.1),
                                 constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0))),
+    # weights inside the norm that are no quadratic form's ((2, 1) on y), a dead zone on u as a PWA cost
+    "LPMPC-pwa": lambda: rc.LPMPC(double_integrator(), 5, norm="inf", weights=rc.NormWeights(y=[[1.0], [0.5]], du=0.1),
+                                  costs={"u": rc.PWACost([[1.0], [-1.0], [0.0]], [-0.05, -0.05, 0.0])},
+                                  constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0))),
     "TubeMPC": lambda **kw: robust(rc.TubeMPC, **kw),
     "RobustMPC": lambda **kw: robust(rc.RobustMPC, **kw),
     "ConstraintTighteningMPC": lambda **kw: robust(rc.ConstraintTighteningMPC, **kw),
@@ -299,6 +303,10 @@ EXAMPLES = [
     _example("LPMPC", rc.LPMPC, lambda **kw: rc.LPMPC(_DI, 5, norm="inf", weights=rc.Weights(y=1.0, du=0.1),
                                                       constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0)),
                                                       **kw)),
+    _example("LPMPC-pwa", rc.LPMPC, lambda **kw: rc.LPMPC(
+        _DI, 5, norm=1, weights=rc.NormWeights(y=[[1.0], [-0.5]], du=0.1),
+        costs={"u": rc.PWACost([[1.0], [-1.0], [0.0]], [-0.05, -0.05, 0.0])},
+        constraints=rc.Constraints(u=(-0.2, 0.2), y=(-1.0, 1.0)), **kw)),
     # measured outputs: |y| = 0.2 is feasible at the first estimate, 5 is not
     _example("OffsetFreeMPC", rc.OffsetFreeMPC, offset_free_mpc, x0=np.array([0.2, 0.0]), infeasible=np.array([5.0]),
              measures_outputs=True),

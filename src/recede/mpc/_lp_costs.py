@@ -132,7 +132,8 @@ class NormWeights(Frozen):
         return StageWeights(*out)
 
     def __repr__(self) -> str:
-        given = [f"{name}=<{np.shape(getattr(self, name))}>" for name in self._fields if getattr(self, name) is not None]
+        given = [f"{name}=<{np.shape(getattr(self, name))}>" for name in self._fields
+                 if getattr(self, name) is not None]
         return f"NormWeights({', '.join(given)})"
 
 

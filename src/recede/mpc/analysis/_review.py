@@ -93,8 +93,9 @@ def _subject(ctrl: Any) -> _Subject:
     if cost is not None and cost.kind in ("1-norm", "inf-norm") and isinstance(model, LinearSystem):
         return _Subject(model, int(model.nx), int(ctrl.horizon), int(ctrl.control_horizon), ctrl.constraint_specs(),
                         cost, None, "lp", bool(ctrl.measures_outputs))
+    costless = callable(getattr(ctrl, "cost_terms", None)) and cost is None and form is None
     why = (" Its cost_terms() is None: its cost is of none of DESIGN.md's forms (an LPMPC with PWA costs, say), "
-           "so there are no weights to review." if callable(getattr(ctrl, "cost_terms", None)) and cost is None and form is None else "")
+           "so there are no weights to review." if costless else "")
     raise InvalidParameterError(
         f"ctrl of {_OWNER} must be a LinearMPC, LPMPC, OffsetFreeMPC or IntegralMPC; got {describe(ctrl)}.{why}")
 

@@ -251,7 +251,7 @@ def _checked_costs(costs: Any, sizes: dict[str, int]) -> dict[str, PWACost]:
                                     f"{', '.join(map(repr, TERMS))}; got {describe(costs)}.")
     for key, value in costs.items():
         if key not in TERMS:
-            close = difflib.get_close_matches(str(key), list(TERMS), n=1)
+            close = difflib.get_close_matches(str(key).lower(), list(TERMS), n=1)
             hint = f" Did you mean {close[0]!r}?" if close else ""
             raise InvalidParameterError(f"The 'costs' parameter of {_OWNER} takes the terms "
                                         f"{', '.join(map(repr, TERMS))}; got {key!r}.{hint}")
