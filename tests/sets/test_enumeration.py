@@ -22,6 +22,7 @@ from recede.errors import RecedeWarning
 from recede.sets import Polytope, maximal_invariant_set
 from recede.sets import _enumeration as en
 from sets.chain_cases import chain_loop, chain_mrpi, hausdorff, lp_support, two_way_six_state, unit_directions
+from support.set_checks import facet_margins
 
 
 @pytest.fixture
@@ -83,8 +84,32 @@ def test_eight_state_chain_vertices_are_vertices_and_supports_are_exact():
         assert np.max(V @ d) == pytest.approx(lp_support(A, b, d), rel=1e-9, abs=1e-9 * scale)
 
 
+@functools.lru_cache(maxsize=None)
+def six_state_hull() -> tuple[Polytope, list[str]]:
+    """``hull(P, P + t)`` of a fresh 6-state set, t = 0.3 (1, ..., 1), and the routes of the vertex
+    enumerations inside its facet enumeration (the polar's, then the back-check's); computed once."""
+    A, b, _ = two_way_six_state()
+    P = Polytope(A, b)
+    routes: list[str] = []
+    real = en.vertex_enumeration
+
+    def recorded(*args, **kwargs):
+        out = real(*args, **kwargs)
+        routes.append(out.route)
+        return out
+
+    en.vertex_enumeration = recorded
+    try:
+        return rc.sets.hull(P, P + np.full(6, 0.3)), routes
+    finally:
+        en.vertex_enumeration = real
+
+
+@pytest.mark.numerics  # also run under other BLAS kernels and SIMD paths: see docs/testing.md
 def test_six_state_projection_map_and_hull(both6, both6_reference):
-    """Projection, a singular linear map and a hull of the 6-state set (each used to fail in vertices())."""
+    """Projection, a singular linear map and a hull of the 6-state set (each used to fail in vertices()).
+
+    The hull failed under the Sandybridge settings of docs/testing.md (QH6271): see the next test."""
     A, b = np.asarray(both6.A), np.asarray(both6.b)
     scale = float(np.abs(both6_reference).max())
     for dims in ([0, 2], [0, 1, 2, 3], [0, 1, 2, 3, 4]):
@@ -98,8 +123,45 @@ def test_six_state_projection_map_and_hull(both6, both6_reference):
     for d in unit_directions(3, 8, seed=3):
         assert image.support(d) == pytest.approx(lp_support(A, b, M.T @ d), abs=1e-8 * scale)
     t = np.full(6, 0.3)
-    H = rc.sets.hull(both6, both6 + t)
+    H, _ = six_state_hull()
     for d in unit_directions(6, 8, seed=4):
+        ref = max(lp_support(A, b, d), lp_support(A, b, d) + d @ t)
+        assert H.support(d) == pytest.approx(ref, abs=1e-8 * scale)
+
+
+@pytest.mark.numerics
+def test_hull_of_the_six_state_set_and_its_shift_is_its_170_facets_on_any_kernel(both6_reference):
+    """conv(P u (P + t)) in halfspace form: 1628 vertex points, 1520 on its 170 facets, 32 to 198 on each.
+
+    Qhull's merged hull of so many coplanar points in 6-D ends in a dupridge (QH6271, "wide merge") or not
+    depending on the last bits of the points: measured, 9 of 25 perturbations of them by 4e-16 (relative)
+    failed (QH6271, or the precision errors QH7086 and QH7088). Under the settings of make test's second
+    pass (NPY_DISABLE_CPU_FEATURES=X86_V3 OPENBLAS_CORETYPE=Sandybridge OPENBLAS_NUM_THREADS=1) the
+    vertices of P differ by 8e-13 from the default kernels' and the hull raised SolverError: facet
+    enumeration had no other route (the exhaustive one is C(1628, 6) subsets). Its polar enumeration now
+    falls back to Qhull's joggle: the polar's route is "qhull" with the default kernels here and
+    "qhull-joggled" under those settings; the back-check (170 rows) is joggled first (6-D). Either way the
+    answer is the same set: every point inside every facet (to 1e-12 of the size), each facet through 6
+    affinely independent points (the nearest point off a facet is 1.9e-6 of the size away, against the
+    1e-9 tolerance), every facet irredundant by at least 4e-4 of the size (HiGHS LPs: the count is the
+    set's, not round-off's), and the support function is max(h_P(d), h_P(d) + d't) from LPs over P."""
+    A, b, _ = two_way_six_state()
+    t = np.full(6, 0.3)
+    H, routes = six_state_hull()
+    assert len(routes) == 2 and set(routes) <= {"qhull", "qhull-joggled"}
+    scale = float(np.abs(both6_reference).max())
+    points = np.vstack([both6_reference, both6_reference + t])
+    G, g = np.asarray(H.A), np.asarray(H.b)
+    assert H.n_constraints == 170
+    assert np.max(points @ G.T - g) <= 1e-12 * scale
+    slack = g[None, :] - points @ G.T
+    on = slack <= 1e-9 * scale
+    assert np.all(slack[~on] > 1e-7 * scale)                 # no point near a facet it is not on
+    for i in range(G.shape[0]):
+        P = points[on[:, i]]
+        assert np.linalg.matrix_rank(P[1:] - P[0], tol=1e-9 * scale) == 5
+    assert facet_margins(H).min() > 1e-4 * scale
+    for d in unit_directions(6, 12, seed=8):
         ref = max(lp_support(A, b, d), lp_support(A, b, d) + d @ t)
         assert H.support(d) == pytest.approx(ref, abs=1e-8 * scale)
 

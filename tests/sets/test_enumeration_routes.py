@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.spatial import HalfspaceIntersection, QhullError
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 import recede as rc
 from recede.errors import SolverError
@@ -159,6 +159,38 @@ def test_a_failed_default_falls_back_to_the_joggle_and_then_to_the_exhaustive_ro
     found = en.vertex_enumeration(A, b, c)
     assert (found.route, rec.calls) == ("exhaustive", [None, "QJ"])
     check_enumeration(found, A, b, reference)
+
+
+@pytest.mark.parametrize("n", [3, 5])
+def test_facet_enumeration_falls_back_to_the_joggle_when_the_merged_hull_fails(monkeypatch, n):
+    """Qhull's merged hull of the polar failing (as QH6271 did on the hull of the 6-state set and its
+    translate under OpenBLAS's Sandybridge kernels, ``test_enumeration.py``), the joggle answers: the
+    polar's route is "qhull-joggled" (not the exhaustive one, which that set had too many subsets for),
+    and the facets are Qhull's own (every facet of this cloud is simplicial). Before, facet enumeration
+    never joggled: [None] and then the exhaustive route here, SolverError there."""
+    X = np.random.default_rng(n).normal(size=(12 * n, n)) + 2.0
+    hull = ConvexHull(X)
+    real = en.vertex_enumeration
+    routes = []
+
+    def recorded(*args, **kwargs):
+        out = real(*args, **kwargs)
+        routes.append(out.route)
+        return out
+
+    rec = Recorder(fail=[None])
+    monkeypatch.setattr(en, "HalfspaceIntersection", rec)
+    monkeypatch.setattr(en, "vertex_enumeration", recorded)
+    A, b, W = en.facet_enumeration(X)
+    assert routes == ["qhull-joggled", "qhull-joggled"]      # the polar, then the facets' own vertices
+    assert rec.calls == [None, "QJ"] + ([None, "QJ"] if n < 5 else ["QJ"])
+    reference = np.unique(np.round(np.column_stack([hull.equations[:, :-1], -hull.equations[:, -1]]), 9),
+                          axis=0)
+    assert A.shape[0] == reference.shape[0]
+    found = np.column_stack([A, b])
+    assert hausdorff(found, reference) <= 1e-9 * float(np.abs(reference).max())
+    assert np.array_equal(np.sort(np.flatnonzero((W[:, None, :] == X[None, :, :]).all(axis=2).any(axis=0))),
+                          np.sort(hull.vertices))
 
 
 def test_the_joggle_is_skipped_above_its_point_limit(monkeypatch):
@@ -409,7 +441,7 @@ def sliced_cube(scale: float, e: float) -> tuple[np.ndarray, np.ndarray]:
     Rows 6 and 7 are ``(x + k y + e z) / |(1, k, e)| <= (1 + k + e / 2) / |(1, k, e)|`` (k = 1, 2): with
     x <= 1 and y <= 1 they meet the edge at z = 1/2 at an angle of about e. The smallest singular value of
     rows 0, 1, 6 is e / 2 (the others sqrt 2 and 1), that of rows 0, 1, 6, 7 is 0.51 e (1.72 and 1.03):
-    for e below 2.8e-12 (2.9e-12) both are dependent to ``_RANK`` = 1e-12 of the largest, and that point is
+    for e below 2.8e-10 (2.9e-10) both are dependent to ``_RANK`` = 1e-10 of the largest, and that point is
     no vertex (the exhaustive reference, which needs condition numbers below 1e10, does not list it)."""
     A, b = cube(3)
     rows = np.array([[1.0, 1.0, e], [1.0, 2.0, e]])
@@ -422,7 +454,7 @@ def sliced_cube(scale: float, e: float) -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("amount", [1e-11, 1e-5])
 @pytest.mark.parametrize("sliver", [[0, 1, 6], [0, 1, 6, 7]])
 @pytest.mark.parametrize("facet_kind", ["merged", "simplicial"])
-@pytest.mark.parametrize("e", [1e-13, 2.4e-12])
+@pytest.mark.parametrize("e", [1e-13, 2.4e-12, 2.4e-11])
 def test_polish_drops_slivers_and_keeps_a_sound_candidate_of_each_vertex(e, facet_kind, sliver, scale, amount):
     """Candidates on rows of numerical rank 2 (the sliced cube's x <= 1, y <= 1 and one or both slices,
     which meet along an edge) are no vertices, wherever the exact solve of those rows would put them: alone
@@ -431,7 +463,10 @@ def test_polish_drops_slivers_and_keeps_a_sound_candidate_of_each_vertex(e, face
     facet) or, as from a joggled hull, with 3 (then, with the 3-row sliver, every candidate is simplicial).
     The sliver at the end is placed just across a cell of the tolerance grid from it: ill-conditioned
     candidates must be clustered. With e = 2.4e-12 the smallest singular value is 0.85e-12 (0.71e-12) of
-    the largest and 1.2e-12 of the second."""
+    the largest and 1.2e-12 of the second; with e = 2.4e-11, 0.85e-11 (0.71e-11): such rows were sound
+    while ``_RANK`` was 1e-12, below the 1e-10 under which polish takes no correction, so the mid-edge
+    sliver stayed as a vertex (as a joggled sliver 1e-12 from dependent did in the back-check of the 6-state
+    hull, 0.04 of the size from every vertex)."""
     A, s = sliced_cube(scale, e)
     V, facets = exact_candidates(A, s)
     size = float(np.abs(V).max())

@@ -22,7 +22,11 @@ when that fails too, small problems are enumerated exhaustively (every n-subset 
 default ("Qx"), which is where unpolished answers used to go wrong (``docs/benchmarks.md``, "Sets").
 
 ``facet_enumeration`` writes conv(V) as the polar of ``{y : (v_i - c)' y <= 1}`` about an interior point
-``c``: the polar's vertices are the facets, so the same proposal, polishing and checks apply.
+``c``: the polar's vertices are the facets, so the same proposal, polishing and checks apply. Its routes are
+Qhull's default (merged facets) first and the joggle second: in 5-D and up, a hull whose facets each hold
+dozens of the points (a point set with much coplanarity, such as the hull of a polytope and its
+translate) makes Qhull's merging end in a dupridge (QH6271, "wide merge") or not depending on the last
+bits of the points; its joggle is far above those bits, so its proposal, polished, does not depend on them.
 """
 
 from __future__ import annotations
@@ -51,7 +55,11 @@ MAX_SUBSETS = 400_000
 #: Joggled proposals are skipped for more dual points than this (the joggled hull is triangulated).
 MAX_JOGGLE_POINTS = 3000
 _ILL = 1e10  # condition number above which a vertex's defining rows are numerically dependent
-_RANK = 1e-12  # defining rows whose smallest singular value is below this (relative) are dependent
+# defining rows whose smallest singular value is below this fraction of the largest are dependent: the
+# threshold under which polish takes no correction, so that a sound candidate is solved from its rows in every
+# direction (at 1e-12, a joggled sliver whose rows all held one edge, 1.03e-12 from dependent, kept Qhull's
+# estimate along the edge and passed as a vertex, 0.04 of the size from every vertex)
+_RANK = 1.0 / _ILL
 _WALK_COND = 1e8  # the edges of vertices whose rows are worse conditioned than this are not walked
 _CHUNK = 4_000_000  # entries of a slack block computed at once
 _DENSE = 4_000_000  # incidence matrices up to this many entries are dense
@@ -521,7 +529,8 @@ def facet_enumeration(V: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray
     """``(A, b, vertices)`` of conv(V), unit rows, for a full-dimensional point set in 2 to 10 dimensions.
 
     The polar ``{y : (v_i - c)' y <= 1}`` about the centroid c is enumerated by :func:`vertex_enumeration`
-    (Qhull's default merging: joggling the polar of a point cloud only makes slivers); its vertices y_k
+    with Qhull's default merging first (joggling the polar of a point cloud makes many slivers, slow to
+    polish) and its joggle when the merged hull fails (QH6271 on many coplanar points); its vertices y_k
     are the facets ``y_k' (x - c) <= 1``, and the points tight at a polar vertex are the points on that
     facet. The answer is then certified both ways: every point satisfies every facet (the polar
     enumeration's feasibility check), and every vertex of the facets' polytope (enumerated again) is one
@@ -534,7 +543,7 @@ def facet_enumeration(V: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray
     scale = float(norms.max(initial=0.0))
     keep = norms > GEOMETRY_TOL * max(scale, 1e-300)
     P, norms = P[keep], norms[keep]
-    polar = vertex_enumeration(P / norms[:, None], 1.0 / norms, np.zeros(n), joggle=False)
+    polar = vertex_enumeration(P / norms[:, None], 1.0 / norms, np.zeros(n), joggle_first=False)
     Y = polar.vertices
     ny = np.linalg.norm(Y, axis=1)
     A = Y / ny[:, None]
