@@ -560,6 +560,16 @@ def test_clusters_label_transitively_and_say_when_all_are_apart():
             first: dict[int, int] = {}
             assert [first.setdefault(int(x), len(first)) for x in label] == expected
     assert en._clusters(np.array([[0.0, 0.0], [1.0, 1.0]]), 0.3) is None
+    # repeated and nearly repeated points (within 1e-7, far inside one cell of the radius / 1024 grid, or
+    # just across a cell boundary) are one cluster with their lattice neighbours, as brute force says
+    Q = np.round(rng.random((30, 3)) * 6) / 4
+    P = np.vstack([Q, Q + 1e-7 * rng.normal(size=Q.shape), Q[:6]])
+    P[-1] = np.floor(P[0] / (0.3 / 1024)) * (0.3 / 1024) - 1e-9       # just below P[0]'s cell
+    P = P[rng.permutation(P.shape[0])]
+    label = en._clusters(P, 0.3)
+    first = {}
+    assert label is not None and [first.setdefault(int(x), len(first)) for x in label] == brute_clusters(P, 0.3)
+    assert en._clusters(np.vstack([P[:1], P[:1]]), 0.3).tolist() == [0, 0]   # two equal points: one cell
 
 
 def brute_group(Q: np.ndarray) -> tuple[list[int], list[int]]:

@@ -60,6 +60,7 @@ _ILL = 1e10  # condition number above which a vertex's defining rows are numeric
 # direction (at 1e-12, a joggled sliver whose rows all held one edge, 1.03e-12 from dependent, kept Qhull's
 # estimate along the edge and passed as a vertex, 0.04 of the size from every vertex)
 _RANK = 1.0 / _ILL
+_FINE = 1024  # _clusters first merges the points in one cell of a grid this many times finer than its radius
 _WALK_COND = 1e8  # the edges of vertices whose rows are worse conditioned than this are not walked
 _CHUNK = 4_000_000  # entries of a slack block computed at once
 _DENSE = 4_000_000  # incidence matrices up to this many entries are dense
@@ -182,12 +183,26 @@ def _distinct_rows(A: FloatArray, s: FloatArray) -> NDArray[np.intp]:
 
 
 def _clusters(P: FloatArray, radius: float) -> NDArray[np.intp] | None:
-    """Cluster labels of the points closer than ``radius`` (inf-norm, transitively); None if all are apart."""
-    pairs = cKDTree(P).query_pairs(radius, p=np.inf, output_type="ndarray")
-    if pairs.shape[0] == 0:
+    """Cluster labels of the points closer than ``radius`` (inf-norm, transitively); None if all are apart.
+
+    The points in one cell of a grid ``_FINE`` times finer than ``radius`` are closer than it: each cell is
+    represented by its first point, and two cells are joined when those are within
+    ``radius (1 + 2 / _FINE)``, which holds every pair of their points within ``radius`` (and admits pairs
+    up to 0.4 % farther). A joggled hull proposes each degenerate vertex hundreds of times, all within
+    rounding once polished: pairing them all was quadratic (16 s for 214 234 candidates in 6-D).
+    """
+    k = P.shape[0]
+    cell = radius / _FINE
+    if cell > 0.0 and float(np.max(np.abs(P), initial=0.0)) < cell * 2.0 ** 50:
+        member, first = group_rows(np.floor(P / cell))
+        reach = radius * (1.0 + 2.0 / _FINE)
+    else:                                                   # a grid that fine would not fit a float
+        member, first, reach = np.arange(k), np.arange(k), radius
+    pairs = cKDTree(P[first]).query_pairs(reach, p=np.inf, output_type="ndarray")
+    if pairs.shape[0] == 0 and first.size == k:
         return None
-    graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(P.shape[0],) * 2)
-    label: NDArray[np.intp] = connected_components(graph, directed=False)[1]
+    graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(first.size,) * 2)
+    label: NDArray[np.intp] = connected_components(graph, directed=False)[1][member]
     return label
 
 
@@ -294,7 +309,7 @@ def polish(A: FloatArray, s: FloatArray, X: FloatArray,
     size = _size(s, V)
     moved = np.max(np.abs(V - X), axis=1) > GEOMETRY_TOL * size
     if moved.any():  # a candidate polishing moved off the set came from an ill-conditioned sliver: no vertex
-        far = np.flatnonzero(moved)
+        far = np.flatnonzero(moved & sound)          # (the unsound ones go anyway)
         sound[far[least_slack(A, s, V[far]) < -GEOMETRY_TOL * size]] = False
     # duplicates (the candidates of one degenerate vertex) agree to rounding once polished exactly: a grid of
     # GEOMETRY_TOL of the set's size merges them; otherwise (ill-conditioned or merged candidates) clusters
