@@ -22,7 +22,11 @@ when that fails too, small problems are enumerated exhaustively (every n-subset 
 default ("Qx"), which is where unpolished answers used to go wrong (``docs/benchmarks.md``, "Sets").
 
 ``facet_enumeration`` writes conv(V) as the polar of ``{y : (v_i - c)' y <= 1}`` about an interior point
-``c``: the polar's vertices are the facets, so the same proposal, polishing and checks apply.
+``c``: the polar's vertices are the facets, so the same proposal, polishing and checks apply. Its routes are
+Qhull's default (merged facets) first and the joggle second: in 5-D and up, a hull whose facets each hold
+dozens of the points (a point set with much coplanarity, such as the hull of a polytope and its
+translate) makes Qhull's merging end in a dupridge (QH6271, "wide merge") or not depending on the last
+bits of the points; its joggle is far above those bits, so its proposal, polished, does not depend on them.
 """
 
 from __future__ import annotations
@@ -51,7 +55,12 @@ MAX_SUBSETS = 400_000
 #: Joggled proposals are skipped for more dual points than this (the joggled hull is triangulated).
 MAX_JOGGLE_POINTS = 3000
 _ILL = 1e10  # condition number above which a vertex's defining rows are numerically dependent
-_RANK = 1e-12  # defining rows whose smallest singular value is below this (relative) are dependent
+# defining rows whose smallest singular value is below this fraction of the largest are dependent: the
+# threshold under which polish takes no correction, so that a sound candidate is solved from its rows in every
+# direction (at 1e-12, a joggled sliver whose rows all held one edge, 1.03e-12 from dependent, kept Qhull's
+# estimate along the edge and passed as a vertex, 0.04 of the size from every vertex)
+_RANK = 1.0 / _ILL
+_FINE = 1024  # _clusters first merges the points in one cell of a grid this many times finer than its radius
 _WALK_COND = 1e8  # the edges of vertices whose rows are worse conditioned than this are not walked
 _CHUNK = 4_000_000  # entries of a slack block computed at once
 _DENSE = 4_000_000  # incidence matrices up to this many entries are dense
@@ -174,12 +183,26 @@ def _distinct_rows(A: FloatArray, s: FloatArray) -> NDArray[np.intp]:
 
 
 def _clusters(P: FloatArray, radius: float) -> NDArray[np.intp] | None:
-    """Cluster labels of the points closer than ``radius`` (inf-norm, transitively); None if all are apart."""
-    pairs = cKDTree(P).query_pairs(radius, p=np.inf, output_type="ndarray")
-    if pairs.shape[0] == 0:
+    """Cluster labels of the points closer than ``radius`` (inf-norm, transitively); None if all are apart.
+
+    The points in one cell of a grid ``_FINE`` times finer than ``radius`` are closer than it: each cell is
+    represented by its first point, and two cells are joined when those are within
+    ``radius (1 + 2 / _FINE)``, which holds every pair of their points within ``radius`` (and admits pairs
+    up to 0.4 % farther). A joggled hull proposes each degenerate vertex hundreds of times, all within
+    rounding once polished: pairing them all was quadratic (16 s for 214 234 candidates in 6-D).
+    """
+    k = P.shape[0]
+    cell = radius / _FINE
+    if cell > 0.0 and float(np.max(np.abs(P), initial=0.0)) < cell * 2.0 ** 50:
+        member, first = group_rows(np.floor(P / cell))
+        reach = radius * (1.0 + 2.0 / _FINE)
+    else:                                                   # a grid that fine would not fit a float
+        member, first, reach = np.arange(k), np.arange(k), radius
+    pairs = cKDTree(P[first]).query_pairs(reach, p=np.inf, output_type="ndarray")
+    if pairs.shape[0] == 0 and first.size == k:
         return None
-    graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(P.shape[0],) * 2)
-    label: NDArray[np.intp] = connected_components(graph, directed=False)[1]
+    graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(first.size,) * 2)
+    label: NDArray[np.intp] = connected_components(graph, directed=False)[1][member]
     return label
 
 
@@ -286,7 +309,7 @@ def polish(A: FloatArray, s: FloatArray, X: FloatArray,
     size = _size(s, V)
     moved = np.max(np.abs(V - X), axis=1) > GEOMETRY_TOL * size
     if moved.any():  # a candidate polishing moved off the set came from an ill-conditioned sliver: no vertex
-        far = np.flatnonzero(moved)
+        far = np.flatnonzero(moved & sound)          # (the unsound ones go anyway)
         sound[far[least_slack(A, s, V[far]) < -GEOMETRY_TOL * size]] = False
     # duplicates (the candidates of one degenerate vertex) agree to rounding once polished exactly: a grid of
     # GEOMETRY_TOL of the set's size merges them; otherwise (ill-conditioned or merged candidates) clusters
@@ -521,7 +544,8 @@ def facet_enumeration(V: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray
     """``(A, b, vertices)`` of conv(V), unit rows, for a full-dimensional point set in 2 to 10 dimensions.
 
     The polar ``{y : (v_i - c)' y <= 1}`` about the centroid c is enumerated by :func:`vertex_enumeration`
-    (Qhull's default merging: joggling the polar of a point cloud only makes slivers); its vertices y_k
+    with Qhull's default merging first (joggling the polar of a point cloud makes many slivers, slow to
+    polish) and its joggle when the merged hull fails (QH6271 on many coplanar points); its vertices y_k
     are the facets ``y_k' (x - c) <= 1``, and the points tight at a polar vertex are the points on that
     facet. The answer is then certified both ways: every point satisfies every facet (the polar
     enumeration's feasibility check), and every vertex of the facets' polytope (enumerated again) is one
@@ -534,7 +558,7 @@ def facet_enumeration(V: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray
     scale = float(norms.max(initial=0.0))
     keep = norms > GEOMETRY_TOL * max(scale, 1e-300)
     P, norms = P[keep], norms[keep]
-    polar = vertex_enumeration(P / norms[:, None], 1.0 / norms, np.zeros(n), joggle=False)
+    polar = vertex_enumeration(P / norms[:, None], 1.0 / norms, np.zeros(n), joggle_first=False)
     Y = polar.vertices
     ny = np.linalg.norm(Y, axis=1)
     A = Y / ny[:, None]
