@@ -160,9 +160,10 @@ def test_codegen_command_writes_the_specs_controller_as_c(tmp_path, capsys):
     assert main(["codegen", "tube_mayne", "--out", str(out / "tube")]) == 0  # the tube QP and its move map
     assert "controller 'tube'" in capsys.readouterr().out
     assert "mpc_solve_move(" in (out / "tube" / "mpc.h").read_text()
-    # its QP has multipliers without cost: a semidefinite Hessian the generated solver does not take
-    assert main(["codegen", "tube_mayne", "--out", str(out), "--controller", "disturbance_feedback"]) == 2
-    assert "cannot generate C for controller 'disturbance_feedback'" in capsys.readouterr().err
+    # its QP has multipliers without cost: a semidefinite Hessian, solved by proximal-point iterations in the C
+    assert main(["codegen", "tube_mayne", "--out", str(out / "df"), "--controller", "disturbance_feedback"]) == 0
+    assert "controller 'disturbance_feedback'" in capsys.readouterr().out
+    assert "mpc_prox_iterations(" in (out / "df" / "mpc.h").read_text()
 
 
 def test_a_controller_without_cost_terms_gets_n_a_not_a_cost(tmp_path):

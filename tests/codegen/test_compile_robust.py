@@ -1,6 +1,7 @@
 """compile / generate_c of the controllers whose step is one QP in theta = x mapped to the move (tube, tightening,
 robust, output-feedback tube, stochastic): the compiled C against the Python controller along closed loops, its
-fallback, its C under sanitizers, and the controllers still refused.
+fallback, its C under sanitizers, and the controllers still refused (the disturbance-feedback MPC, whose Hessian is
+only semidefinite, is in test_prox_c.py).
 
 Tolerance: the Python robust controllers ask DAQP for primal_tol 1e-10 (``RobustCore``), the generated C for
 ``CODEGEN_PRIMAL_TOL`` (1e-10, relative to 1 + |b_i|). Where both end at the same active set they solve the same
@@ -243,18 +244,11 @@ def test_runs_clean_under_sanitizers(tmp_path, name):
     np.testing.assert_allclose(moves, expected, rtol=0, atol=tol)
 
 
-@pytest.mark.parametrize("name", ["DisturbanceFeedbackMPC", "ScenarioMPC"])
-def test_the_families_not_generated_are_refused_with_what_is_accepted(tmp_path, name):
-    """DisturbanceFeedbackMPC's QP has multipliers without cost (a semidefinite Hessian); ScenarioMPC's theta holds a
-    tightening drawn from samples at each step."""
+def test_the_families_not_generated_are_refused_with_what_is_accepted():
+    """ScenarioMPC's theta holds a tightening drawn from samples at each step."""
     from controllers.examples import EXAMPLES
 
-    make = next(ex.make for ex in EXAMPLES if ex.name == name)
-    ctrl = make()
-    if name == "DisturbanceFeedbackMPC":
-        with pytest.raises(InvalidParameterError, match="positive definite QP Hessian.*without a quadratic cost"):
-            rc.generate_c(ctrl, tmp_path)
-        return
+    ctrl = next(ex.make for ex in EXAMPLES if ex.name == "ScenarioMPC")()
     with pytest.raises(InvalidParameterError, match=r"TubeMPC, ConstraintTighteningMPC, RobustMPC"):
         rc.compile(ctrl)
 

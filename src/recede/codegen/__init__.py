@@ -5,14 +5,15 @@ generate_c   write the C for a controller: ``<prefix>.h``, ``<prefix>_data.h``, 
              condensed LinearMPC, plus ``<prefix>_observer.c`` (steady-state Kalman filter) for an
              OffsetFreeMPC, or ``<prefix>_explicit.c`` (search tree and region table) for an ExplicitMPC; a
              controller whose step is one QP in theta = x with a move map (TubeMPC, ConstraintTighteningMPC,
-             RobustMPC) gets the map ``u = S z + T x + c`` in ``<prefix>_qp.c``, and an OutputFeedbackTubeMPC
+             RobustMPC, DisturbanceFeedbackMPC: proximal-point iterations for its semidefinite Hessian) gets the
+             map ``u = S z + T x + c`` in ``<prefix>_qp.c``, and an OutputFeedbackTubeMPC
              also ``<prefix>_observer.c`` (its Luenberger observer), a StochasticMPC ``<prefix>_observer.c`` with its
              nominal state and error age
 compile      generate, build with the system C compiler and load: a drop-in controller
 CompiledMPC  the compiled LinearMPC / OffsetFreeMPC: ``solve``, ``__call__``, ``nx, nu, ny, horizon, bounds``
 CompiledExplicitMPC  the compiled ExplicitMPC, likewise
 CompiledRobustMPC  the compiled TubeMPC / ConstraintTighteningMPC / RobustMPC / OutputFeedbackTubeMPC /
-                   StochasticMPC, likewise
+                   DisturbanceFeedbackMPC / StochasticMPC, likewise
 
 Codegen only reads frozen controllers; see docs/codegen.md.
 """

@@ -3,8 +3,10 @@
 What it runs is read off ``controller.export()`` (``_source``'s kind ``"move"`` or ``"nominal"``): the QP, its move map
 ``extra["move"]`` (``u = S z + T x + c``: for Mayne's tube MPC ``u = ubar_0 + K (x - xbar_0)``), the nominal
 predictions ``"X"``, ``"Y"``, ``"U"``, and for ``on_failure="fallback"`` how the last optimal plan is replayed
-(``extra["fallback"]``: ``"feedback"``, ``ubar_k + K (x - xbar_k)`` with ``K = extra["K"]``, or ``"open_loop"``,
-``ubar_k``; ``K x`` beyond the horizon), as the Python controller does. The C keeps no state between steps but
+(``extra["fallback"]``: ``"feedback"``, ``ubar_k + K (x - xbar_k)`` with ``K = extra["K"]``, ``"open_loop"``,
+``ubar_k``, or ``"disturbance_feedback"``, ``v_k + sum_{j<k} M_{k,j} w_j`` with the gains located by
+``extra["m_index"]`` and the disturbances recovered from the states and moves since the plan; ``K x`` beyond the
+horizon), as the Python controller does. The C keeps no state between steps but
 the QP's warm start (the QP is in theta = x); ``reset()`` clears it with the fallback plan. With a Luenberger
 observer before the QP (``extra["observer"]``, an OutputFeedbackTubeMPC) the step takes the measurement y, and the
 C also keeps the observer's estimate, the last y and the last move (reset to ``x_hat0``). With a nominal state
@@ -38,7 +40,8 @@ __all__ = ["CompiledRobustMPC"]
 
 _NAN = float("nan")
 _OWNER = "CompiledRobustMPC"
-_REPLAYS = ("feedback", "open_loop")  # the fallbacks of extra["fallback"] the compiled controller replays
+# the fallbacks of extra["fallback"] the compiled controller replays ("disturbance_feedback" with extra["m_index"])
+_REPLAYS = ("feedback", "open_loop", "disturbance_feedback")
 
 
 class _Call(NamedTuple):
@@ -49,14 +52,15 @@ class _Call(NamedTuple):
 
 
 class _Plan:
-    """The last optimal solve as the fallback replays it: its QP solution z at state x, the states seen since
-    (its own first), and its nominal ``(X (N+1, nx), U (N, nu))`` once computed."""
+    """The last optimal solve as the fallback replays it: its QP solution z at state x, the states seen and the
+    moves given since (its own first), and its nominal ``(X (N+1, nx), U (N, nu))`` once computed."""
 
-    __slots__ = ("z", "states", "nominal")
+    __slots__ = ("z", "states", "moves", "nominal")
 
-    def __init__(self, z: FloatArray, x: FloatArray) -> None:
+    def __init__(self, z: FloatArray, x: FloatArray, u: FloatArray) -> None:
         self.z = z
         self.states = [x]
+        self.moves = [u]
         self.nominal: tuple[FloatArray, FloatArray] | None = None
 
 
@@ -74,8 +78,9 @@ def _prediction(X: FloatArray, Y: FloatArray) -> Callable[[str], FloatArray]:
 class CompiledRobustMPC(Controller):
     """A controller whose step is one QP in ``theta = x`` with a move map, run by its generated C.
 
-    Built by :func:`recede.compile` from a TubeMPC, ConstraintTighteningMPC or RobustMPC (any controller whose
-    ``export()`` is a condensed QP in theta = x with ``extra["move"]``), or an OutputFeedbackTubeMPC (the same after
+    Built by :func:`recede.compile` from a TubeMPC, ConstraintTighteningMPC, RobustMPC or DisturbanceFeedbackMPC
+    (any controller whose ``export()`` is a condensed QP in theta = x with ``extra["move"]``; a semidefinite QP
+    runs proximal-point iterations in the C), or an OutputFeedbackTubeMPC (the same after
     a Luenberger observer, ``extra["observer"]``, which runs in the C too), or a StochasticMPC (a QP in ``theta =
     (x, z_0, tau)`` whose nominal state z_0 and error age the C carries; ``on_failure="raise"`` only). ``solve(x)``
     and ``__call__`` take the state only (the measurement y after an observer; ``r`` and ``v`` must be None;
@@ -87,7 +92,7 @@ class CompiledRobustMPC(Controller):
 
     Parameters
     ----------
-    controller : TubeMPC, ConstraintTighteningMPC, RobustMPC, OutputFeedbackTubeMPC or StochasticMPC
+    controller : a tube, tightening, robust, output-feedback tube, disturbance-feedback or stochastic MPC
         The controller to run in C.
     .. shared:: c_build
 
@@ -99,8 +104,8 @@ class CompiledRobustMPC(Controller):
 
     __slots__ = ("controller", "prefix", "float_type", "max_iter", "directory", "library", "files", "data_hash",
                  "_lib", "_c_solve", "_statistics", "_reset", "_buffers", "_ptr", "_info", "_origin", "_export",
-                 "_move_dims", "_lines", "_C", "_K", "_replay", "_estimate", "_observed", "_n_theta", "_finalizer",
-                 "__weakref__")
+                 "_move_dims", "_lines", "_C", "_K", "_replay", "_estimate", "_observed", "_n_theta", "_prox",
+                 "_finalizer", "__weakref__")
     controller: Any
     prefix: str
     float_type: str
@@ -126,6 +131,7 @@ class CompiledRobustMPC(Controller):
     _estimate: Any  # <prefix>_estimate (the observer's estimate, or theta with a nominal state), else None
     _observed: bool  # an observer before the QP: the step takes y
     _n_theta: int  # length of the QP's parameter theta (x, x_hat, or (x, z_0, tau))
+    _prox: Any  # <prefix>_prox_iterations for a semidefinite QP (proximal-point iterations), else None
     _finalizer: Any
 
     def __init__(self, controller: Any, *, prefix: str = "mpc", float_type: str = "double",
@@ -137,12 +143,14 @@ class CompiledRobustMPC(Controller):
         replay = None
         if on_failure == "fallback":
             replay = extra.get("fallback")
-            if replay not in _REPLAYS or "K" not in extra:
+            if replay not in _REPLAYS or "K" not in extra or (replay == "disturbance_feedback"
+                                                               and not isinstance(extra.get("m_index"), dict)):
                 if build.temporary:
                     shutil.rmtree(build.directory, ignore_errors=True)
                 raise InvalidParameterError(
                     f"The 'controller' parameter of {_OWNER} with on_failure='fallback' must export how its "
-                    f"fallback replays the last plan (extra['fallback'] one of {list(_REPLAYS)}, with extra['K']); got "
+                    f"fallback replays the last plan (extra['fallback'] one of {list(_REPLAYS)}, with extra['K'], "
+                    f"and extra['m_index'] for 'disturbance_feedback'); got "
                     f"{describe(controller)} with extra['fallback']={replay!r}. Compile it with "
                     f"on_failure='raise' (controller.replace(on_failure='raise')).")
         lib = ctypes.CDLL(str(build.library))
@@ -160,6 +168,9 @@ class CompiledRobustMPC(Controller):
         estimate = getattr(lib, f"{prefix}_estimate") if observed or build.source.kind == "nominal" else None
         if estimate is not None:
             estimate.restype = None
+        prox = getattr(lib, f"{prefix}_prox_iterations") if build.data.prox_eps else None
+        if prox is not None:
+            prox.restype = ctypes.c_int
         nfirst = export.model.ny if observed else nx
         buffers = (np.zeros(max(nfirst, 1), dtype), np.zeros(max(nz, 1), dtype), np.zeros(max(nu, 1), dtype),
                    np.zeros(max(nu, 1), dtype), np.zeros(max(n_theta, 1), dtype), np.zeros(max(nz, 1), np.intc))
@@ -178,7 +189,7 @@ class CompiledRobustMPC(Controller):
                   _origin=build.data.origin.tolist(), _export=export, _move_dims=(nx, nu, nz, N), _lines=lines,
                   _C=np.asarray(export.model.C, dtype=np.float64),
                   _K=np.asarray(extra["K"], dtype=np.float64) if "K" in extra else None, _replay=replay,
-                  _estimate=estimate, _observed=observed, _n_theta=n_theta,
+                  _estimate=estimate, _observed=observed, _n_theta=n_theta, _prox=prox,
                   _policy=FailurePolicy(on_failure, _OWNER),
                   _finalizer=weakref.finalize(self, shutil.rmtree, str(build.directory), True) if build.temporary
                   else None)
@@ -275,7 +286,7 @@ class CompiledRobustMPC(Controller):
         if code == 0:
             u: FloatArray = bu[: self._move_dims[1]].astype(np.float64)
             z: FloatArray = bz[:nz].astype(np.float64)
-            plan = _Plan(z, xa) if self._replay is not None else None
+            plan = _Plan(z, xa, u) if self._replay is not None else None
             if not detail:
                 return Step.brief(Status.OPTIMAL, u, None, plan, call, "optimal (generated C solver)")
             count = int(self._statistics(p_iter, p_obj, p_active))
@@ -285,12 +296,15 @@ class CompiledRobustMPC(Controller):
             active_set = tuple(sorted({origin[i] for i in active[:count].tolist()}))
             qp = self._export.qp
             cost = float(objective.value) + float(0.5 * theta @ qp.Y @ theta + qp.y0 @ theta) + qp.c0
-            return Step(Status.OPTIMAL, u, U, plan, call, "optimal (generated C solver)", int(iterations.value),
-                        elapsed, cost, active_set, 0.0, _prediction(X, Y))
+            message = "optimal (generated C solver)" if self._prox is None else \
+                f"optimal (generated C solver, {int(self._prox())} proximal iterations)"
+            return Step(Status.OPTIMAL, u, U, plan, call, message, int(iterations.value), elapsed, cost, active_set,
+                        0.0, _prediction(X, Y))
         self._statistics(p_iter, None, None)
         status = STATUS_MAP.get(code, Status.NUMERICAL_ERROR)
-        return Step(status, None, None, None, call, f"generated C solver: {status.value}", int(iterations.value),
-                    elapsed)
+        message = f"generated C solver: {status.value}" if self._prox is None else \
+            f"generated C solver: {status.value} after {int(self._prox())} proximal iterations"
+        return Step(status, None, None, None, call, message, int(iterations.value), elapsed)
 
     def _fallback(self, failed: Step, u_prev: Any) -> Step:
         """The last optimal plan's move at the current state (as the source replays it), its shifted plan as
@@ -313,8 +327,11 @@ class CompiledRobustMPC(Controller):
             u = np.asarray(K @ x)
         elif self._replay == "feedback":
             u = np.asarray(Ubar[age] + K @ (x - Xbar[age]))
+        elif self._replay == "disturbance_feedback":
+            u = self._disturbance_feedback(plan, age, Ubar[age])
         else:
             u = Ubar[age].copy()
+        plan.moves.append(u.copy())
         note = f"{failed.message}; applied the plan made {age} step(s) ago with its feedback"
         if not call.detail:
             return Step(Status.FALLBACK, u, None, None, call, note, cause=failed.status)
@@ -323,6 +340,19 @@ class CompiledRobustMPC(Controller):
         Us = np.vstack([Ubar[min(age, N - 1):], np.repeat(Ubar[-1:], min(age, N - 1), axis=0)])
         return Step(Status.FALLBACK, u, Us, None, call, note, failed.iterations, failed.solve_time, _NAN, (), 0.0,
                     _prediction(Xs, Xs @ self._C.T), failed.status)
+
+    def _disturbance_feedback(self, plan: _Plan, age: int, v: FloatArray) -> FloatArray:
+        """``v_age + sum_{j<age} M_{age,j} w_j`` of the plan (``M_{i,j}`` row-major (nu, nx) in z from
+        ``extra["m_index"][(i, j)]``), with the disturbances ``w_j = x_{j+1} - A x_j - B u_j`` recovered from the
+        states seen and the moves given since the plan was made."""
+        model, m_index = self._export.model, self._export.extra["m_index"]
+        nx, nu = self._move_dims[:2]
+        u = v.copy()
+        for j in range(age):
+            w = plan.states[j + 1] - model.A @ plan.states[j] - model.B @ plan.moves[j]
+            start = m_index[(age, j)]
+            u += plan.z[start:start + nu * nx].reshape(nu, nx) @ w
+        return u
 
     def _summary(self) -> str:
         nx, nu, nz, N = self._move_dims

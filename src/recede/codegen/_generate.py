@@ -12,6 +12,11 @@ over the rows, and the C multiplies only the columns of rows it was given):
     w0 = -(g0 + G q)        g0 = L^-1 f0,   G = L^-1 F' T
     b  = b0 + S q           (one-sided rows, scaled by 1 / |n_i|)
     z  = L^-T w
+
+A Hessian that is only positive semidefinite (a disturbance-feedback MPC's: its gains and LP-duality multipliers
+carry no cost) is taken for a state-feedback move map whose move is unique on the QP's solution set (the rows of
+the map's S in the range of H). Then ``L L' = H + eps I`` with ``eps = PROX_EPS |H|_2`` (1e-7 in double, 1e-5 in
+float), and the C runs proximal-point iterations on it (``_prox_c``); the other data are formed as above.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from ._c_text import c_array, fill_template, header_head, size_macros, status_en
 from ._move_c import MOVE_STEP_TEMPLATE
 from ._nominal_c import NOMINAL_TEMPLATE
 from ._observer_c import OBSERVER_TEMPLATE, PREDICTOR_TEMPLATE
+from ._prox_c import PROX_CORE
 from ._solver_c import SOLVER_CORE, SOLVER_TEMPLATE
 from ._source import Source, read_source
 
@@ -47,6 +53,13 @@ _TOLERANCES = {  # primal feasibility (relative to 1 + |b_i|), dual ratio test, 
     "double": (1e-10, 1e-12, 1e-10),
     "float": (2e-6, 1e-6, 1e-5),
 }
+# A semidefinite Hessian (``_prox_c``): eps = PROX_EPS * |H|_2 (the proximal weight, relative to the Hessian's scale),
+# the stopping tolerance on |z_{k+1} - z_k|_inf / (1 + |z_{k+1}|_inf), and the cap on proximal iterations
+_PROX = {
+    "double": (1e-7, 3e-10, 1000),
+    "float": (1e-5, 1e-4, 1000),
+}
+_UNIQUE_TOL = 1e-9  # a move's map S is in the range of H when |S V0| <= 1e-9 |S| (V0: null space of H)
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,11 +69,13 @@ class CodeData:
     ``q = [x; dr_0..dr_{N-1}; u_prev; dv_0..dv_{V-1}]`` (blocks the problem uses; ``dr_k = r_k - r_{k-1}``,
     the increments of the reference preview, so a held reference is ``dr_0 = r`` and zeros).
     ``origin[i]`` numbers one-sided constraint i as ``QPResult.active`` does (``j < nz``: bound of
-    ``z_j``; ``nz + k``: row k of ``A``); ``sizes`` holds nx, nu, ny, nq and the flags.
+    ``z_j``; ``nz + k``: row k of ``A``); ``sizes`` holds nx, nu, ny, nq and the flags. ``prox_eps`` is 0 for a
+    positive definite Hessian (``L L' = H``), else the proximal weight of a semidefinite one (``L L' = H + eps I``),
+    whose solver also reads ``twin``, the other side of each equality row.
     """
 
     __slots__ = ("LinvT", "g0", "G", "N", "b0", "S", "ck0", "Sk", "scan", "scan_start", "scan_lo", "u_index",
-                 "origin", "sizes", "digest")
+                 "origin", "sizes", "digest", "prox_eps", "twin")
     LinvT: FloatArray
     g0: FloatArray
     G: FloatArray
@@ -76,6 +91,8 @@ class CodeData:
     origin: NDArray[np.intp]
     sizes: dict[str, int]
     digest: str
+    prox_eps: float  # 0 for a positive definite H; else the proximal weight eps (L L' = H + eps I)
+    twin: NDArray[np.intp]  # with prox_eps: the other side of an equality row (-1: none); else empty
 
 
 def code_data(controller: Any, float_type: str = "double") -> CodeData:
@@ -93,15 +110,12 @@ def qp_data(source: Source, float_type: str) -> CodeData:
     if source.kind == "nominal":  # the step builds all of theta = (x, z_0, tau): the QP's "x" is theta
         nx, x_rows = nth, slice(0, nth)
     H = np.asarray(qp.H, dtype=np.float64)
+    prox_eps = 0.0
     try:
         L = np.linalg.cholesky(0.5 * (H + H.T))
     except np.linalg.LinAlgError as exc:
-        hint = ("Add an input or input-increment weight." if source.kind not in ("move", "nominal") else
-                "Its QP has variables without a quadratic cost (multipliers, generator coefficients), which "
-                "the generated solver does not take.")
-        raise InvalidParameterError(
-            f"{_OWNER} needs a positive definite QP Hessian (the C solver factors it offline); "
-            f"the {type(source.controller).__name__}'s H is not ({exc}). {hint}") from exc
+        prox_eps = _proximal_weight(source, 0.5 * (H + H.T), float_type, exc)
+        L = np.linalg.cholesky(0.5 * (H + H.T) + prox_eps * np.eye(nz))
     Linv = scipy.linalg.solve_triangular(L, np.eye(nz), lower=True)
     # theta = T q with q = [x; increments of r; u_prev; increments of v] (the blocks the layout uses)
     uses_r, uses_u, uses_v = lay.r is not None, lay.u_prev is not None, lay.v is not None
@@ -182,9 +196,55 @@ def qp_data(source: Source, float_type: str) -> CodeData:
     digest.update(u_index.astype(np.int64).tobytes())
     for name in sorted(data_int):
         digest.update(data_int[name].astype(np.int64).tobytes())
+    twin = np.zeros(0, dtype=np.intp)
+    if prox_eps:  # a positive definite QP's hash is what it was before the proximal path existed
+        twin = _twins(origin, np.asarray(qp.equality), nz)
+        sizes["prox_max_outer"] = _PROX[float_type][2]
+        digest.update(f"prox {prox_eps!r} {_PROX[float_type]!r}".encode())
+        digest.update(twin.astype(np.int64).tobytes())
     return CodeData(u_index=u_index, origin=np.array(origin, dtype=np.intp), sizes=sizes,
                     scan_start=data_int["scan_start"], scan_lo=data_int["scan_lo"], digest=digest.hexdigest(),
-                    **data)
+                    prox_eps=prox_eps, twin=twin, **data)
+
+
+def _twins(origin: list[int], equality: NDArray[np.bool_], nz: int) -> NDArray[np.intp]:
+    """For each one-sided row, the index of the other side of the same equality row of A, else -1 (the two sides of
+    an equality are written one after the other, or both dropped as conditions on theta alone)."""
+    twin = np.full(len(origin), -1, dtype=np.intp)
+    for i in range(len(origin) - 1):
+        where = origin[i]
+        if where >= nz and equality[where - nz] and origin[i + 1] == where:
+            twin[i], twin[i + 1] = i + 1, i
+    return twin
+
+
+def _proximal_weight(source: Source, H: FloatArray, float_type: str, exc: Exception) -> float:
+    """The proximal weight eps for a semidefinite H (``_prox_c``): ``PROX_EPS |H|_2``, for a controller whose move
+    ``u = S z + T theta + c`` is unique on the QP's solution set (the rows of S in the range of H: over the solutions
+    of a convex QP, H z is constant); else InvalidParameterError."""
+    name = type(source.controller).__name__
+    head = (f"{_OWNER} needs a positive definite QP Hessian (the C solver factors it offline), or a semidefinite one "
+            f"with a unique move; the {name}'s H is not positive definite ({exc})")
+    if source.kind != "move":
+        hint = ("Add an input or input-increment weight." if source.kind not in ("move", "nominal") else
+                "Its QP has variables without a quadratic cost, which the generated solver takes only for a "
+                "state-feedback move map.")
+        raise InvalidParameterError(f"{head}. {hint}")
+    values, vectors = np.linalg.eigh(H)
+    scale = float(max(values.max(initial=0.0), 0.0))
+    if scale == 0.0 or values.min() < -1e-12 * scale:
+        raise InvalidParameterError(f"{head}, nor positive semidefinite (eigenvalues {values.min():.3g} to "
+                                    f"{values.max():.3g}).")
+    move = source.extra["move"]
+    S = np.asarray(move.S.toarray() if hasattr(move.S, "toarray") else move.S, dtype=np.float64)
+    null = vectors[:, values <= 1e-12 * scale]
+    off = float(np.abs(S @ null).max(initial=0.0))
+    if off > _UNIQUE_TOL * max(float(np.abs(S).max(initial=0.0)), 1.0):
+        raise InvalidParameterError(
+            f"{head}, and its move is not unique on the QP's solution set: the move's map reads variables without a "
+            f"quadratic cost (|S V0| = {off:.3g} on the null space V0 of H). Its QP has variables without a "
+            "quadratic cost (multipliers, generator coefficients) that the move depends on.")
+    return _PROX[float_type][0] * scale
 
 
 def check_prefix(prefix: Any, owner: str) -> str:
@@ -284,6 +344,18 @@ void {prefix}_estimate({ft} *x_hat);
     else:
         outcome = (f"On {P}_OPTIMAL the first move is written into u\n * ({P}_NU entries); otherwise u is left "
                    f"unchanged.\n * Not reentrant: {memory}.")
+    prox = ""
+    if data.prox_eps:
+        outcome += (f"\n * H is only positive semidefinite: the QP is solved by proximal-point iterations on H + "
+                    f"{P}_PROX_EPS I\n * (see {prefix}_qp.c); the move is unique on the QP's solution set, the rest "
+                    "of z need not be.")
+        macros.append(("PROX_MAX_OUTER", s["prox_max_outer"], "cap on the proximal iterations of a step"))
+        extra_api += f"""/* The proximal iterations of the last solve. */
+int {prefix}_prox_iterations(void);
+"""
+        prox = (f"#define {P}_PROX_EPS (({ft}){data.prox_eps!r}) /* proximal weight eps: H + eps I = L L' */\n"
+                f"#define {P}_PROX_TOL (({ft}){_PROX[float_type][1]!r}) /* stop: |z_(k+1) - z_k| <= TOL (1 + "
+                "|z_(k+1)|) */\n")
     controller = source.controller
     head = header_head(prefix, type(controller).__name__, controller, first, what_first, s, outcome, float_type,
                        data.digest, macros)
@@ -292,7 +364,7 @@ void {prefix}_estimate({ft} *x_hat);
 #define {P}_TOL_PRIMAL (({ft}){tol_p!r})
 #define {P}_TOL_DUAL (({ft}){tol_d!r})
 #define {P}_TOL_DEPENDENT (({ft}){tol_dep!r})
-
+{prox}
 {status_enum(prefix)}
 
 /* The {"move" if mapped else "first move"} u (nu); returns a {prefix}_status. */
@@ -330,6 +402,8 @@ def _data_files(prefix: str, data: CodeData, float_type: str,
     decl = "\n".join(f"extern const {ft} {prefix}_data_{name}[]; /* {what} */" for name, what in arrays + described)
     move_decl = (f"/* the move map u = S z + T x + c at the state (or estimate) x and the QP solution z */\n"
                  f"void {prefix}_move_at(const {ft} *x, const {ft} *z, {ft} *u);\n") if move else ""
+    twin_decl = (f"extern const int {prefix}_data_twin[]; /* the other side of an equality row, or -1 */\n"
+                 if data.prox_eps else "")
     header = f"""/* {prefix}_data.h -- generated by recede {version()}; do not edit. Internal to the solver. */
 #ifndef {P}_DATA_H_INCLUDED
 #define {P}_DATA_H_INCLUDED
@@ -340,7 +414,7 @@ def _data_files(prefix: str, data: CodeData, float_type: str,
 extern const int {prefix}_data_u_index[]; /* entries of z holding the first move */
 extern const int {prefix}_data_scan_start[]; /* NC + 1 offsets into scan */
 extern const int {prefix}_data_scan_lo[]; /* first column of each scan row */
-/* the QP at the state x (what {prefix}_solve calls; with an observer, at the estimate) */
+{twin_decl}/* the QP at the state x (what {prefix}_solve calls; with an observer, at the estimate) */
 int {prefix}_qp_solve(const {ft} *x, const {ft} *r, int nr, const {ft} *u_prev, const {ft} *v, int nvr, {ft} *z);
 {move_decl}#if {P}_OBSERVER
 void {prefix}_observer_reset(void);
@@ -359,6 +433,9 @@ void {prefix}_observer_reset(void);
     body.append("/* row i of the scan: scan[scan_start[i]..scan_start[i+1]) on columns scan_lo[i].. */\n"
                 + c_array("int", f"{prefix}_data_scan_start", data.scan_start, float_type)
                 + c_array("int", f"{prefix}_data_scan_lo", data.scan_lo, float_type))
+    if data.prox_eps:
+        body.append("/* one-sided row i and twin[i] are the two sides of one equality row (-1: no twin) */\n"
+                    + c_array("int", f"{prefix}_data_twin", data.twin, float_type))
     for name, what in described:
         body.append(f"/* {what} */\n" + c_array(ft, f"{prefix}_data_{name}", extra[name], float_type))
     return header, "\n".join(body)
@@ -367,17 +444,21 @@ void {prefix}_observer_reset(void);
 @checked_keywords
 def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type: str = "double",
                max_iter: int | None = None) -> dict[str, Path]:
-    """Write library-free C99 for a condensed LinearMPC, an OffsetFreeMPC, an ExplicitMPC or a tube or
-    tightening MPC into ``out_dir``.
+    """Write library-free C99 for a condensed LinearMPC, an OffsetFreeMPC, an ExplicitMPC or a tube,
+    tightening, robust or disturbance-feedback MPC into ``out_dir``.
 
     Parameters
     ----------
-    controller : LinearMPC, OffsetFreeMPC, ExplicitMPC or a tube or tightening MPC
+    controller : LinearMPC, OffsetFreeMPC, ExplicitMPC or a tube, tightening, robust or disturbance-feedback MPC
         The controller (read, never changed). A LinearMPC (or an OffsetFreeMPC's inner one) must be
         condensed with a positive definite Hessian; so must the QP of a controller whose step is one QP in
         ``theta = x`` mapped to the move by its export's ``extra["move"]`` (TubeMPC, ConstraintTighteningMPC,
         RobustMPC, OutputFeedbackTubeMPC after its observer, StochasticMPC with its nominal state; the C of
-        those two steps is ``<prefix>_observer.c``).
+        those two steps is ``<prefix>_observer.c``), except that a state-feedback move map's QP may have a
+        positive semidefinite Hessian when the move is unique on the QP's solution set (DisturbanceFeedbackMPC,
+        whose feedback gains and multipliers carry no cost, and TubeMPC with a zonotopic error set): its C
+        solves the QP by proximal-point iterations on ``H + eps I``, ``eps = 1e-7 |H|_2`` (``1e-5 |H|_2`` in
+        float), see Notes.
     out_dir : str or os.PathLike
         Directory for the files (created if missing; existing files of the same names are
         overwritten).
@@ -386,8 +467,8 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
     float_type : {"double", "float"}, default "double"
         The C type of every number (``<prefix>_float``), data included.
     max_iter : int, optional
-        Iteration cap of the QP solver (default ``10 * (nz + nc) + 50``); checked but unused for an
-        ExplicitMPC.
+        Iteration cap of the QP solver (default ``10 * (nz + nc) + 50``; with proximal iterations, of the
+        active-set iterations of all of a step's solves together); checked but unused for an ExplicitMPC.
 
     Returns
     -------
@@ -399,8 +480,9 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
     Raises
     ------
     InvalidParameterError
-        If the controller is none of the above, its Hessian is not positive definite, an explicit
-        law has no region, or ``prefix`` is not a C identifier.
+        If the controller is none of the above, its Hessian is not positive definite (or, for a
+        state-feedback move map, not positive semidefinite with a unique move), an explicit law has no
+        region, or ``prefix`` is not a C identifier.
 
     Notes
     -----
@@ -409,7 +491,11 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
     ``u = S z + T x + c`` at the QP solution z (``<prefix>_solve_move`` gives both).
     ``<prefix>_step_preview`` takes reference and disturbance previews. A QP controller is solved by
     a dense dual active-set method (Goldfarb-Idnani) warm-started from the last active set; an explicit
-    law is evaluated after point location in a binary search tree. See docs/codegen.md.
+    law is evaluated after point location in a binary search tree. A semidefinite QP is solved by
+    proximal-point iterations ``z_{k+1} = argmin 1/2 z'(H + eps I) z + (f - eps z_k)' z`` over its rows, each
+    by that active-set method warm-started from the last, from the last optimal solution, until
+    ``|z_{k+1} - z_k|_inf <= PROX_TOL (1 + |z_{k+1}|_inf)`` (3e-10 in double, 1e-4 in float) or 1000 iterations
+    (``ITERATION_LIMIT``, no move); ``<prefix>_prox_iterations()`` counts them. See docs/codegen.md.
     """
     source = read_source(controller, _OWNER)
     float_type = as_choice(float_type, "float_type", owner=_OWNER, choices=("double", "float"))
@@ -519,7 +605,8 @@ def write_sources(source: Source, directory: Path, prefix: str, float_type: str,
         "data_header": (directory / f"{prefix}_data.h", data_header),
         "data": (directory / f"{prefix}_data.c", data_source),
         "solver": (directory / f"{prefix}_qp.c", fill_template(
-            SOLVER_CORE + MOVE_STEP_TEMPLATE if mapped else SOLVER_TEMPLATE, prefix)),
+            (PROX_CORE if data.prox_eps else SOLVER_CORE) + MOVE_STEP_TEMPLATE if mapped else SOLVER_TEMPLATE,
+            prefix)),
     }
     if observer or predictor or source.kind == "nominal":
         template = OBSERVER_TEMPLATE if observer else PREDICTOR_TEMPLATE if predictor else NOMINAL_TEMPLATE

@@ -17,7 +17,7 @@ negative multipliers until the point is dual feasible.
 
 from __future__ import annotations
 
-__all__ = ["SOLVER_TEMPLATE", "SOLVER_CORE", "STEP_TEMPLATE"]
+__all__ = ["SOLVER_TEMPLATE", "SOLVER_CORE", "STEP_TEMPLATE", "SOLVER_HEAD", "QP_SETUP", "ACTIVE_SET", "SOLVE_WRAPPER"]
 
 SOLVER_TEMPLATE = r"""/* rcg_qp.c -- dense dual active-set QP solver (Goldfarb-Idnani, least-distance form).
  *
@@ -581,3 +581,30 @@ _STEP_START = "int rcg_step_preview("
 SOLVER_CORE = SOLVER_TEMPLATE[:SOLVER_TEMPLATE.index(_STEP_START)]
 #: ... and the step functions of a controller whose move is the first planned input ``z[u_index[0]]``.
 STEP_TEMPLATE = SOLVER_TEMPLATE[SOLVER_TEMPLATE.index(_STEP_START):]
+
+
+def _section(start: str, stop: str) -> str:
+    """The text of SOLVER_TEMPLATE from ``start`` (included) to ``stop`` (excluded), each found exactly once."""
+    for marker in (start, stop):
+        if SOLVER_TEMPLATE.count(marker) != 1:
+            raise RuntimeError(f"the solver text must hold the marker {marker!r} exactly once")
+    return SOLVER_TEMPLATE[SOLVER_TEMPLATE.index(start):SOLVER_TEMPLATE.index(stop)]
+
+
+# The pieces the proximal-point solver (``_prox_c``) is assembled from, cut out of the text above so that the
+# algorithm is written once and the positive definite solver's file stays exactly as it is.
+_QP_START = "int rcg_qp_solve("
+_ACTIVE_START = "    if (ws_nprev > 0 && ws_reuses < RCG_REFACTOR) {"
+_FINISH_START = "    if (status == (int)RCG_OPTIMAL) {\n        for (i = 0; i < NZ; ++i) { /* z = L^-T w */"
+_WRAPPER_START = "#if !RCG_OBSERVER\nint rcg_solve("
+#: Everything between the file's opening comment and ``rcg_qp_solve``: the includes, the workspaces, the message
+#: table, the factor updates and the scan.
+SOLVER_HEAD = _section("#include <math.h>\n", _QP_START)
+#: The start of ``rcg_qp_solve``'s body (uses ``i``): q, its checks, then ``ws_w0 = ws_w = -(g0 + G q)``, ``ws_b``,
+#: no constraint marked active.
+QP_SETUP = _section("    ws_iterations = 0;\n", _ACTIVE_START)
+#: The active-set solve at ``ws_w0`` and ``ws_b`` (uses ``i, j, k, status``), warm-started from ``ws_prev``; it
+#: returns ``RCG_INFEASIBLE`` itself, else leaves ``status`` OPTIMAL (with ``ws_z = L^-T w``) or ITERATION_LIMIT.
+ACTIVE_SET = _section(_ACTIVE_START, _FINISH_START)
+#: ``rcg_solve`` (the QP at x) for a step without an observer.
+SOLVE_WRAPPER = _section(_WRAPPER_START, _STEP_START)

@@ -12,10 +12,12 @@ decides the code:
   LinearMPC carries besides the QP (``extra["parameters"]``, the map to theta with its checks;
   ``extra["prediction"]``; ``extra["control_horizon"]``; ``extra["slack"]``, the slack's index in z or None);
 - or a QP in ``theta = x`` alone (no reference, previous input or measured disturbance in theta) whose move is
-  ``extra["move"]``, ``u = S z + T theta + c`` at the QP solution z (``kind="move"``: the tube, tightening and
-  robust controllers; a fallback replays the last plan as ``extra["fallback"]`` says), for a controller that
-  ``measures_outputs`` with the Luenberger observer ``extra["observer"] = {"L", "x_hat0"}`` before it, at its
-  estimate (the output-feedback tube MPC);
+  ``extra["move"]``, ``u = S z + T theta + c`` at the QP solution z (``kind="move"``: the tube, tightening,
+  robust and disturbance-feedback controllers; a fallback replays the last plan as ``extra["fallback"]`` says),
+  for a controller that ``measures_outputs`` with the Luenberger observer ``extra["observer"] = {"L", "x_hat0"}``
+  before it, at its estimate (the output-feedback tube MPC); such a QP's Hessian may be only positive
+  semidefinite (a disturbance-feedback MPC's gains and multipliers carry no cost) when the move is unique on its
+  solution set, and is then solved by proximal-point iterations (``_generate.qp_data``, ``_prox_c``);
 - or such a QP in ``theta = (x, z_0, tau)`` with a nominal state z_0 and error age the step carries
   (``extra["nominal"]``, ``extra["tightening"]``: the stochastic MPC; ``kind="nominal"``).
 
@@ -77,7 +79,7 @@ class Source:
 #: What the refusal lists: the controllers whose exports code generation reads.
 ACCEPTED = ("a LinearMPC, an OffsetFreeMPC, an ExplicitMPC, or a controller whose step is one QP in theta = x "
             "mapped to the move by its export's extra['move'] (TubeMPC, ConstraintTighteningMPC, RobustMPC, "
-            "OutputFeedbackTubeMPC; StochasticMPC, with its nominal state)")
+            "OutputFeedbackTubeMPC, DisturbanceFeedbackMPC; StochasticMPC, with its nominal state)")
 
 
 def _refuse(controller: Any, owner: str) -> InvalidParameterError:
