@@ -348,7 +348,8 @@ void {prefix}_estimate({ft} *x_hat);
     if data.prox_eps:
         outcome += (f"\n * H is only positive semidefinite: the QP is solved by proximal-point iterations on H + "
                     f"{P}_PROX_EPS I\n * (see {prefix}_qp.c); the move is unique on the QP's solution set, the rest "
-                    "of z need not be.")
+                    f"of z need not be.\n * The solver also keeps its last solution, the next step's first proximal "
+                    f"centre ({prefix}_reset() forgets it).")
         macros.append(("PROX_MAX_OUTER", s["prox_max_outer"], "cap on the proximal iterations of a step"))
         extra_api += f"""/* The proximal iterations of the last solve. */
 int {prefix}_prox_iterations(void);
@@ -458,7 +459,7 @@ def generate_c(controller: Any, out_dir: Any, *, prefix: str = "mpc", float_type
         positive semidefinite Hessian when the move is unique on the QP's solution set (DisturbanceFeedbackMPC,
         whose feedback gains and multipliers carry no cost, and TubeMPC with a zonotopic error set): its C
         solves the QP by proximal-point iterations on ``H + eps I``, ``eps = 1e-7 |H|_2`` (``1e-5 |H|_2`` in
-        float), see Notes.
+        float); docs/codegen.md says how.
     out_dir : str or os.PathLike
         Directory for the files (created if missing; existing files of the same names are
         overwritten).

@@ -2,7 +2,7 @@
 
 ``generate_c`` writes it as ``<prefix>_qp.c`` (followed by the move step of ``_move_c``) for a QP whose Hessian H is
 only positive semidefinite, such as a disturbance-feedback MPC's, whose feedback gains and LP-duality multipliers
-carry no cost, when the move is unique on the QP's solution set (``_generate.qp_data`` checks that). It replaces only
+carry no cost, when the move is unique on the QP's solution set (``_generate`` checks that). It replaces only
 the symbol stem ``rcg`` / ``RCG``. The active-set solver is the one of ``_solver_c``: its pieces are reused, not
 copied, so that a positive definite QP's file is unchanged.
 
@@ -26,9 +26,10 @@ sharp minima, for example a linear program (Ferris 1991, "Finite termination of 
 Math. Programming 50); a QP with a cost on some variables has none in general, but its subdifferential is
 polyhedral, and once the subproblems keep one active set the iteration is linear: on the affine set of that
 active set the error shrinks by ``eps / (eps + mu)`` per iteration along each eigenvector of the reduced Hessian
-with eigenvalue ``mu > 0``, and does not move along its null space (all of which are solutions). Over the solution
-set of a convex QP ``H z`` is constant, so a move ``u = S z + ...`` whose rows S lie in the range of H is unique,
-whichever solution the iterates reach.
+with eigenvalue ``mu > 0``; along its null space the objective is affine, and the iterates move by its slope over
+eps per iteration (not at all where it is flat) until a constraint becomes active. Over the solution set of a
+convex QP ``H z`` is constant, so a move ``u = S z + ...`` whose rows S lie in the range of H is unique, whichever
+solution the iterates reach. The choice of eps and the tolerances, with what was measured, is in docs/codegen.md.
 """
 
 from __future__ import annotations
