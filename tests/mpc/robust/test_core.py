@@ -11,7 +11,7 @@ import pytest
 from support.robust_cases import case
 
 import recede as rc
-from recede.errors import InfeasibleError
+from recede.errors import DimensionError, InfeasibleError, InvalidParameterError
 from recede.mpc._robust_core import VIEW_NAMES, robust_views
 
 FAR = np.array([40.0, 40.0])  # outside X of the notes' case: every solve there is infeasible
@@ -122,3 +122,57 @@ def test_feasible_set_within_a_region_and_repr() -> None:
     assert inside <= region
     assert not inside.contains(np.array([-4.0, 1.0]))  # feasible, but outside the region
     assert "on_failure='fallback'" in repr(ctrl)
+
+
+def test_call_checks_name_the_method() -> None:
+    ctrl, c = _notes(rc.TubeMPC)
+    with pytest.raises(InvalidParameterError, match=r"TubeMPC\.solve regulates"):
+        ctrl.solve(c.x0, r=[1.0])
+    with pytest.raises(InvalidParameterError, match=r"TubeMPC\.__call__ regulates"):
+        ctrl(c.x0, v=[1.0])
+    with pytest.raises(InvalidParameterError, match=r"TubeMPC\.solve regulates"):
+        ctrl.solve(c.x0, v=[1.0])
+    with pytest.raises(DimensionError, match=r"u_prev of TubeMPC\.solve must have shape \(1,\)"):
+        ctrl.solve(c.x0, u_prev=[1.0, 2.0])
+    assert ctrl.solve(c.x0, u_prev=[0.5]).ok  # u_prev of the right size is accepted (and unused)
+    with pytest.raises(DimensionError, match=r"x of TubeMPC\.solve must have shape \(2,\)"):
+        ctrl.solve([1.0, 2.0, 3.0])
+    with pytest.raises(InvalidParameterError, match=r"x of TubeMPC\.__call__ must be finite"):
+        ctrl([np.nan, 0.0])
+
+
+def test_export_layout_and_read_only_plan_index() -> None:
+    ctrl, _ = _notes(rc.TubeMPC)
+    export = ctrl.export()
+    assert export.input_delay == 0 and export.formulation == "condensed"
+    assert not export.u_index.flags.writeable
+    assert export.u_index.shape == (ctrl.horizon, ctrl.nu)
+
+
+def test_cost_terms_are_the_nominal_weights() -> None:
+    ctrl, _ = _notes(rc.TubeMPC)
+    s = ctrl._core.setup
+    terms = ctrl.cost_terms()
+    assert terms.kind == "quadratic" and set(terms.weights) == {"Qx", "Ru", "P"}
+    np.testing.assert_allclose(terms.weights["Qx"], s.Qt, rtol=0, atol=0)  # the stored matrices, passed through
+    np.testing.assert_allclose(terms.weights["Ru"], s.R, rtol=0, atol=0)
+    np.testing.assert_allclose(terms.weights["P"], s.P_total - s.Qt, rtol=0, atol=EXACT)
+    assert terms.u_ref.shape == (ctrl.nu,) and not terms.u_ref.any()
+    assert terms.x_ref.shape == (ctrl.nx,) and not terms.x_ref.any()
+    assert not any(W.flags.writeable for W in terms.weights.values())
+
+
+def test_design_matrices_are_read_only() -> None:
+    ctrl, _ = _notes(rc.TubeMPC)
+    s = ctrl._core.setup
+    for M in (ctrl.K, ctrl.Qx, ctrl.Ru, s.P_total):
+        assert not M.flags.writeable
+
+
+def test_one_sided_bounds_are_listed_as_given() -> None:
+    c = case("mayne")  # x2 <= 2 only
+    ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())
+    hard = [s for s in ctrl.constraint_specs() if s.kind == "hard" and s.signal == "x" and s.set is None]
+    assert len(hard) == 1
+    np.testing.assert_array_equal(hard[0].lo, [-np.inf, -np.inf])  # the bounds as given, passed through
+    np.testing.assert_array_equal(hard[0].hi, [np.inf, 2.0])
