@@ -189,9 +189,10 @@ def as_weight(
     elif arr.ndim == 1:
         arr = np.diag(arr)
     elif arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
+        staged = " (one matrix per stage: per-stage weights are taken by LinearMPC only)" if arr.ndim == 3 else ""
         raise DimensionError(
             f"{_where(name, owner)} must be a scalar, a vector (diagonal) or a square matrix; "
-            f"got shape {arr.shape}."
+            f"got shape {arr.shape}{staged}."
         )
     if size is not None and arr.shape[0] != size:
         what = f"{label}={size}" if label else str(size)

@@ -40,7 +40,11 @@ def test_immutable_and_replace():
     (dict(u="big"), "Weights.u"),
     (dict(du=[1, np.inf]), "finite"),
     (dict(terminal=[[-1.0]]), "positive semidefinite"),
-    (dict(y=np.ones((2, 2, 2))), "scalar, a vector"),
+    (dict(y=np.ones((2, 2, 2, 2))), "scalar, a vector"),  # (N, n, n) is a per-stage weight; 4-D is nothing
+    (dict(terminal=np.ones((2, 2, 2))), "scalar, a vector"),  # one terminal weight, never per stage
+    (dict(x=np.ones((2, 2, 3))), r"shape \(N, n, n\)"),
+    (dict(u=np.stack([np.eye(2), -np.eye(2)])), r"Weights\.u\[1\].*positive semidefinite"),
+    (dict(du=np.full((2, 1, 1), np.nan)), "finite"),
 ])
 def test_rejects(bad, match):
     with pytest.raises(InvalidParameterError, match=match):

@@ -25,7 +25,7 @@ from ..qp import ParametricQP
 from ..sets import Polytope
 from ..systems import LinearSystem, as_linear_system
 from ._constraints import Constraints
-from ._formulation import Expression, ParameterLayout, Problem, transcribe
+from ._formulation import BoundSources, CostTerm, Expression, ParameterLayout, Problem, Transcription, transcribe
 from ._parameters import ParameterBuilder
 from ._prediction import Prediction
 from ._terminal import mpi_terminal_set
@@ -33,7 +33,7 @@ from ._weights import Weights, lqr_terminal_weight
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["Design", "resolve_design", "LinearDesign", "DesignedController"]
+__all__ = ["Design", "resolve_design", "resolve_weights", "last_stage", "LinearDesign", "DesignedController"]
 
 def checked_design(weights: Any, constraints: Any, owner: str,
                    default: Weights | None = None) -> tuple[Weights, Constraints]:
@@ -63,13 +63,35 @@ class Design:
     problem: Problem
 
 
+def last_stage(W: FloatArray) -> FloatArray:
+    """The weight of the last stage of a per-stage (N, n, n) weight, or the weight itself."""
+    return W[-1] if W.ndim == 3 else W
+
+
+def resolve_weights(owner: str, weights: Weights, model: LinearSystem, horizon: int, *, lqr_terminal: bool = True,
+                    per_stage: bool = False) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``(Qy, Qx, Ru, Rdu, P)`` of ``weights`` at the model's sizes, ``terminal="lqr"`` resolved (with the last
+    stage's weights when they are given per stage); ``per_stage``: the owner takes (N, n, n) weights."""
+    Qy, Qx, Ru, Rdu, P_given = weights.resolve(model.nx, model.nu, model.ny, horizon if per_stage else None, owner)
+    if isinstance(P_given, str):  # "lqr"
+        if not lqr_terminal:
+            raise InvalidParameterError(
+                f"Weights.terminal='lqr' is a quadratic construction and has no meaning in {owner}; "
+                "pass a matrix P (used inside the norm, ||P (x_N - x_ref)||) or use LinearMPC.")
+        Qt = last_stage(Qx) + model.C.T @ last_stage(Qy) @ model.C
+        return Qy, Qx, Ru, Rdu, lqr_terminal_weight(model.A, model.B, Qt, last_stage(Ru))
+    return Qy, Qx, Ru, Rdu, P_given
+
+
 def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, weights: Any, constraints: Any,
                    input_delay: Any, u_ref: Any, x_ref: Any, *, lqr_terminal: bool = True,
                    per_stage: bool = False, tail: Any = "hold") -> Design:
     """Check every design argument and resolve weights, constraints and terminal ingredients.
 
-    ``per_stage``: the owner transcribes per-stage constraints (otherwise they are refused). ``tail``:
-    ``"hold"`` (u_k = u_{Nu-1} for k >= Nu) or ``"lqr"`` (u_k = K x_k, K the LQR gain of (A, B, Qt, Ru)).
+    ``per_stage``: the owner transcribes per-stage constraints and weights (otherwise they are refused).
+    ``tail``: ``"hold"`` (u_k = u_{Nu-1} for k >= Nu) or ``"lqr"`` (u_k = K x_k, K the LQR gain of
+    (A, B, Qt, Ru), of the last stage's weights when they are given per stage). ``contraction``: ``(alpha, M)``,
+    already checked, for the Problem.
     """
     model = as_linear_system(model, "model", owner)
     if np.any(model.D != 0):
@@ -83,17 +105,8 @@ def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, w
     weights, constraints = checked_design(weights, constraints, owner)
     delay = as_int(input_delay, "input_delay", owner=owner, minimum=0)
     nx, nu, ny = model.nx, model.nu, model.ny
-
-    Qy, Qx, Ru, Rdu, P_given = weights.resolve(nx, nu, ny)
-    Qt = Qx + model.C.T @ Qy @ model.C
-    if isinstance(P_given, str):  # "lqr"
-        if not lqr_terminal:
-            raise InvalidParameterError(
-                f"Weights.terminal='lqr' is a quadratic construction and has no meaning in {owner}; "
-                "pass a matrix P (used inside the norm, ||P (x_N - x_ref)||) or use LinearMPC.")
-        P = lqr_terminal_weight(model.A, model.B, Qt, Ru)
-    else:
-        P = P_given
+    Qy, Qx, Ru, Rdu, P = resolve_weights(owner, weights, model, N, lqr_terminal=lqr_terminal, per_stage=per_stage)
+    Qt, Ru_last = last_stage(Qx) + model.C.T @ last_stage(Qy) @ model.C, last_stage(Ru)
     u_ref_ = np.zeros(nu) if u_ref is None else as_vector(u_ref, "u_ref", owner=owner, size=nu, label="nu")
     x_ref_ = np.zeros(nx) if x_ref is None else as_vector(x_ref, "x_ref", owner=owner, size=nx, label="nx")
     resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, owner, N if per_stage else None)
@@ -112,16 +125,16 @@ def resolve_design(owner: str, model: Any, horizon: Any, control_horizon: Any, w
             warnings.warn("terminal_set='mpi' with control_horizon < horizon: the shifted plan is not "
                           "in the blocked move set, so recursive feasibility is not guaranteed.",
                           RecedeWarning, stacklevel=4)
-        terminal_set, _ = mpi_terminal_set(model.A, model.B, model.C, Qt, Ru, resolved)
+        terminal_set, _ = mpi_terminal_set(model.A, model.B, model.C, Qt, Ru_last, resolved)
         resolved = dataclasses.replace(resolved, terminal_set=terminal_set)
     tail = as_choice(tail, "tail", owner=owner, choices=("hold", "lqr"))
     K = None
     if tail == "lqr":
-        low = float(np.linalg.eigvalsh(Ru).min())
-        if low <= 1e-12 * max(1.0, float(np.abs(Ru).max())):
+        low = float(np.linalg.eigvalsh(Ru_last).min())
+        if low <= 1e-12 * max(1.0, float(np.abs(Ru_last).max())):
             raise InvalidParameterError(f"tail='lqr' of {owner} needs Weights.u (Ru) symmetric positive definite "
                                         f"(the LQR gain solves a DARE); got min eigenvalue {low:.3g}.")
-        K = dlqr(model.A, model.B, Qt, Ru)[0]
+        K = dlqr(model.A, model.B, Qt, Ru_last)[0]
         K.flags.writeable = False
     problem = Problem(model.A, model.B, model.C, model.Bv, model.Dv, N, Nu, delay, Qy, Qx, Ru, Rdu, P,
                       u_ref_, x_ref_, resolved, K)
@@ -133,10 +146,12 @@ class LinearDesign:
     """A resolved design with its transcription: what a controller of DESIGN.md's problem holds.
 
     ``qp`` is the ParametricQP of the chosen ``formulation``; ``expressions`` maps ``"X"``, ``"Y"``, ``"U"`` to
-    the predictions ``S z + T theta + c``; ``u_index`` (N, nu) indexes the planned inputs in z.
+    the predictions ``S z + T theta + c``; ``u_index`` (N, nu) indexes the planned inputs in z; ``terms`` are the
+    cost terms before weighting and ``sources`` where the bounds enter the QP (what per-call changes use).
     """
 
-    __slots__ = ("base", "formulation", "qp", "layout", "expressions", "u_index", "parameters", "prediction")
+    __slots__ = ("base", "formulation", "qp", "layout", "expressions", "u_index", "parameters", "prediction",
+                 "terms", "sources")
     base: Design
     formulation: str
     qp: ParametricQP
@@ -145,13 +160,15 @@ class LinearDesign:
     u_index: NDArray[np.intp]
     parameters: ParameterBuilder
     prediction: Prediction
+    terms: dict[str, CostTerm]
+    sources: BoundSources
 
     @classmethod
     def transcribed(cls, owner: str, base: Design, formulation: str,
-                    transcription: tuple[ParametricQP, ParameterLayout, dict[str, Expression]] | None = None
-                    ) -> LinearDesign:
+                    transcription: Transcription | None = None) -> LinearDesign:
         """The design with its problem transcribed (or with a transcription already made)."""
-        qp, layout, expr = transcription if transcription is not None else transcribe(base.problem, formulation)
+        qp, layout, expr, terms, sources = (transcription if transcription is not None
+                                            else transcribe(base.problem, formulation))
         model, N = base.model, base.horizon
         u_index = _u_index(expr["U"], N, model.nu, base.control_horizon)
         for arr in (u_index, base.problem.u_ref, base.problem.x_ref, base.problem.Qy, base.problem.Qx,
@@ -160,7 +177,7 @@ class LinearDesign:
         parameters = ParameterBuilder(layout, nu=model.nu, ny=model.ny, nv=model.nv, horizon=N,
                                       input_delay=base.input_delay, owner=owner)
         return cls(base, formulation, qp, layout, expr, u_index, parameters,
-                   Prediction(expr, model, N, layout, base.input_delay))
+                   Prediction(expr, model, N, layout, base.input_delay), terms, sources)
 
     # the design, as its controllers expose it
     model = property(lambda self: self.base.model)

@@ -182,7 +182,7 @@ def resolve_robust(owner: str, model: Any, disturbance: Any, horizon: Any, weigh
     resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, owner)
     X, U = _constraint_sets(resolved, model.C, owner)
 
-    Qy, Qx, R, _, P_given = weights.resolve(nx, nu, ny)
+    Qy, Qx, R, _, P_given = weights.resolve(nx, nu, ny, owner=owner)
     Qt = Qx + model.C.T @ Qy @ model.C
     r_min = float(np.linalg.eigvalsh(R).min())
     if r_min <= 1e-12 * max(1.0, float(np.abs(R).max())):

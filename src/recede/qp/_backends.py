@@ -2,6 +2,7 @@
 
 DaqpBackend   dense dual active-set solver (``_daqp``), the default
 OsqpBackend   sparse ADMM solver (``_osqp``), polished to high accuracy
+Both are OnlineBackends: per-solve bounds (``QPBounds``) and a new cost (``set_cost``) on the same problem.
 """
 
 from __future__ import annotations
@@ -15,11 +16,11 @@ from numpy.typing import NDArray
 from .._validate import as_choice
 from ._daqp import DaqpBackend
 from ._osqp import OsqpBackend
-from ._parametric import ParametricQP, QPResult
+from ._parametric import ParametricQP, QPBounds, QPResult
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["QPBackend", "DaqpBackend", "OsqpBackend", "make_backend", "BACKENDS"]
+__all__ = ["QPBackend", "OnlineBackend", "DaqpBackend", "OsqpBackend", "make_backend", "BACKENDS"]
 
 
 class QPBackend(Protocol):
@@ -32,6 +33,18 @@ class QPBackend(Protocol):
 
     def solve(self, theta: FloatArray, active: bool = True) -> QPResult:
         """Solve at ``theta``; ``active=False`` skips collecting the active set."""
+        ...
+
+
+class OnlineBackend(QPBackend, Protocol):
+    """A backend whose bounds change per solve and whose cost changes without a new problem (DAQP, OSQP)."""
+
+    def solve(self, theta: FloatArray, active: bool = True, bounds: QPBounds | None = None) -> QPResult:
+        """Solve at ``theta``, with ``bounds`` in place of the QP's constant bound vectors when given."""
+        ...
+
+    def set_cost(self, H: Any, F: FloatArray, f0: FloatArray) -> None:
+        """Solve with this Hessian and linear term ``f0 + F' theta`` from now on (the rows unchanged)."""
         ...
 
 

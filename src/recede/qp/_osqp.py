@@ -24,7 +24,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..errors import InvalidParameterError
-from ._parametric import ParametricQP, QPResult
+from ._parametric import ParametricQP, QPBounds, QPResult
 from ._status import Status
 
 FloatArray = NDArray[np.float64]
@@ -84,7 +84,12 @@ def quiet_stdout() -> Iterator[None]:
 
 
 class OsqpBackend:
-    """OSQP on the sparse data, simple bounds as identity rows on top of A, polished."""
+    """OSQP on the sparse data, simple bounds as identity rows on top of A, polished.
+
+    ``solve(theta, bounds=QPBounds(...))`` solves with other constant bound vectors (same rows); ``set_cost``
+    changes the Hessian and the linear term: OSQP's ``update(Px=...)`` (a numeric refactorisation of its KKT
+    matrix) when the new Hessian's pattern lies within the one set up, else a new setup on the new Hessian.
+    """
 
     name = "osqp"
 
@@ -92,19 +97,12 @@ class OsqpBackend:
         nz = qp.n_variables
         self._nz = nz
         self._qp = qp
-        H = sp.csc_matrix(qp.H)
-        A = sp.vstack([sp.identity(nz, format="csc"), sp.csc_matrix(qp.A)], format="csc")
-        self._l = np.concatenate([qp.lb, qp.wl])
-        self._u = np.concatenate([qp.ub, qp.wu])
+        self._A = sp.vstack([sp.identity(nz, format="csc"), sp.csc_matrix(qp.A)], format="csc")
+        l_, u_ = np.concatenate([qp.lb, qp.wl]), np.concatenate([qp.ub, qp.wu])
         settings = dict(OSQP_DEFAULTS)
         settings.update(options or {})
-        self._model = osqp.OSQP()
-        try:
-            with quiet_stdout():
-                self._model.setup(P=sp.triu(H, format="csc"), q=qp.f0.copy(), A=A, l=self._l.copy(),
-                                  u=self._u.copy(), **settings)
-        except (TypeError, ValueError) as exc:
-            raise InvalidParameterError(f"OSQP rejected the problem or solver_options: {exc}") from exc
+        self._settings = settings
+        self._setup(qp.H, qp.f0, l_, u_)
         # Per-solve vectors from one matrix-vector product: out = M theta + c is laid out as
         # [q (nz) | l (nz + rows) | u (nz + rows)], and the three are views of it.
         nth, n_b = qp.n_parameters, nz + qp.n_constraints
@@ -113,14 +111,49 @@ class OsqpBackend:
         M[2 * nz: nz + n_b] = qp.Sl
         M[nz + n_b + nz:] = qp.Su
         self._M = M
-        self._c = np.concatenate([qp.f0, self._l, self._u])
+        self._c = np.concatenate([qp.f0, l_, u_])
         self._out = np.empty(nz + 2 * n_b)
         self._views = (self._out[:nz], self._out[nz: nz + n_b], self._out[nz + n_b:])
 
-    def solve(self, theta: FloatArray, active: bool = True) -> QPResult:
+    def _setup(self, H: Any, f0: FloatArray, l_: FloatArray, u_: FloatArray) -> None:
+        P = sp.triu(sp.csc_matrix(H), format="csc")
+        P.sort_indices()
+        model = osqp.OSQP()
+        try:
+            with quiet_stdout():
+                model.setup(P=P, q=f0.copy(), A=self._A, l=l_.copy(), u=u_.copy(), **self._settings)
+        except (TypeError, ValueError) as exc:
+            raise InvalidParameterError(f"OSQP rejected the problem or solver_options: {exc}") from exc
+        self._model = model
+        self._keys = _pattern_keys(P)
+
+    def set_cost(self, H: Any, F: FloatArray, f0: FloatArray) -> None:
+        """Solve with the Hessian ``H``, linear term ``f0 + F' theta`` from now on (the rows unchanged)."""
+        nz = self._nz
+        P = sp.triu(sp.csc_matrix(H), format="csc")
+        P.sort_indices()
+        keys = _pattern_keys(P)
+        at = np.searchsorted(self._keys, keys)
+        inside = bool(np.all(at < self._keys.size)) and bool(np.all(self._keys[np.minimum(at, self._keys.size - 1)]
+                                                                  == keys))
+        if inside:  # the same pattern or a part of it: new values, one numeric refactorisation
+            values = np.zeros(self._keys.size)
+            values[at] = P.data
+            self._model.update(Px=values)
+        else:  # entries outside the pattern set up: a new setup (its own symbolic factorisation)
+            n_b = (self._c.size - nz) // 2  # c = [q (nz) | l (n_b) | u (n_b)]
+            self._setup(H, f0, self._c[nz: nz + n_b], self._c[nz + n_b:])
+        self._M[:nz] = F.T
+        self._c[:nz] = f0
+
+    def solve(self, theta: FloatArray, active: bool = True, bounds: QPBounds | None = None) -> QPResult:
         out = self._out
         self._M.dot(theta, out=out)
-        np.add(out, self._c, out=out)
+        if bounds is None:
+            np.add(out, self._c, out=out)
+        else:
+            nz = self._nz
+            np.add(out, np.concatenate([self._c[:nz], bounds.lb, bounds.wl, bounds.ub, bounds.wu]), out=out)
         f, lower, upper = self._views
         if (lower > upper).any():
             # an equality row's two bounds come from two rows of one product and may differ in the last
@@ -147,3 +180,9 @@ class OsqpBackend:
             y = np.abs(np.asarray(res.y))
             found = tuple(np.flatnonzero(y > 1e-9 * max(1.0, float(y.max(initial=0.0)))).tolist())
         return QPResult(z, float(res.info.obj_val), status, int(res.info.iter), elapsed, found, message)
+
+
+def _pattern_keys(P: Any) -> NDArray[np.int64]:
+    """The entries of a CSC matrix with sorted indices as sorted keys ``column * rows + row``."""
+    cols = np.repeat(np.arange(P.shape[1], dtype=np.int64), np.diff(P.indptr))
+    return cols * P.shape[0] + P.indices.astype(np.int64)

@@ -26,7 +26,7 @@ from ._status import Status
 FloatArray = NDArray[np.float64]
 Matrix = Any  # a dense ndarray or a scipy.sparse matrix
 
-__all__ = ["ParametricQP", "QPResult"]
+__all__ = ["ParametricQP", "QPResult", "QPBounds"]
 
 
 def _dense(M: Matrix) -> FloatArray:
@@ -121,6 +121,16 @@ class ParametricQP(Frozen):
         S = np.vstack(blocks_S)
         keep = np.isfinite(W)
         return G[keep], W[keep], S[keep]
+
+
+class QPBounds(NamedTuple):
+    """Constant parts of a ParametricQP's bounds for one solve, in place of ``lb``, ``ub``, ``wl``, ``wu`` (the same
+    shapes; the theta terms ``Sl``, ``Su`` stay): how a controller changes bounds per call without a new setup."""
+
+    lb: FloatArray
+    ub: FloatArray
+    wl: FloatArray
+    wu: FloatArray
 
 
 class QPResult(NamedTuple):

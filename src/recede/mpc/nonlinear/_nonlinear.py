@@ -204,7 +204,7 @@ class NonlinearMPC(Controller):
         nx, nu, ny = system.nx, system.nu, system.ny
         u_ref_ = np.zeros(nu) if u_ref is None else as_vector(u_ref, "u_ref", owner=_OWNER, size=nu, label="nu")
         x_ref_ = np.zeros(nx) if x_ref is None else as_vector(x_ref, "x_ref", owner=_OWNER, size=nx, label="nx")
-        W: dict[str, Any] = weights.resolve(nx, nu, ny)._asdict()
+        W: dict[str, Any] = weights.resolve(nx, nu, ny, owner=_OWNER)._asdict()
         if isinstance(W["P"], str):
             W["P"] = _lqr_terminal(system, W, x_ref_, u_ref_)
         resolved = constraints.resolve({"u": nu, "du": nu, "y": ny, "x": nx}, _OWNER)
