@@ -408,7 +408,11 @@ class Controller(Frozen):
         """
         if unknown:
             reject_unknown_keywords(f"{type(self).__name__}.__call__", unknown, ("x", "r", "u_prev", "v"))
-        step = self._step(x, r, u_prev, v, False)
+        return self._checked_move(self._step(x, r, u_prev, v, False), u_prev)
+
+    def _checked_move(self, step: Step, u_prev: Any) -> FloatArray:
+        """The move ``__call__`` returns for a ``_step``: its own when OPTIMAL, else what the failure policy
+        makes of it (the fallback's move, or the error)."""
         if step[0] is _OPTIMAL:  # the policy's bookkeeping of an optimal step, inlined on the hot path
             memory = self._memory
             memory.plan = step[3] if step[3] is not None else step[2]

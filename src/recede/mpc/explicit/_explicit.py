@@ -352,8 +352,9 @@ class ExplicitMPC(Controller):
                     cr.active_set, slack, prediction.of(z, theta))
 
     # -- the protocol ---------------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """``mpc``'s quadratic cost: the law is that QP's solution, exactly, inside the partition."""
+    def cost_terms(self) -> CostTerms | None:
+        """``mpc``'s quadratic cost: the law is that QP's solution, exactly, inside the partition (None for
+        weights given per stage, as ``mpc``'s)."""
         return self.mpc.cost_terms()
 
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:

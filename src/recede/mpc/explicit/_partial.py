@@ -188,8 +188,9 @@ class PartialEnumerationMPC(Controller):
                     cr.active_set, slack, design.prediction.of(z, theta))
 
     # -- the protocol ------------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """``mpc``'s quadratic cost (the cached laws are that QP's solutions)."""
+    def cost_terms(self) -> CostTerms | None:
+        """``mpc``'s quadratic cost (the cached laws are that QP's solutions; None for weights given per stage,
+        as ``mpc``'s)."""
         return self.mpc.cost_terms()
 
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:

@@ -304,7 +304,7 @@ class IntegralMPC(Controller):
         """The inner LinearMPC's quadratic cost at the plant's sizes: ``Qy``, ``Ru``, ``Rdu``, and the plant
         blocks of ``Qx`` and ``P`` (the integral weight ``Qi`` on the controller's own states is left out):
         what the closed loop of the plant is judged against."""
-        return plant_cost_terms(self.mpc.cost_terms(), self.nx)
+        return plant_cost_terms(self.mpc.design.cost_terms("quadratic"), self.nx)
 
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """The inner LinearMPC's constraints at the plant's sizes (the integral states are free)."""

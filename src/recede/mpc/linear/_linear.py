@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Mapping
 from typing import Any
@@ -9,15 +10,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Step
-from ..._validate import as_choice
+from ..._controller import ConstraintSpec, Controller, CostTerms, Export, Solution, Step
+from ..._validate import as_choice, as_float, as_matrix, describe, reject_unknown_keywords
 from ...errors import InvalidParameterError, RecedeWarning
-from ...qp import BACKENDS, ParametricQP, QPBackend, Status, make_backend
+from ...qp import BACKENDS, OnlineBackend, ParametricQP, Status, make_backend
 from ...sets import Polytope
 from ...systems import LinearSystem
 from .._constraints import Constraints
 from .._design import DesignedController, LinearDesign, resolve_design
 from .._formulation import transcribe
+from .._online import CallOptions, Online
 from .._weights import Weights
 
 FloatArray = NDArray[np.float64]
@@ -26,6 +28,7 @@ __all__ = ["LinearMPC"]
 
 _OWNER = "LinearMPC"
 _NAN = float("nan")
+_KEYWORDS = ("x", "r", "u_prev", "v", "weights", "bounds")
 
 
 class LinearMPC(DesignedController):
@@ -70,18 +73,48 @@ class LinearMPC(DesignedController):
         controller has no ``export`` (its plan is not a selection of the QP's variables).
     solver_options : mapping, optional
         Settings passed to the backend (DAQP ``settings`` keys or OSQP ``setup`` keywords).
+    contraction : float, optional
+        The contraction constraint (Polak and Yang 1993; Bemporad 1998) ``||M x_1||_inf <= alpha ||M x_0||_inf``
+        with ``alpha`` in [0, 1): the first predicted state is closer to the origin than the state, by the factor
+        alpha. x_0 is the measured state (x(t+d) predicted, with an input delay d). Its bound is not affine in
+        the state, so it is set at every solve (hard rows; a controller with it has no ``export``).
+    contraction_weight : array_like, optional
+        M of shape (m, nx) (default the identity): the norm ``||M x||_inf`` that contracts.
 
     Notes
     -----
-    ``solve(x, r=, u_prev=, v=)``: ``r`` is (ny,) or an (Nr, ny) preview (row k-1 for y_k, last row
-    held); ``u_prev`` is u(t-1) (zeros if omitted); ``v`` is (nv,) or an (Nv, nv) preview (row k is
+    ``solve(x, r=, u_prev=, v=, weights=, bounds=)``: ``r`` is (ny,) or an (Nr, ny) preview (row k-1 for y_k,
+    last row held); ``u_prev`` is u(t-1) (zeros if omitted); ``v`` is (nv,) or an (Nv, nv) preview (row k is
     v(t+k), last row held; zeros if omitted). The controller keeps solver state (warm start, the last
     plan); use one controller per closed loop, and ``replace()`` for a fresh copy.
+
+    Per-call changes (``weights=``, ``bounds=`` of ``solve`` and ``ctrl(x)``) hold for that call only and give
+    the moves of a controller rebuilt with them, without a new transcription. ``weights`` is a ``Weights``
+    (or a mapping of its terms) holding the terms to change, the others keep their design values (pass 0 to
+    drop a term): the cost is weighed anew from the terms the transcription kept and the Hessian refactored
+    (the backend for the last weights is kept, so repeating them costs nothing more; DAQP refactors its dense
+    Hessian, OSQP updates its values, or sets up again when the sparsity pattern grows). A term absent at
+    design may be added unless it needs a parameter the QP lacks (``y`` needs ``r``, ``du`` needs
+    ``u_prev``); with ``tail="lqr"`` or ``terminal_set="mpi"`` the weights y, x, u define the rows and stay.
+    ``bounds`` maps ``"u"``, ``"du"``, ``"y"``, ``"x"``, ``"e"`` to ``(lo, hi)`` (each side None, a scalar,
+    (n,) for every stage or (N, n) per stage in Constraints' convention) or a magnitude c, and
+    ``"terminal"`` to False to drop the terminal set's rows. A bound replaces the design's (the whole field);
+    an infinite one removes a row; a finite bound where the design has no row (infinite there at design) is
+    refused: design with a large finite bound to change it per call, or use ``replace``. The held move takes
+    the tightest bounds of the stages it covers (k >= Nu - 1). The fallback of ``on_failure="fallback"``
+    keeps the design's input bounds.
+
+    With the contraction constraint, ``V(x) = ||M x||_inf`` decreases by the factor alpha at every step of the
+    nominal closed loop while the QP stays feasible, so M x(t) converges to 0 geometrically (with M of full
+    column rank, x(t) does). The constraint does not make the QP feasible: from a state where no move
+    contracts the norm, the solve reports INFEASIBLE.
     """
 
-    __slots__ = ("solver", "_backend")
+    __slots__ = ("solver", "_backend", "_online", "_per_solve")
     solver: str
-    _backend: QPBackend
+    _backend: OnlineBackend
+    _online: Online
+    _per_solve: bool
 
     def __init__(
         self,
@@ -99,11 +132,25 @@ class LinearMPC(DesignedController):
         x_ref: Any = None,
         solver_options: Mapping[str, Any] | None = None,
         tail: str = "hold",
+        contraction: Any = None,
+        contraction_weight: Any = None,
     ) -> None:
         formulation = as_choice(formulation, "formulation", owner=_OWNER, choices=("auto", "condensed", "sparse"))
         as_choice(solver, "solver", owner=_OWNER, choices=BACKENDS)
+        alpha = _contraction_factor(contraction, contraction_weight)
         base = resolve_design(_OWNER, model, horizon, control_horizon, weights, constraints, input_delay, u_ref,
                               x_ref, per_stage=True, tail=tail)
+        contract = None
+        if alpha is not None:
+            nx = base.model.nx
+            M = np.eye(nx) if contraction_weight is None else as_matrix(
+                contraction_weight, "contraction_weight", owner=_OWNER, shape=(None, nx), labels=("m", "nx"))
+            if M.shape[0] < 1:
+                raise InvalidParameterError(
+                    f"The 'contraction_weight' parameter of {_OWNER} needs at least one row; got shape {M.shape}.")
+            M.flags.writeable = False
+            contract = (alpha, M)
+            base = dataclasses.replace(base, problem=dataclasses.replace(base.problem, contraction=contract))
         problem = base.problem
         transcription = transcribe(problem, "sparse" if formulation == "sparse" else "condensed")
         if formulation != "sparse":
@@ -115,7 +162,9 @@ class LinearMPC(DesignedController):
                 formulation = "condensed"
                 _check_hessian(transcription[0], lost)
         design = LinearDesign.transcribed(_OWNER, base, formulation, transcription)
-        self._set(design=design, solver=solver, _backend=make_backend(design.qp, solver, solver_options, owner=_OWNER))
+        backend: Any = make_backend(design.qp, solver, solver_options, owner=_OWNER)
+        self._set(design=design, solver=solver, _backend=backend,
+                  _online=Online(design, solver, solver_options, _OWNER), _per_solve=contract is not None)
 
     @property
     def tail_gain(self) -> FloatArray | None:
@@ -123,10 +172,76 @@ class LinearMPC(DesignedController):
         return self.design.base.problem.tail_gain
 
     # -- the per-step path -----------------------------------------------------------------------
-    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool) -> Step:
+    def solve(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, weights: Any = None,
+              bounds: Any = None, **unknown: Any) -> Solution:
+        """Solve at ``x``; never raises for a failed solve: the Solution's ``status`` says what happened.
+
+        Parameters
+        ----------
+        x : array_like
+            The measured state (of ``model.with_input_delay(d)`` with an input delay d).
+        r : array_like, optional
+            Output reference, (ny,) held or an (Nr, ny) preview.
+        u_prev : array_like, optional
+            The input applied at the previous step.
+        v : array_like, optional
+            Measured disturbance, (nv,) held or an (Nv, nv) preview.
+        weights : Weights or mapping, optional
+            Weights for this call only: the terms given replace the design's (the class docstring says which).
+        bounds : mapping, optional
+            Bounds for this call only: ``{"u": (lo, hi), "du": ..., "y": ..., "x": ..., "e": ...,
+            "terminal": False}`` with (n,) or (N, n) sides (the class docstring says which).
+
+        Returns
+        -------
+        Solution
+
+        Raises
+        ------
+        InvalidParameterError
+            For weights or bounds that change the QP's structure, or are malformed (a per-call change is
+            checked before the solve).
+        """
+        if unknown:
+            reject_unknown_keywords(f"{_OWNER}.solve", unknown, _KEYWORDS)
+        call = None if weights is None and bounds is None else self._online.call(weights, bounds, "solve")
+        return self._solution(self._policy.settle(self, self._step(x, r, u_prev, v, True, call), u_prev))
+
+    def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, weights: Any = None,
+                 bounds: Any = None, **unknown: Any) -> NDArray[np.float64]:
+        """The move to apply at ``x``: ``solve(x, ...).u``, checked.
+
+        Parameters
+        ----------
+        x, r, u_prev, v, weights, bounds : see solve
+            As in :meth:`solve`.
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+            The move (the fallback move with ``on_failure="fallback"``).
+
+        Raises
+        ------
+        InfeasibleError, SolverError
+            When the solve is neither OPTIMAL nor a FALLBACK.
+        """
+        if unknown:
+            reject_unknown_keywords(f"{_OWNER}.__call__", unknown, _KEYWORDS)
+        call = None if weights is None and bounds is None else self._online.call(weights, bounds, "__call__")
+        return self._checked_move(self._step(x, r, u_prev, v, False, call), u_prev)
+
+    def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool, call: CallOptions | None = None) -> Step:
         design = self.design
         theta = design.parameters.build(x, r, u_prev, v, detail)
-        res = self._backend.solve(theta, detail)
+        cost = None
+        if call is None and not self._per_solve:
+            res = self._backend.solve(theta, detail)
+        else:
+            backend, cost, bounds = call if call is not None else (None, None, None)
+            if self._per_solve:
+                bounds = self._online.per_solve(bounds, theta)
+            res = (backend or self._backend).solve(theta, detail, bounds)
         status = res.status
         if status is not Status.OPTIMAL and status is not Status.INACCURATE:
             return Step(status, None, None, None, theta, res.message, res.iterations, res.solve_time)
@@ -136,16 +251,19 @@ class LinearMPC(DesignedController):
         U.flags.writeable = False  # shared by the Solution and the stored plan
         if not detail:
             return Step.brief(status, U[0].copy(), U, U, theta, res.message)
-        qp = design.qp
+        qp: Any = cost if cost is not None else design.qp
         # theta-only terms: 1/2 theta' Y theta + y0' theta + c0
-        cost = res.objective + float(0.5 * qp.Y.dot(theta).dot(theta) + qp.y0.dot(theta)) + qp.c0
+        value = res.objective + float(0.5 * qp.Y.dot(theta).dot(theta) + qp.y0.dot(theta)) + qp.c0
         slack = float(z[-1]) if design.resolved.soft else 0.0
-        return Step(status, U[0].copy(), U, U, theta, res.message, res.iterations, res.solve_time, cost,
+        return Step(status, U[0].copy(), U, U, theta, res.message, res.iterations, res.solve_time, value,
                     res.active, slack, design.prediction.of(z, theta))
 
     # -- the protocol ------------------------------------------------------------------------------
-    def cost_terms(self) -> CostTerms:
-        """DESIGN.md's quadratic cost: the weights that are present, with u_ref and x_ref."""
+    def cost_terms(self) -> CostTerms | None:
+        """DESIGN.md's quadratic cost: the weights that are present, with u_ref and x_ref (None with weights given
+        per stage: a stage cost that varies along the horizon has no closed-loop counterpart)."""
+        if self.weights.staged:
+            return None
         return self.design.cost_terms("quadratic")
 
     def export(self) -> Export:
@@ -154,6 +272,11 @@ class LinearMPC(DesignedController):
         X/Y of a QP point or of an input plan: ``prediction.of(z, theta, U)``), ``control_horizon`` (Nu) and
         ``slack`` (the index in z of the soft-constraint slack, None without soft constraints)."""
         d = self.design
+        if self._per_solve:
+            raise InvalidParameterError(
+                f"{_OWNER}.export: the contraction constraint's bound alpha ||M x||_inf is not affine in the state, "
+                "so the QP is not a ParametricQP over theta; code generation, explicit MPC and the analyses need a "
+                "controller without contraction=.")
         if self.tail_gain is not None:
             raise InvalidParameterError(
                 f"{_OWNER}.export: with tail='lqr' the planned inputs after the control horizon are K x_k, not "
@@ -168,7 +291,8 @@ class LinearMPC(DesignedController):
         qp = self.qp
         return (f"nx={self.model.nx}, nu={self.nu}, ny={self.ny}, nv={self.nv}, horizon={self.horizon}, "
                 f"control_horizon={self.control_horizon}, input_delay={self.input_delay}, "
-                f"formulation={self.formulation!r}, solver={self.solver!r}, on_failure={self.on_failure!r}; "
+                f"formulation={self.formulation!r}, solver={self.solver!r}, on_failure={self.on_failure!r}"
+                + (f", contraction={self._online.contraction_factor:g}" if self._per_solve else "") + "; "
                 f"QP: {qp.n_variables} variables, {qp.n_constraints} rows, {qp.n_parameters} parameters")
 
 
@@ -227,3 +351,18 @@ def _check_hessian(qp: ParametricQP, lost: str | None) -> None:
     elif top / eig.min() > 1e10:
         warnings.warn(f"The QP Hessian of LinearMPC is ill-conditioned (condition number {top / eig.min():.2e}); "
                       "consider scaling the model's variables.", RecedeWarning, stacklevel=4)
+
+
+def _contraction_factor(alpha: Any, weight: Any) -> float | None:
+    """alpha of the contraction constraint, checked (None without one)."""
+    if alpha is None:
+        if weight is not None:
+            raise InvalidParameterError(
+                f"The 'contraction_weight' parameter of {_OWNER} needs contraction=alpha; got a weight without it.")
+        return None
+    value = as_float(alpha, "contraction", owner=_OWNER, minimum=0.0)
+    if value >= 1.0:
+        raise InvalidParameterError(
+            f"The 'contraction' parameter of {_OWNER} must be a number alpha with 0 <= alpha < 1 (the factor by "
+            f"which ||M x|| must shrink in one step). Got {describe(alpha)} instead.")
+    return value

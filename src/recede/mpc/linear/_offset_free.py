@@ -221,7 +221,7 @@ class OffsetFreeMPC(Controller):
     def cost_terms(self) -> CostTerms:
         """The inner LinearMPC's quadratic cost at the plant's sizes (``Qx`` and ``P`` without the zero rows
         and columns of the disturbance states): what the closed loop of the plant is judged against."""
-        return plant_cost_terms(self.mpc.cost_terms(), self.nx)
+        return plant_cost_terms(self.mpc.design.cost_terms("quadratic"), self.nx)
 
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """The inner LinearMPC's constraints at the plant's sizes (state bounds, polytopes and the terminal set

@@ -127,6 +127,10 @@ class ScaledMPC(Controller):
             raise InvalidParameterError(
                 f"{_OWNER} rescales the constraints on u, du, y and x; the 'mpc' has a tracking-error constraint "
                 "(Constraints.e), which it does not carry over.")
+        if mpc.weights.staged:
+            raise InvalidParameterError(
+                f"{_OWNER} rescales weights that hold at every stage; the 'mpc' has {', '.join(mpc.weights.staged)} "
+                "weighted per stage, which it does not carry over.")
         if res.staged:
             raise InvalidParameterError(
                 f"{_OWNER} rescales constraints that hold at every stage; the 'mpc' has "
@@ -162,6 +166,9 @@ class ScaledMPC(Controller):
         args = dict(mpc.params)
         args.update(model=scaling.system, weights=weights, constraints=constraints,
                     u_ref=mpc.u_ref / su, x_ref=mpc.x_ref / sx)
+        if args.get("contraction") is not None:  # ||M x|| = ||M diag(sx) x_scaled||: the same constraint
+            M = np.eye(model.nx) if args.get("contraction_weight") is None else np.asarray(args["contraction_weight"])
+            args["contraction_weight"] = M * sx[None, :]
         controller = LinearMPC(**args)
         self._set(source=mpc, controller=controller, scaling=scaling,
                   _theta_x=np.concatenate([sx, np.tile(su, mpc.input_delay)]), _su=su, _sy=sy,
@@ -220,7 +227,7 @@ class ScaledMPC(Controller):
     # -- the protocol ------------------------------------------------------------------------------
     def cost_terms(self) -> CostTerms:
         """``mpc``'s cost, in physical units (the scaled problem is the same one)."""
-        return self.source.cost_terms()
+        return self.source.design.cost_terms("quadratic")  # (weights per stage are refused at construction)
 
     def constraint_specs(self) -> tuple[ConstraintSpec, ...]:
         """``mpc``'s constraints, in physical units."""
