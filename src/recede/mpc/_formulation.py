@@ -264,33 +264,39 @@ def quadratic_cost(terms: Mapping[str, CostTerm], weights: Mapping[str, FloatArr
     """The QP's cost data for the weights ``weights[name]`` ((n, n), or (stages, n, n) per stage) of ``terms``.
 
     The sum of ``e_k' W_k e_k`` over each term's stages; a term whose weight is zero (or that is not in
-    ``weights``) is absent. The design and per-call weights go through this one function.
+    ``weights``) is absent. The weighted terms are stacked, so that H, F and Y are one product each (a few large
+    BLAS calls rather than many small ones). The design and per-call weights go through this one function.
     """
-    H: Any = sp.csr_matrix((nz, nz)) if sparse else np.zeros((nz, nz))
-    F, f0 = np.zeros((nth, nz)), np.zeros(nz)
-    Y, y0, c0 = np.zeros((nth, nth)), np.zeros(nth), 0.0
-    for name, (e, stages, size) in terms.items():
-        W = weights.get(name)
-        if W is None or not _uses(W):
-            continue
-        cols = np.flatnonzero(np.any(e.T != 0.0, axis=0))  # the parameters the term depends on
-        T = e.T[:, cols]
-        WS = _stagewise(W, e.S, stages, size)
-        WT = _stagewise(W, T, stages, size)
-        Wc = _stagewise(W, e.c[:, None], stages, size)[:, 0]
-        if sparse:
-            H = H + 2.0 * (e.S.T @ WS)
-            F[cols] += 2.0 * np.asarray((WS.T @ T).T)
-            f0 += 2.0 * np.asarray(WS.T @ e.c).reshape(-1)
-        else:
-            H += 2.0 * (e.S.T @ WS)
-            F[cols] += 2.0 * (T.T @ WS)
-            f0 += 2.0 * (WS.T @ e.c)
-        Y[np.ix_(cols, cols)] += 2.0 * (T.T @ WT)
-        y0[cols] += 2.0 * (WT.T @ e.c)
-        c0 += float(e.c @ Wc)
+    used = [(e, _stagewise(W, e.S, stages, size), _stagewise(W, e.T, stages, size),
+             _stagewise(W, e.c[:, None], stages, size)[:, 0])
+            for name, (e, stages, size) in terms.items()
+            if (W := weights.get(name)) is not None and _uses(W)]
+    if not used:
+        H: Any = sp.csc_matrix((nz, nz)) if sparse else np.zeros((nz, nz))
+        return CostData(H, np.zeros((nth, nz)), np.zeros(nz), np.zeros((nth, nth)), np.zeros(nth), 0.0)
+    stack = sp.vstack if sparse else np.vstack
+    S, WS = stack([u[0].S for u in used]), stack([u[1] for u in used])
+    T, WT = np.vstack([u[0].T for u in used]), np.vstack([u[2] for u in used])
+    c, Wc = np.concatenate([u[0].c for u in used]), np.concatenate([u[3] for u in used])
+    cols = np.flatnonzero(np.any(T != 0.0, axis=0))  # the parameters the cost depends on
+    T, WT = T[:, cols], WT[:, cols]
+    F, Y, y0 = np.zeros((nth, nz)), np.zeros((nth, nth)), np.zeros(nth)
+    if sparse:
+        H = 2.0 * (S.T @ WS)
+        F[cols] = 2.0 * np.asarray((WS.T @ T).T)
+        f0 = 2.0 * np.asarray(WS.T @ c).reshape(-1)
+        Y[np.ix_(cols, cols)] = 2.0 * (T.T @ WT)
+    else:  # [S T c]' W [S T c] in one product: H, F, Y, f0, y0 (one BLAS call, however many terms)
+        K = np.hstack([S, T, c[:, None]])
+        G = 2.0 * (K.T @ np.hstack([WS, WT, Wc[:, None]]))
+        m = cols.size
+        H, F[cols], f0 = G[:nz, :nz], G[nz: nz + m, :nz], G[nz + m, :nz]
+        Y[np.ix_(cols, cols)] = G[nz: nz + m, nz: nz + m]
+        y0[cols] = G[nz + m, nz: nz + m]
+        return CostData(0.5 * (H + H.T), F, f0, 0.5 * (Y + Y.T), y0, 0.5 * float(G[nz + m, nz + m]))
+    y0[cols] = 2.0 * (WT.T @ c)
     H = sp.csc_matrix(0.5 * (H + H.T)) if sparse else 0.5 * (H + H.T)
-    return CostData(H, F, f0, 0.5 * (Y + Y.T), y0, c0)
+    return CostData(H, F, f0, 0.5 * (Y + Y.T), y0, float(c @ Wc))
 
 
 # -- where the bounds go -----------------------------------------------------------------------------------

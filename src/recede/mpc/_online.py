@@ -52,7 +52,7 @@ class CallOptions(NamedTuple):
 class Online:
     """The per-call machinery of one controller (see the module docstring)."""
 
-    __slots__ = ("design", "solver", "options", "owner", "_uncovered", "_rows_of", "_sizes", "_design_key", "_last_given", "_last_key",
+    __slots__ = ("design", "solver", "options", "owner", "_uncovered", "_partly_covered", "_rows_of", "_sizes", "_design_key", "_last_given", "_last_key",
                  "_backend", "_backend_key", "_cost", "_contraction")
 
     def __init__(self, design: LinearDesign, solver: str, options: Mapping[str, Any] | None, owner: str) -> None:
@@ -62,6 +62,8 @@ class Online:
         for index in (src.src_lo, src.src_hi, src.lb_from.reshape(-1), src.ub_from.reshape(-1)):
             covered[index] = True
         self._uncovered = ~covered
+        self._partly_covered = {name for name, (start, n) in src.fields.items()
+                                if self._uncovered[start: start + 2 * src.horizon * n].any()}
         # per field, the rows its bounds reach: (rows_lo, src_lo, off_lo, rows_hi, src_hi, off_hi)
         self._rows_of = {}
         for name, (start, n) in src.fields.items():
@@ -217,7 +219,7 @@ class Online:
                     f"bounds of {where} has the key {key!r}; the keys are u, du, y, x, e and terminal.{hint}")
             size = self._sizes[key]
             lo, hi = _stage_pair(value, key, N, size, where)
-            if key == "du" and (np.any(lo > 0) or np.any(hi < 0)):
+            if key == "du" and not (np.all(lo <= 0) and np.all(hi >= 0)):
                 lo, hi = np.broadcast_to(lo, (N, size)), np.broadcast_to(hi, (N, size))
                 k, i = np.argwhere((lo > 0) | (hi < 0))[0]
                 raise InvalidParameterError(
@@ -234,9 +236,10 @@ class Online:
             part = beta[start: start + 2 * N * n]
             both = part.reshape(2, N, n)
             both[0], both[1] = lo, hi
-            missing = np.isfinite(part) & self._uncovered[start: start + 2 * N * n]
-            if missing.any():
-                self._refuse(start + int(np.argmax(missing)), beta, where)
+            if key in self._partly_covered:
+                missing = np.isfinite(part) & self._uncovered[start: start + 2 * N * n]
+                if missing.any():
+                    self._refuse(start + int(np.argmax(missing)), beta, where)
             changed.append(key)
         qp = design.qp
         lb, ub, wl, wu = qp.lb, qp.ub, qp.wl, qp.wu  # the design's, unless a change reaches them
@@ -285,8 +288,6 @@ def _stage_pair(value: Any, key: str, N: int, n: int, where: str) -> tuple[Any, 
         if raw is None:
             return fill
         if type(raw) is float or type(raw) is int:  # the common case, without NumPy's overhead
-            if raw != raw:
-                raise InvalidParameterError(f"bounds['{key}'] {name} of {where} must not be NaN.")
             return float(raw)
         if type(raw) is np.ndarray and raw.dtype == np.float64:
             arr = raw
@@ -299,10 +300,6 @@ def _stage_pair(value: Any, key: str, N: int, n: int, where: str) -> tuple[Any, 
         if arr.ndim and arr.shape != (n,) and arr.shape != (N, n):
             raise DimensionError(f"bounds['{key}'] {name} of {where} must have shape ({_LABEL[key]},) = ({n},) or "
                                  f"(N, {_LABEL[key]}) = ({N}, {n}) (a scalar broadcasts); got shape {arr.shape}.")
-        if np.isnan(arr).any():
-            k, i = np.argwhere(np.isnan(np.broadcast_to(arr, (N, n))))[0]
-            raise InvalidParameterError(f"bounds['{key}'] {name} of {where} must not contain NaN; found one at "
-                                        f"stage row {k}, entry {i}.")
         return arr
 
     if isinstance(value, (tuple, list)):
@@ -313,21 +310,23 @@ def _stage_pair(value: Any, key: str, N: int, n: int, where: str) -> tuple[Any, 
         lo, hi = side(value[0], "lower bound", -np.inf), side(value[1], "upper bound", np.inf)
     else:
         c = side(value, "magnitude", np.inf)
-        if np.any(c < 0):
+        if not np.all(c >= 0):
             raise InvalidParameterError(f"bounds['{key}'] of {where} given as a magnitude c (meaning -c..c) must be "
                                         f">= 0; got {describe(value)}. Pass a pair (lo, hi) for asymmetric bounds.")
         lo, hi = -c, c
-    if type(lo) is float and type(hi) is float:  # scalars given (or None): checked without NumPy
-        if lo > hi or lo == np.inf or hi == -np.inf:
-            raise InvalidParameterError(f"bounds['{key}'] of {where} must have lo <= hi, lo < inf and hi > -inf; "
-                                        f"got lo={lo:g}, hi={hi:g}.")
+    # one test for all (NaN fails lo <= hi); the culprit is looked for only when it fails
+    ok = (lo <= hi) & (lo < np.inf) & (hi > -np.inf)
+    if ok if type(ok) is bool else ok.all():
         return lo, hi
-    if np.any(lo > hi):
-        k, i = np.argwhere(np.broadcast_to(lo, (N, n)) > np.broadcast_to(hi, (N, n)))[0]
+    for name, arr in (("lower bound", lo), ("upper bound", hi)):
+        if np.isnan(arr).any():
+            k, i = np.argwhere(np.isnan(np.broadcast_to(arr, (N, n))))[0]
+            raise InvalidParameterError(f"bounds['{key}'] {name} of {where} must not contain NaN; found one at "
+                                        f"stage row {k}, entry {i}.")
+    lo2, hi2 = np.broadcast_to(lo, (N, n)), np.broadcast_to(hi, (N, n))
+    if (lo2 > hi2).any():
+        k, i = np.argwhere(lo2 > hi2)[0]
         raise InvalidParameterError(f"bounds['{key}'] of {where} has lo > hi at stage row {k}, entry {i} "
-                                    f"(lo={np.broadcast_to(lo, (N, n))[k, i]:g}, "
-                                    f"hi={np.broadcast_to(hi, (N, n))[k, i]:g}).")
-    if np.any(lo == np.inf) or np.any(hi == -np.inf):
-        raise InvalidParameterError(f"bounds['{key}'] of {where} has a lower bound of +inf or an upper bound of "
-                                    "-inf, which no value satisfies.")
-    return lo, hi
+                                    f"(lo={lo2[k, i]:g}, hi={hi2[k, i]:g}).")
+    raise InvalidParameterError(f"bounds['{key}'] of {where} has a lower bound of +inf or an upper bound of "
+                                "-inf, which no value satisfies.")

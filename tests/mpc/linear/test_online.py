@@ -268,8 +268,10 @@ def test_bounds_where_the_design_has_no_row_are_refused():
 
 @pytest.mark.parametrize("bounds, error, match", [
     ({"u": (np.zeros(3), 1.0)}, DimensionError, r"bounds\['u'\] lower bound.*\(nu,\) = \(2,\) or \(N, nu\) = \(6, 2\)"),
-    ({"u": (-1.0, np.full((N, 2), np.nan))}, InvalidParameterError, "NaN"),
-    ({"u": (1.0, -1.0)}, InvalidParameterError, "lo <= hi"),
+    ({"u": (-1.0, np.full((N, 2), np.nan))}, InvalidParameterError, "upper bound.*NaN; found one at stage row 0"),
+    ({"u": (float("nan"), 1.0)}, InvalidParameterError, "lower bound.*NaN"),
+    ({"u": (np.inf, np.inf)}, InvalidParameterError, r"lower bound of \+inf"),
+    ({"u": (1.0, -1.0)}, InvalidParameterError, r"lo > hi at stage row 0, entry 0 \(lo=1, hi=-1\)"),
     ({"u": (np.ones(2), -np.ones(2))}, InvalidParameterError, "lo > hi at stage row 0, entry 0"),
     ({"du": (0.1, 0.5)}, InvalidParameterError, "must allow du = 0"),
     ({"uu": (-1, 1)}, InvalidParameterError, "Did you mean 'u'"),
@@ -537,3 +539,12 @@ def test_contraction_with_an_input_delay_contracts_the_predicted_state():
     x_d = plant_.step(x, queued)
     np.testing.assert_allclose(sol.X[0], x_d, atol=1e-12)
     assert np.abs(sol.X[1]).max() <= 0.5 * np.abs(x_d).max() + 1e-9
+
+
+def test_scaled_contraction_is_the_same_constraint():
+    """ScaledMPC carries M into scaled units (M diag(sx)), so the scaled controller contracts ||M x|| too."""
+    mpc = rc.LinearMPC(unstable(), 5, weights=rc.Weights(x=1.0, u=1.0), constraints=rc.Constraints(u=(-5, 5)),
+                       contraction=0.6, contraction_weight=np.array([[1.0, 2.0]]))
+    scaled = rc.mpc.scaled_mpc(mpc, x=[10.0, 0.1], u=[2.0, 3.0])
+    for x in ([2.0, -1.0], [0.5, 0.7], [-3.0, 1.0]):
+        np.testing.assert_allclose(scaled.solve(x).U, mpc.solve(x).U, atol=1e-6)

@@ -154,13 +154,15 @@ class LinearMPC(DesignedController):
         problem = base.problem
         transcription = transcribe(problem, "sparse" if formulation == "sparse" else "condensed")
         if formulation != "sparse":
-            lost = _condensing_lost(transcription[0], problem)
+            qp = transcription.qp
+            eig = np.linalg.eigvalsh(qp.H) if qp.n_variables else np.zeros(0)  # once, for both checks
+            lost = _condensing_lost(qp, problem, eig)
             if formulation == "auto" and lost is not None:
                 formulation = "sparse"
                 transcription = transcribe(problem, "sparse")
             else:
                 formulation = "condensed"
-                _check_hessian(transcription[0], lost)
+                _check_hessian(qp, lost, eig)
         design = LinearDesign.transcribed(_OWNER, base, formulation, transcription)
         backend: Any = make_backend(design.qp, solver, solver_options, owner=_OWNER)
         self._set(design=design, solver=solver, _backend=backend,
@@ -302,7 +304,7 @@ _CONDENSED_MAX_CONDITION = 1e9
 _CONDENSED_MAX_GROWTH = 1e2
 
 
-def _condensing_lost(qp: ParametricQP, problem: Any) -> str | None:
+def _condensing_lost(qp: ParametricQP, problem: Any, eig: FloatArray) -> str | None:
     """Why the condensed QP is numerically unsound although the problem is strictly convex, or None.
 
     The problem is strictly convex in the free moves when Ru or Rdu is positive definite (the slack has its
@@ -316,7 +318,6 @@ def _condensing_lost(qp: ParametricQP, problem: Any) -> str | None:
     definite = [W for W in (problem.Ru, problem.Rdu) if np.any(W)]
     if not any(np.linalg.eigvalsh(W).min() > 1e-12 * np.abs(W).max() for W in definite):
         return None  # singular by design (no definite input weight): condensing is not the cause
-    eig = np.linalg.eigvalsh(qp.H)
     top, low = float(eig.max()), float(eig.min())
     if low > 0.0 and top / low <= _CONDENSED_MAX_CONDITION:
         return None
@@ -329,15 +330,14 @@ def _condensing_lost(qp: ParametricQP, problem: Any) -> str | None:
             f"{radius:.3g}) over the horizon of {problem.horizon}")
 
 
-def _check_hessian(qp: ParametricQP, lost: str | None) -> None:
-    """Warn when the condensed Hessian is singular or badly conditioned, saying why."""
+def _check_hessian(qp: ParametricQP, lost: str | None, eig: FloatArray) -> None:
+    """Warn when the condensed Hessian (eigenvalues ``eig``) is singular or badly conditioned, saying why."""
     if qp.n_variables == 0:
         return
     if lost is not None:
         warnings.warn(f"LinearMPC: {lost}. Use formulation='sparse' (or the default 'auto'), which keeps the "
                       "states and solves this problem accurately.", RecedeWarning, stacklevel=4)
         return
-    eig = np.linalg.eigvalsh(qp.H)
     top = float(eig.max())
     if top <= 0.0:
         warnings.warn("The QP Hessian of LinearMPC is zero: no cost term depends on the inputs, so any "
