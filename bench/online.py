@@ -2,7 +2,7 @@
 
 Usage::
 
-    python bench/online.py --json out/bench_online.json [--steps 100] [--repeat 3] [--replace-steps 20]
+    python bench/online.py --json out/bench_online.json [--steps 100] [--repeat 3] [--replace-steps 30]
 
 Problems (``--problems``, default all four):
 
@@ -11,8 +11,10 @@ di10, di100       the double integrator x+ = [[1, 1], [0, 1]] x + [0.5, 1]' u, y
 afti10, afti100   the notes' AFTI-16 as in bench/linear_step.py (N = 10 or 100, Nu = 3, soft |y1| <= 0.5,
                   r = (0, 10)); at N = 100 the default formulation keeps the states (the sparse QP)
 
-Methods, each driving its own nominal closed loop ``x+ = A x + B u``; at every step each takes its own step,
-in an order that rotates (lockstep, so that the machine's load affects them alike):
+Methods, each driving its own nominal closed loop ``x+ = A x + B u``. They run in two groups, the per-step
+ones (call, bounds, weights_same) and the rebuilding ones (weights_new, replace); within a group, at every step
+each method takes its own step, in an order that rotates (lockstep, so that the machine's load affects them
+alike; the groups apart, so that the rebuilds' large matrices do not evict the per-step ones' from the cache):
 
 call           ``mpc(x, r=r, u_prev=u)``: the design as it is (the floor of every per-call method)
 bounds         ``mpc(x, ..., bounds={"u": ..., "y": ...})`` with new values at every step: the input limit
@@ -21,7 +23,7 @@ weights_same   ``mpc(x, ..., weights=W)`` with one W at every step (refactored o
 weights_new    ``mpc(x, ..., weights=W_t)``, W_t alternating between two output weights: a refactorisation
                of the Hessian at every step
 replace        ``mpc.replace(weights=...)(x, ...)`` with the weights of weights_new: the rebuild per change
-               (timed over the first ``--replace-steps`` steps only; it is slow at N = 100)
+(the group of weights_new and replace runs ``--replace-steps`` steps only: it is slow at N = 100)
 
 The JSON holds per method the median, p90, mean, min and max time per call in microseconds, the ratio of
 replace's median to each method's median, and, before timing, the largest difference of a per-call move from
@@ -152,13 +154,15 @@ def run(p: Problem, steps: int, repeat: int, replace_steps: int, only: set[str] 
         result["note"] = f"no per-call changes in this recede ({type(exc).__name__})"
     times: dict[str, list[float]] = {m: [] for m in methods}
     perf = time.perf_counter
-    for rep in range(repeat):
-        ctrl = {m: p.mpc() for m in methods}
-        state = {m: (p.x0.copy(), np.zeros(p.plant.nu)) for m in methods}
-        W = (p.W1, p.W2)
-        full = {m: merged(p, w) for m, w in (("a", p.W1), ("b", p.W2))}
-        for t in range(steps):
-            order = methods[t % len(methods):] + methods[: t % len(methods)]
+    W = (p.W1, p.W2)
+    full = {m: merged(p, w) for m, w in (("a", p.W1), ("b", p.W2))}
+    groups = [[m for m in methods if m in ("call", "bounds", "weights_same")],
+              [m for m in methods if m in ("weights_new", "replace")]]
+    for rep, group in ((rep, g) for rep in range(repeat) for g in groups if g):
+        ctrl = {m: p.mpc() for m in group}
+        state = {m: (p.x0.copy(), np.zeros(p.plant.nu)) for m in group}
+        for t in range(steps if group is groups[0] else max(replace_steps, 2)):
+            order = group[t % len(group):] + group[: t % len(group)]
             for m in order:
                 if m == "replace" and t >= replace_steps:
                     continue
@@ -245,7 +249,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", help="write the results to this JSON file")
     parser.add_argument("--steps", type=int, default=100, help="closed-loop steps per repeat (default 100)")
     parser.add_argument("--repeat", type=int, default=3, help="repeats (default 3)")
-    parser.add_argument("--replace-steps", type=int, default=20, help="steps timed for replace (default 20)")
+    parser.add_argument("--replace-steps", type=int, default=30,
+                        help="steps of the rebuilding group (weights_new, replace; default 30)")
     parser.add_argument("--problems", default=",".join(PROBLEMS), help=f"comma-separated, of {','.join(PROBLEMS)}")
     parser.add_argument("--only", help=f"comma-separated methods, of {','.join(METHODS)}")
     args = parser.parse_args(argv)

@@ -14,6 +14,7 @@ default tolerance: 1e-6, as tests/mpc/linear/test_stages.py.
 
 from __future__ import annotations
 
+import shutil
 from typing import Any
 
 import cvxpy as cp
@@ -178,7 +179,7 @@ BOUND_CHANGES = {
 
 @pytest.mark.parametrize("solver", SOLVERS)
 @pytest.mark.parametrize("formulation", FORMS)
-@pytest.mark.parametrize("case", ["full", "blocked", "lqr_tail"])
+@pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("change", sorted(BOUND_CHANGES))
 def test_per_call_bounds_give_the_moves_of_a_rebuilt_controller(change, case, formulation, solver):
     kw = dict(CASES[case], formulation=formulation)
@@ -187,7 +188,7 @@ def test_per_call_bounds_give_the_moves_of_a_rebuilt_controller(change, case, fo
     rebuilt = make(solver, cons=constraints(**bounds), **kw)
     tol = AGREE[solver]
     solved = 0
-    for x, args in calls(11, count=5):
+    for x, args in calls(11, kw.get("input_delay", 0), count=5):
         sol, want = mpc.solve(x, bounds=bounds, **args), rebuilt.solve(x, **args)
         assert_same(sol, want, tol)
         if want.ok and sol.ok:
@@ -440,6 +441,23 @@ def test_per_stage_weights_are_refused_where_they_cannot_be_read():
         as_weight(np.ones((4, 2, 2)), "Weights.x", size=2)
 
 
+@pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler")
+def test_explicit_law_and_generated_c_of_per_stage_weights_equal_the_online_one():
+    """Both work from the exported QP, which holds the per-stage weights; the closed-loop cost does not exist."""
+    model = double_integrator()
+    mpc = rc.LinearMPC(model, 5, weights=rc.Weights(x=np.stack([np.eye(2) * (1 + k) for k in range(5)]), u=0.1),
+                       constraints=rc.Constraints(u=(-1, 1)))
+    empc, compiled = rc.ExplicitMPC(mpc, region=rc.Box([-5, -5], [5, 5])), rc.compile(mpc)
+    assert empc.cost_terms() is None
+    rng = np.random.default_rng(1)
+    for x in rng.uniform(-4, 4, size=(20, 2)):
+        online = mpc.solve(x)
+        np.testing.assert_allclose(empc.solve(x).u, online.u, atol=CVXPY_TOL)
+        np.testing.assert_allclose(compiled.solve(x).U, online.U, atol=CVXPY_TOL)
+    with pytest.raises(InvalidParameterError, match="weights per stage has no closed-loop cost"):
+        rc.mpc.review(mpc)
+
+
 def test_lqr_terminal_and_tail_use_the_last_stage_weights():
     model = plant()
     Qy = np.stack([np.eye(2) * (1 + k) for k in range(N)])
@@ -519,6 +537,10 @@ def test_contraction_with_per_call_bounds_and_its_refusals():
     assert "contraction=0.9" in repr(mpc)
     with pytest.raises(InvalidParameterError, match="contraction constraint.*not affine"):
         mpc.export()
+    with pytest.raises(InvalidParameterError, match="contraction constraint.*not affine"):
+        rc.sets.feasible_set(mpc)
+    with pytest.raises(InvalidParameterError, match="compile"):
+        rc.compile(mpc)
     model = double_integrator()
     for bad, match in [(dict(contraction=1.0), "0 <= alpha < 1"), (dict(contraction=-0.1), ">= 0"),
                        (dict(contraction="a"), "finite number"),

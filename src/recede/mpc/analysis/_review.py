@@ -94,7 +94,9 @@ def _subject(ctrl: Any) -> _Subject:
         return _Subject(model, int(model.nx), int(ctrl.horizon), int(ctrl.control_horizon), ctrl.constraint_specs(),
                         cost, None, "lp", bool(ctrl.measures_outputs))
     raise InvalidParameterError(
-        f"ctrl of {_OWNER} must be a LinearMPC, LPMPC, OffsetFreeMPC or IntegralMPC; got {describe(ctrl)}.")
+        f"ctrl of {_OWNER} must be a LinearMPC, LPMPC, OffsetFreeMPC or IntegralMPC whose cost (cost_terms()) and, "
+        "for a quadratic cost, QP (export()) it can read (a LinearMPC with weights per stage has no closed-loop cost; "
+        f"with tail='lqr' or contraction= it has no export); got {describe(ctrl)}.")
 
 
 def _bounds(specs: tuple[ConstraintSpec, ...], signal: str, n: int) -> tuple[FloatArray, FloatArray]:

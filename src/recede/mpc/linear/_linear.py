@@ -29,6 +29,7 @@ __all__ = ["LinearMPC"]
 _OWNER = "LinearMPC"
 _NAN = float("nan")
 _KEYWORDS = ("x", "r", "u_prev", "v", "weights", "bounds")
+_OPTIMAL = Status.OPTIMAL
 
 
 class LinearMPC(DesignedController):
@@ -231,7 +232,12 @@ class LinearMPC(DesignedController):
         if unknown:
             reject_unknown_keywords(f"{_OWNER}.__call__", unknown, _KEYWORDS)
         call = None if weights is None and bounds is None else self._online.call(weights, bounds, "__call__")
-        return self._checked_move(self._step(x, r, u_prev, v, False, call), u_prev)
+        step = self._step(x, r, u_prev, v, False, call)
+        if step[0] is _OPTIMAL:  # the base's bookkeeping of an optimal step (Controller._checked_move), inlined
+            memory = self._memory
+            memory.plan, memory.age = step[3], 0
+            return step[1]  # type: ignore[return-value]  # an OPTIMAL step always has its move
+        return self._checked_move(step, u_prev)
 
     def _step(self, x: Any, r: Any, u_prev: Any, v: Any, detail: bool, call: CallOptions | None = None) -> Step:
         design = self.design
