@@ -52,8 +52,8 @@ class CallOptions(NamedTuple):
 class Online:
     """The per-call machinery of one controller (see the module docstring)."""
 
-    __slots__ = ("design", "solver", "options", "owner", "_uncovered", "_partly_covered", "_rows_of", "_sizes", "_design_key", "_last_given", "_last_key",
-                 "_backend", "_backend_key", "_cost", "_contraction")
+    __slots__ = ("design", "solver", "options", "owner", "_uncovered", "_partly_covered", "_rows_of", "_sizes",
+                 "_design_key", "_last_given", "_last_key", "_backend", "_backend_key", "_cost", "_contraction")
 
     def __init__(self, design: LinearDesign, solver: str, options: Mapping[str, Any] | None, owner: str) -> None:
         self.design, self.solver, self.options, self.owner = design, solver, options, owner
