@@ -97,7 +97,9 @@ def _subject(ctrl: Any) -> _Subject:
     why = (" Its cost_terms() is None: its cost is of none of DESIGN.md's forms (an LPMPC with PWA costs, say), "
            "so there are no weights to review." if costless else "")
     raise InvalidParameterError(
-        f"ctrl of {_OWNER} must be a LinearMPC, LPMPC, OffsetFreeMPC or IntegralMPC; got {describe(ctrl)}.{why}")
+        f"ctrl of {_OWNER} must be a LinearMPC, LPMPC, OffsetFreeMPC or IntegralMPC whose cost (cost_terms()) and, "
+        "for a quadratic cost, QP (export()) it can read (a LinearMPC with weights per stage has no closed-loop cost; "
+        f"with tail='lqr' or contraction= it has no export); got {describe(ctrl)}.{why}")
 
 
 def _bounds(specs: tuple[ConstraintSpec, ...], signal: str, n: int) -> tuple[FloatArray, FloatArray]:
