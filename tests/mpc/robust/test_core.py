@@ -176,3 +176,69 @@ def test_one_sided_bounds_are_listed_as_given() -> None:
     assert len(hard) == 1
     np.testing.assert_array_equal(hard[0].lo, [-np.inf, -np.inf])  # the bounds as given, passed through
     np.testing.assert_array_equal(hard[0].hi, [np.inf, 2.0])
+
+
+def test_a_failed_solve_reports_the_solvers_effort() -> None:
+    c = case("notes")
+    ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, **c.kwargs())
+    sol = ctrl.solve(FAR)
+    assert sol.status is rc.Status.INFEASIBLE and sol.message.startswith("DAQP exit flag -1")
+    assert sol.iterations > 0 and sol.solve_time > 0.0
+    assert np.isnan(sol.u).all() and np.isnan(sol.U).all() and np.isnan(sol.X).all()  # no point of a failed solve
+    ok = ctrl.solve(c.x0)
+    assert isinstance(ok.solve_time, float) and ok.solve_time > 0.0
+    assert isinstance(ok.active_set, tuple) and len(ok.active_set) > 0  # |u| <= 1 is active at x0
+
+
+def test_polytopic_constraints_are_listed_as_given() -> None:
+    c = case("notes")
+    X = rc.Polytope([[1.0, 1.0], [-1.0, -1.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]],
+                    [6.0, 6.0, 5.0, 5.0, 5.0, 5.0])
+    ctrl = rc.TubeMPC(c.plant, c.W, c.horizon, weights=c.weights, constraints=rc.Constraints(x=X, u=c.U))
+    given = [s for s in ctrl.constraint_specs() if s.kind == "hard" and s.signal == "x" and s.set is not None]
+    assert len(given) == 1 and given[0].set == X and given[0].risk is None
+
+
+def _inaccurate(ctrl: rc.Controller, x: np.ndarray) -> tuple[object, object]:
+    """Make the core's backend return its optimal point at x with status INACCURATE (a solver that stopped early)."""
+    backend = ctrl._core.backend
+    res = backend.solve(x, True)
+    assert res.status is rc.Status.OPTIMAL
+    return backend, res._replace(status=rc.Status.INACCURATE, message="stopped early", active=(0,))
+
+
+@pytest.mark.parametrize("cls", [rc.TubeMPC, rc.RobustMPC])
+def test_an_inaccurate_point_is_reported_as_it_is_or_falls_back(monkeypatch: pytest.MonkeyPatch, cls: type) -> None:
+    c = case("notes")
+    strict = cls(c.plant, c.W, c.horizon, **c.kwargs())
+    exact = strict.solve(c.x0)
+    assert exact.slack == 0.0 and exact.ok
+    backend, res = _inaccurate(strict, c.x0)
+    monkeypatch.setattr(backend, "solve", lambda theta, active=True: res)
+    sol = strict.solve(c.x0)  # on_failure="raise": the point as it is, uncertified
+    assert sol.status is rc.Status.INACCURATE and sol.message == "stopped early"
+    np.testing.assert_allclose(sol.u, exact.u, rtol=0, atol=EXACT)
+    np.testing.assert_allclose(sol.U, exact.U, rtol=0, atol=EXACT)
+    np.testing.assert_allclose(sol.X, exact.X, rtol=0, atol=EXACT)
+    assert sol.active_set == () and sol.slack == 0.0 and np.isfinite(sol.cost)
+    with pytest.raises(rc.errors.SolverError):
+        strict(c.x0)  # ctrl(x) treats it as a failure
+    loose, _ = _notes(cls)
+    first = loose.solve(c.x0)
+    backend, res = _inaccurate(loose, c.x0)
+    monkeypatch.setattr(backend, "solve", lambda theta, active=True: res)
+    sol = loose.solve(c.x0)  # on_failure="fallback": INACCURATE is a failure, the plan is replayed
+    assert sol.status is rc.Status.FALLBACK and sol.cause is rc.Status.INACCURATE
+    feedback = loose.K @ (c.x0 - first.X[1]) if cls is rc.TubeMPC else 0.0
+    np.testing.assert_allclose(sol.u, first.U[1] + feedback, rtol=0, atol=EXACT)
+
+
+def test_chance_specs_carry_their_risk() -> None:
+    plant = rc.LinearSystem([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], dt=1.0)
+    noise = rc.Gaussian([0.0, 0.0], np.diag([0.02**2, 0.05**2]))
+    X = rc.Polytope([[1.0, 1.0], [-1.0, -1.0]], [3.0, 3.0])
+    ctrl = rc.StochasticMPC(plant, noise, 6, risk={"x": 0.1, "u": 0.2}, weights=rc.Weights(x=[1, 1], u=[1]),
+                            constraints=rc.Constraints(x=X, u=(-1.0, 1.0)))
+    chance = {(s.signal, s.set is not None): s for s in ctrl.constraint_specs() if s.kind == "chance"}
+    assert chance[("x", True)].set == X and chance[("x", True)].risk == 0.1
+    assert chance[("u", False)].risk == 0.2
