@@ -212,8 +212,23 @@ class LinearMPC(DesignedController):
 
     def __call__(self, x: Any, *, r: Any = None, u_prev: Any = None, v: Any = None, weights: Any = None,
                  bounds: Any = None, **unknown: Any) -> NDArray[np.float64]:
-        """The move to apply at ``x``, as :meth:`Controller.__call__`; ``weights`` and ``bounds`` as in :meth:`solve`
-        (for this call only)."""
+        """The move to apply at ``x``: ``solve(x, ...).u``, checked.
+
+        Parameters
+        ----------
+        x, r, u_prev, v, weights, bounds : see solve
+            As in :meth:`solve`.
+
+        Returns
+        -------
+        ndarray, shape (nu,)
+            The move (the fallback move with ``on_failure="fallback"``).
+
+        Raises
+        ------
+        InfeasibleError, SolverError
+            When the solve is neither OPTIMAL nor a FALLBACK.
+        """
         if unknown:
             reject_unknown_keywords(f"{_OWNER}.__call__", unknown, _KEYWORDS)
         call = None if weights is None and bounds is None else self._online.call(weights, bounds, "__call__")
